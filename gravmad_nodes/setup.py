@@ -1,0 +1,20 @@
+from setuptools import find_packages, setup
+
+package_name = "gravmad_nodes"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools", "gravmad-core"],
+    zip_safe=True,
+    maintainer="GravMAD-ROS developers",
+    maintainer_email="dev@gravmad-ros.org",
+    description="GravMAD ROS 2 nodes: detector, planner, GravMap, policy and executor.",
+    license="Apache-2.0",
+    entry_points={"console_scripts": []},
+)

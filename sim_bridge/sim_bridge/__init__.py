@@ -1,0 +1,1 @@
+"""PyBullet stand-in for the RealSense camera and the Franka Panda, and the GravMAD task suite."""

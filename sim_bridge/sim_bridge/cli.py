@@ -1,0 +1,121 @@
+"""`gravmad-sim`: the simulated world from the command line (tasks, demos, recording)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gravmad_core.data.episodes import FolderBusyError
+
+from .collect import CollectConfig, CollectionError, collect
+from .expert import ExpertFailed, ExpertRunner
+from .tasks import TASKS, UnknownTaskError, make_task, task_class
+from .world.cameras import default_camera_specs
+from .world.world import World
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(",") if v != "")
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+
+
+def _cameras(text: str) -> tuple[str, ...]:
+    names = tuple(c for c in text.split(",") if c)
+    known = default_camera_specs()
+    bad = [c for c in names if c not in known]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown camera(s) {bad}; known: {','.join(known)}")
+    return names
+
+
+def cmd_list(_: argparse.Namespace) -> None:
+    for name, cls in sorted(TASKS.items()):
+        print(f"{name:32s} variations={cls.variation_count:3d} kind={cls.kind.value:8s} max_steps={cls.max_steps}")
+
+
+def cmd_collect(args: argparse.Namespace) -> None:
+    cfg = CollectConfig(
+        task=args.task, episodes=args.episodes, out=Path(args.out), variations=args.variations,
+        seed_start=args.seed_start, cameras=args.cameras, image_size=args.image_size, workers=args.workers,
+    )
+    start = time.perf_counter()
+    report = collect(cfg)
+    minutes = (time.perf_counter() - start) / 60
+    print(f"kept {report.kept} demos of {args.task} in {args.out} "
+          f"({report.failed} failed attempts, {report.kept / minutes:.1f} demos/min)")
+
+
+def cmd_demo(args: argparse.Namespace) -> None:
+    """Run one expert demo headless and save the front camera as a GIF."""
+    import imageio.v3 as iio
+
+    task_class(args.task)
+    world = World(("front",), args.image_size)
+    runner = ExpertRunner()
+    task = make_task(args.task, world, args.variation, args.seed)
+    frames = [world.render()["front"].rgb]
+
+    def grab() -> None:
+        frames.append(world.render()["front"].rgb)
+
+    print(f"task {args.task} variation {args.variation} seed {args.seed}: \"{task.instruction}\"")
+    start = time.perf_counter()
+    try:
+        runner.run(task, grab)
+    except ExpertFailed as e:
+        raise CollectionError(str(e)) from None
+    elapsed = time.perf_counter() - start
+    out = Path(args.gif)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(out, np.stack(frames[::2]), duration=100, loop=0)
+    print(f"success: {task.success()}  sim time {world.time:.1f} s  wall {elapsed:.1f} s  gif: {out}")
+    if not task.success():
+        sys.exit(1)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gravmad-sim", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="list the tasks").set_defaults(func=cmd_list)
+
+    c = sub.add_parser("collect", help="record successful expert demos")
+    c.add_argument("--task", required=True)
+    c.add_argument("--episodes", type=int, required=True)
+    c.add_argument("--out", required=True, help="an empty or new folder")
+    c.add_argument("--variations", type=_int_list, default=(), help="e.g. 0,2 (default: all, in turn)")
+    c.add_argument("--seed-start", type=int, default=0)
+    c.add_argument("--cameras", type=_cameras, default=("front",), help="comma-separated, e.g. front,wrist")
+    c.add_argument("--image-size", type=int, default=256)
+    c.add_argument("--workers", type=int, default=1)
+    c.set_defaults(func=cmd_collect)
+
+    d = sub.add_parser("demo", help="run one expert demo and save a GIF of the front camera")
+    d.add_argument("--task", default="push_buttons")
+    d.add_argument("--variation", type=int, default=0)
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--image-size", type=int, default=256)
+    d.add_argument("--gif", default="runs/demo/front.gif")
+    d.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (CollectionError, UnknownTaskError, FolderBusyError, ValueError) as e:
+        print(f"gravmad-sim: error: {e}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("gravmad-sim: interrupted", file=sys.stderr)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,91 @@
+"""Runs a task's scripted expert: waypoints -> motion planner -> trajectories in the world.
+
+The planner (gravmad_core.motion) is the same code the executor node uses.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pybullet as p
+
+from gravmad_core.motion import CollisionChecker, MotionPlanner, PlanningError, time_parameterize
+
+from .tasks.base import Task, Waypoint
+
+GRIPPER_TICKS = 8  # control periods for the fingers to open or close (0.4 s)
+
+
+class ExpertFailed(RuntimeError):
+    """The expert could not reach a waypoint (planning failed)."""
+
+
+class ExpertRunner:
+    """Owns the planning client; runs one task's expert per call."""
+
+    def __init__(self) -> None:
+        self.checker = CollisionChecker()
+        self.planner = MotionPlanner(self.checker)
+
+    def close(self) -> None:
+        self.checker.close()
+
+    def run(self, task: Task, on_tick: Callable[[], None] = lambda: None) -> None:
+        """Execute every waypoint; `on_tick` is called after each control period."""
+        world = task.world
+        held: str | None = None
+        for k, waypoint in enumerate(task.expert()):
+            self._prepare_checker(task, held)
+            q = world.robot.state().joint_positions
+            allowed = self._allowed(task, waypoint)
+            try:
+                if waypoint.motion == "linear":
+                    path = self.planner.plan_linear(q, waypoint.position, waypoint.orientation, allowed=allowed)
+                else:
+                    path = self.planner.plan_pose(
+                        q, waypoint.position, waypoint.orientation, seed=task.seed * 100 + k + 1, allowed=allowed
+                    )
+            except PlanningError as e:
+                raise ExpertFailed(f"{task.name} waypoint {k} ({waypoint.motion}): {e}") from e
+            world.follow(time_parameterize(path), on_tick)
+            want_open = waypoint.gripper == "open"
+            if want_open != bool(world.robot.state().gripper_open):
+                world.robot.command_gripper(want_open)
+                for _ in range(GRIPPER_TICKS):
+                    world.tick()
+                    on_tick()
+                held = None if want_open else self._grasped(task)
+
+    def _prepare_checker(self, task: Task, held: str | None) -> None:
+        world = task.world
+        state = world.robot.state()
+        obstacles = world.obstacles()
+        self.checker.set_obstacles([o for o in obstacles if world.owner(o.name) != held])
+        self.checker.set_gripper(float(np.mean(state.finger_positions)))
+        self.checker.detach()
+        for o in obstacles:
+            if world.owner(o.name) == held:
+                self.checker.attach(o, state.joint_positions)
+
+    @staticmethod
+    def _allowed(task: Task, waypoint: Waypoint) -> tuple[str, ...]:
+        owner = task.world.owner
+        return tuple(sorted(
+            o.name for o in task.world.obstacles()
+            if any(owner(o.name) == a or owner(o.name).startswith(a + "/") for a in waypoint.allowed)
+        ))
+
+    @staticmethod
+    def _grasped(task: Task) -> str | None:
+        """The free body touched by both fingers, if any (articulated links stay in place)."""
+        world = task.world
+        robot = world.robot.body_id
+        touching = []
+        for link in (9, 10):
+            touching.append({
+                c[2] for c in p.getContactPoints(bodyA=robot, linkIndexA=link, physicsClientId=world.client)
+                if c[2] != robot and c[4] == -1 and p.getNumJoints(c[2], physicsClientId=world.client) == 0
+            })
+        both = touching[0] & touching[1]
+        return world.names[min(both)] if both else None

@@ -1,0 +1,38 @@
+"""The GravMAD task suite rebuilt in PyBullet (paper Appendix B): names, variations, success."""
+
+from __future__ import annotations
+
+from ..world.world import World
+from .base import ObjectInfo, Task, TaskKind, Waypoint
+from .buttons import PushButtonLight, PushButtons
+from .drawers import CloseDrawer, OpenDrawer, OpenDrawerSmall
+from .grill import MeatOffGrill, MeatOnGrill
+from .slide_block import SlideBlockToColorTarget
+
+TASKS: dict[str, type[Task]] = {
+    t.name: t
+    for t in (
+        OpenDrawer, SlideBlockToColorTarget, PushButtons, MeatOffGrill,  # base
+        CloseDrawer, OpenDrawerSmall, PushButtonLight, MeatOnGrill,  # novel
+    )
+}
+
+
+class UnknownTaskError(KeyError):
+    def __str__(self) -> str:
+        return f"unknown task {self.args[0]!r}; known tasks: {', '.join(sorted(TASKS))}"
+
+
+def task_class(name: str) -> type[Task]:
+    try:
+        return TASKS[name]
+    except KeyError:
+        raise UnknownTaskError(name) from None
+
+
+def make_task(name: str, world: World, variation: int, seed: int) -> Task:
+    """Build task `name` (variation, seed) in `world` (which is reset first)."""
+    return task_class(name)(world, variation, seed)
+
+
+__all__ = ["TASKS", "ObjectInfo", "Task", "TaskKind", "UnknownTaskError", "Waypoint", "make_task", "task_class"]

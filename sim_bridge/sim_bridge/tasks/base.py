@@ -1,0 +1,129 @@
+"""The task API, in the spirit of RLBench: scene, instruction, success, ground truth, expert."""
+
+from __future__ import annotations
+
+import abc
+import enum
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import ClassVar, Literal
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..world.world import World
+
+
+class TaskKind(enum.Enum):
+    """How sub-goal keyposes are discovered (paper Algorithm 4)."""
+
+    GRASPING = "grasping"  # gripper changes or touch changes mark sub-goals
+    TOUCH = "touch"  # touch without grasping: touch changes only
+
+
+@dataclass(frozen=True)
+class ObjectInfo:
+    """Ground truth of one task-relevant object: the paper's "Manual" context."""
+
+    name: str
+    position: tuple[float, float, float]  # base frame, metres (AABB centre)
+    extent: tuple[float, float, float]  # AABB size, metres
+    color: str | None = None
+    rgba: tuple[float, float, float, float] | None = None
+    attributes: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """One expert step: move the grasp target to a pose, then set the gripper.
+
+    position: base frame, metres; orientation: xyzw quaternion of the grasp-target link.
+    motion: 'plan' = collision-free joint-space plan; 'linear' = straight Cartesian line.
+    allowed: bodies the move may touch (the handle being grasped, the button pressed).
+    """
+
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+    gripper: Literal["open", "close"]
+    motion: Literal["plan", "linear"] = "plan"
+    allowed: tuple[str, ...] = ()
+
+
+def top_down(yaw: float = 0.0) -> tuple[float, float, float, float]:
+    """Grasp-target orientation pointing straight down (hand z = -z), turned by yaw about z.
+
+    At yaw 0 the fingers close along the base y axis.
+    """
+    return tuple(Rotation.from_euler("xz", [np.pi, yaw]).as_quat())
+
+
+def facing_forward(yaw: float = 0.0, roll: float = 0.0) -> tuple[float, float, float, float]:
+    """Approach horizontally along +x turned by yaw about z; roll 0 closes the fingers vertically."""
+    # Columns are the hand axes in the base frame: x = +y, y (finger axis) = +z, z = +x.
+    base = Rotation.from_matrix(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+    return tuple((Rotation.from_euler("z", yaw) * base * Rotation.from_euler("z", roll)).as_quat())
+
+
+class Task(abc.ABC):
+    """A task builds its scene for (variation, seed) in a World with its own seeded RNG."""
+
+    name: ClassVar[str]
+    kind: ClassVar[TaskKind]
+    variation_count: ClassVar[int]
+    max_steps: ClassVar[int] = 25
+
+    def __init__(self, world: World, variation: int, seed: int) -> None:
+        if not 0 <= variation < self.variation_count:
+            raise ValueError(
+                f"{self.name}: variation {variation} out of range 0..{self.variation_count - 1}"
+            )
+        self.world = world
+        self.variation = variation
+        self.seed = seed
+        self.rng = np.random.default_rng([seed, variation])
+        world.reset()
+        self.build()
+        self._instruction = str(self.rng.choice(self.instructions()))
+        self.settle()
+
+    def settle(self, ticks: int = 4) -> None:
+        """Let the new scene come to rest before anything is observed."""
+        for _ in range(ticks):
+            self.world.tick()
+
+    @property
+    def instruction(self) -> str:
+        """The phrasing chosen for this episode (seeded)."""
+        return self._instruction
+
+    @abc.abstractmethod
+    def build(self) -> None:
+        """Add the objects of variation `self.variation` to the world, sampled with self.rng."""
+
+    @abc.abstractmethod
+    def instructions(self) -> list[str]:
+        """Every phrasing of this variation's instruction (the paper's template first)."""
+
+    @abc.abstractmethod
+    def success(self) -> bool:
+        """Whether the task is done, from the simulator state."""
+
+    @abc.abstractmethod
+    def objects(self) -> list[ObjectInfo]:
+        """Ground truth of the task-relevant objects, now."""
+
+    @abc.abstractmethod
+    def expert(self) -> Iterator[Waypoint]:
+        """The scripted demonstration; a generator so later steps can read the state."""
+
+    def object_info(self, name: str, color: str | None = None,
+                    rgba: tuple[float, float, float, float] | None = None, link: int | None = None,
+                    **attributes: str) -> ObjectInfo:
+        """ObjectInfo of a registered body (or one of its links) from its current AABB."""
+        lo, hi = self.world.aabb(self.world.body(name), link)
+        return ObjectInfo(
+            name=name if link is None else self.world.link_name(self.world.body(name), link),
+            position=tuple(((lo + hi) / 2).tolist()),
+            extent=tuple((hi - lo).tolist()),
+            color=color, rgba=rgba, attributes=dict(attributes),
+        )

@@ -1,0 +1,163 @@
+"""Button tasks: push_buttons (base) and push_button_light (novel).
+
+A button is a housing with a cap on a prismatic joint along -z, held up by a weak
+position controller (the spring); it is pressed when the cap is past half its travel.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Iterator
+
+import numpy as np
+import pybullet as p
+
+from .assets import COLOR_NAMES, Articulated, Box, PrismaticLink, articulated_urdf, rgba, urdf_file
+from .base import ObjectInfo, Task, TaskKind, Waypoint, top_down
+
+HOUSING_HALF = (0.035, 0.035, 0.012)
+CAP_HALF = (0.022, 0.022, 0.008)
+CAP_TRAVEL = 0.012  # m
+PRESSED_AT = CAP_TRAVEL / 2
+SPRING_FORCE = 4.0  # N holding the cap up
+PRESS_DEPTH = 0.010  # m the expert pushes the cap down
+FINGERTIP_BELOW_EE = 0.01  # m: closed fingertips reach this far past the grasp target
+BUTTONS = 3
+
+
+def button(color: str) -> Articulated:
+    housing = Box(HOUSING_HALF, (0, 0, HOUSING_HALF[2]), tuple(0.6 * c for c in rgba(color)[:3]) + (1.0,))
+    cap = PrismaticLink(
+        name="cap", boxes=(Box(CAP_HALF, (0, 0, CAP_HALF[2]), rgba(color)),),
+        origin=(0.0, 0.0, 2 * HOUSING_HALF[2]), axis=(0.0, 0.0, -1.0), lower=0.0, upper=CAP_TRAVEL,
+        mass=0.02, damping=0.1, friction=0.0,
+    )
+    return Articulated(f"button_{color}", (housing,), (cap,))
+
+
+class _ButtonsTask(Task):
+    """Three buttons of distinct colours on the table; presses are recorded as events."""
+
+    kind = TaskKind.TOUCH
+
+    @abc.abstractmethod
+    def target_colors(self) -> list[str]:
+        """The colours to press, in order (sampled with self.rng where the variation leaves it open)."""
+
+    def build(self) -> None:
+        self.targets = self.target_colors()
+        others = [c for c in COLOR_NAMES if c not in self.targets and c != "white"]
+        extra = [str(c) for c in self.rng.choice(others, BUTTONS - len(self.targets), replace=False)]
+        self.colors = self.targets + extra
+        positions = self._spread(len(self.colors))
+        self.buttons: dict[str, int] = {}
+        for color, xy in zip(self.colors, positions):
+            self.buttons[color] = self._add_button(color, xy)
+        self.presses: list[str] = []
+        self._down = {c: False for c in self.colors}
+        self.world.on_tick(self._watch_presses)
+
+    def _spread(self, n: int, min_gap: float = 0.13) -> list[np.ndarray]:
+        """n positions on the table at least min_gap apart (rejection sampling, seeded)."""
+        while True:
+            xy = np.column_stack([self.rng.uniform(0.35, 0.62, n), self.rng.uniform(-0.25, 0.25, n)])
+            gaps = [np.linalg.norm(a - b) for i, a in enumerate(xy) for b in xy[i + 1:]]
+            if min(gaps, default=1.0) >= min_gap:
+                return list(xy)
+
+    def _add_button(self, color: str, xy: np.ndarray) -> int:
+        body = self.world.load_urdf(f"button_{color}", urdf_file(articulated_urdf(button(color))), (*xy, 0.0))
+        p.setJointMotorControl2(body, 0, p.POSITION_CONTROL, targetPosition=0.0, force=SPRING_FORCE,
+                                physicsClientId=self.world.client)
+        return body
+
+    def _watch_presses(self) -> None:
+        for color, body in self.buttons.items():
+            down = p.getJointState(body, 0, physicsClientId=self.world.client)[0] > PRESSED_AT
+            if down and not self._down[color]:
+                self.presses.append(color)
+            self._down[color] = down
+
+    def cap_top(self, color: str) -> np.ndarray:
+        lo, hi = self.world.aabb(self.buttons[color], 0)
+        return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2]])
+
+    def press(self, color: str) -> Iterator[Waypoint]:
+        """Above the cap, straight down past the press point, back up; fingers closed."""
+        top, down = self.cap_top(color), top_down()
+        above = top + np.array([0, 0, 0.08])
+        pressed = top + np.array([0, 0, FINGERTIP_BELOW_EE - PRESS_DEPTH])
+        yield Waypoint(tuple(above), down, "close")
+        yield Waypoint(tuple(pressed), down, "close", "linear", (f"button_{color}",))
+        yield Waypoint(tuple(above), down, "close", "linear", (f"button_{color}",))
+
+    def objects(self) -> list[ObjectInfo]:
+        return [
+            self.object_info(f"button_{c}", color=c, rgba=rgba(c), kind="button")
+            for c in self.colors
+        ]
+
+
+class PushButtons(_ButtonsTask):
+    """Variation v: the first target colour is colour v % 20; 1, 2 or 3 targets (v // 20)."""
+
+    name = "push_buttons"
+    variation_count = 50
+
+    def target_colors(self) -> list[str]:
+        first = COLOR_NAMES[self.variation % 20]
+        count = self.variation // 20 + 1
+        rest = [c for c in COLOR_NAMES if c not in (first, "white")]
+        return [first] + [str(c) for c in self.rng.choice(rest, count - 1, replace=False)]
+
+    def instructions(self) -> list[str]:
+        first, *rest = self.targets
+        return [
+            f"push the {first} button" + "".join(f", then the {c} button" for c in rest),
+            f"press the {first} button" + "".join(f", then press the {c} button" for c in rest),
+            f"push down the {first} button" + "".join(f", then push down the {c} button" for c in rest),
+        ]
+
+    def success(self) -> bool:
+        """The targets were first pressed in the instructed order."""
+        first_presses = list(dict.fromkeys(c for c in self.presses if c in self.targets))
+        return first_presses == self.targets
+
+    def expert(self) -> Iterator[Waypoint]:
+        for color in self.targets:
+            yield from self.press(color)
+
+
+class PushButtonLight(_ButtonsTask):
+    """Novel: press the button of the light's colour, right the first time (3 steps)."""
+
+    name = "push_button_light"
+    variation_count = 20
+    max_steps = 3
+
+    def target_colors(self) -> list[str]:
+        return [COLOR_NAMES[self.variation]]
+
+    def build(self) -> None:
+        super().build()
+        light = self.targets[0]
+        x, y = self.rng.uniform(0.72, 0.78), self.rng.uniform(-0.1, 0.1)
+        self.world.add_box("light_post", (0.01, 0.01, 0.1), (x, y, 0.1), (0.3, 0.3, 0.3, 1.0), mass=0.0)
+        self.world.add_box("light", (0.03, 0.03, 0.03), (x, y, 0.23), rgba(light), mass=0.0)
+
+    def instructions(self) -> list[str]:
+        return [
+            "push the button with the same color as the light",
+            "press the button whose color matches the light",
+            "push down the button that has the light's color",
+        ]
+
+    def success(self) -> bool:
+        return bool(self.presses) and self.presses[0] == self.targets[0]
+
+    def expert(self) -> Iterator[Waypoint]:
+        yield from self.press(self.targets[0])
+
+    def objects(self) -> list[ObjectInfo]:
+        light = self.targets[0]
+        return super().objects() + [self.object_info("light", color=light, rgba=rgba(light), kind="light")]

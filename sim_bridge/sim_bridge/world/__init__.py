@@ -1,0 +1,1 @@
+"""The simulated world: table, Panda, cameras."""
