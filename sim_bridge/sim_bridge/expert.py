@@ -5,7 +5,7 @@ The planner (gravmad_core.motion) is the same code the executor node uses.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 import pybullet as p
@@ -14,7 +14,10 @@ from gravmad_core.motion import CollisionChecker, MotionPlanner, PlanningError, 
 
 from .tasks.base import Task, Waypoint
 
-GRIPPER_TICKS = 8  # control periods for the fingers to open or close (0.4 s)
+# Control periods the arm holds still while the fingers move (they close within one,
+# and the next move starts slowly);
+# short, so that the keypose heuristic sees one stop per waypoint, as in RLBench demos.
+GRIPPER_TICKS = 1
 
 
 class ExpertFailed(RuntimeError):
@@ -32,10 +35,15 @@ class ExpertRunner:
         self.checker.close()
 
     def run(self, task: Task, on_tick: Callable[[], None] = lambda: None) -> None:
-        """Execute every waypoint; `on_tick` is called after each control period."""
+        """Execute the task's expert; `on_tick` is called after each control period."""
+        self.run_waypoints(task, task.expert(), on_tick)
+
+    def run_waypoints(self, task: Task, waypoints: Iterable[Waypoint],
+                      on_tick: Callable[[], None] = lambda: None) -> None:
+        """Execute waypoints in the task's world (ExpertFailed when one is unreachable)."""
         world = task.world
         held: str | None = None
-        for k, waypoint in enumerate(task.expert()):
+        for k, waypoint in enumerate(waypoints):
             self._prepare_checker(task, held)
             q = world.robot.state().joint_positions
             allowed = self._allowed(task, waypoint)
@@ -48,9 +56,11 @@ class ExpertRunner:
                     )
             except PlanningError as e:
                 raise ExpertFailed(f"{task.name} waypoint {k} ({waypoint.motion}): {e}") from e
-            world.follow(time_parameterize(path), on_tick)
             want_open = waypoint.gripper == "open"
-            if want_open != bool(world.robot.state().gripper_open):
+            actuate = want_open != bool(world.robot.state().gripper_open)
+            # Actuating right on arrival makes arrival and gripper change one keypose.
+            world.follow(time_parameterize(path), on_tick, settle_ticks=0 if actuate else 1)
+            if actuate:
                 world.robot.command_gripper(want_open)
                 for _ in range(GRIPPER_TICKS):
                     world.tick()

@@ -60,7 +60,7 @@ def test_camera_frames_follow_rep103(world):
 def test_obstacles_cover_every_task_body(world):
     for name in TASKS:
         make_task(name, world, 0, 0)
-        names = {o.name.split("/")[0] for o in world.obstacles()}
+        names = {world.owner(o.name).split("/")[0] for o in world.obstacles()}
         assert "table" in names
         assert names <= set(world.names.values())
 

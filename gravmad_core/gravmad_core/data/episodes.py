@@ -4,7 +4,7 @@ A recording folder holds `dataset.json` (format version, task, cameras) and
 `episode_NNNNN.npz` files. Each episode file has these members (T = control steps,
 K = frames with images):
 
-- `meta`: a JSON string: task, variation, seed, instruction, kind, max_steps, success,
+- `meta`: (1,) a JSON string: task, variation, seed, instruction, kind, max_steps, success,
   control_dt, cameras (name -> width, height, K), objects (the ground truth at the start).
 - `low_dim.<key>` for LOW_DIM_KEYS: arrays (T, ...) at every control step.
 - `image_frames`: (K,) int indices into the T steps that have images (frame 0 and keyposes).
@@ -60,7 +60,7 @@ class Episode:
     images: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        out = {"meta": np.array(json.dumps(self.meta, sort_keys=True))}
+        out = {"meta": np.array([json.dumps(self.meta, sort_keys=True)])}
         out.update({f"low_dim.{k}": np.asarray(self.low_dim[k]) for k in LOW_DIM_KEYS})
         out["image_frames"] = np.asarray(self.image_frames, dtype=np.int64)
         for cam, data in self.images.items():
@@ -96,7 +96,7 @@ class EpisodeReader:
         self.path = Path(path)
         try:
             self._npz = np.load(self.path, allow_pickle=False)
-            self.meta: dict[str, Any] = json.loads(str(self._npz["meta"]))
+            self.meta: dict[str, Any] = json.loads(str(self._npz["meta"][0]))
         except (OSError, ValueError, KeyError, zipfile.BadZipFile) as e:
             raise EpisodeFormatError(f"{self.path}: not a readable episode file ({e})") from e
         if self.meta.get("format_version") != FORMAT_VERSION:

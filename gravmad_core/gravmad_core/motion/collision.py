@@ -26,6 +26,11 @@ from gravmad_core.motion.panda import (
 )
 
 _SIZE_LEN = {"box": 3, "cylinder": 2, "sphere": 1}
+_GEOM = {
+    "box": pybullet.GEOM_BOX,
+    "cylinder": pybullet.GEOM_CYLINDER,
+    "sphere": pybullet.GEOM_SPHERE,
+}
 _BASE_LINK = -1
 # Links 6-11 (link7, link8, hand, fingers, grasp target) overlap through fixed joints in the
 # stock model, so their pairs are never checked against each other.
@@ -63,7 +68,9 @@ class Obstacle:
         for field, n in (("size", _SIZE_LEN[self.shape]), ("position", 3), ("orientation", 4)):
             value = tuple(float(v) for v in np.asarray(getattr(self, field), dtype=float).ravel())
             if len(value) != n:
-                raise ValueError(f"obstacle {self.name!r}: {field} needs {n} values, got {len(value)}")
+                raise ValueError(
+                    f"obstacle {self.name!r}: {field} needs {n} values, got {len(value)}"
+                )
             object.__setattr__(self, field, value)
         if min(self.size) <= 0.0:
             raise ValueError(f"obstacle {self.name!r}: sizes must be positive, got {self.size}")
@@ -128,7 +135,8 @@ class CollisionChecker:
         ee_rot_inv = Rotation.from_quat(ee_quat).inv()
         rel_pos = ee_rot_inv.apply(np.asarray(obstacle_in_world.position) - ee_pos)
         rel_rot = ee_rot_inv * Rotation.from_quat(obstacle_in_world.orientation)
-        self._held = (obstacle_in_world.name, self._create_body(obstacle_in_world), rel_pos, rel_rot)
+        body = self._create_body(obstacle_in_world)
+        self._held = (obstacle_in_world.name, body, rel_pos, rel_rot)
 
     def detach(self) -> None:
         """Release the held object, if any."""
@@ -138,8 +146,13 @@ class CollisionChecker:
 
     # ----------------------------------------------------------------- queries
     def is_valid(self, q: np.ndarray, allowed: Collection[str] = ()) -> bool:
-        """True if ``q`` (7,) rad is within the joint limits and collision-free; contacts with the
-        obstacles named in ``allowed`` are ignored (for the robot and the held object)."""
+        """True if ``q`` (7,) rad is within the joint limits and collision-free.
+
+        Checked: robot links (not the fixed base) and the held object against obstacles within
+        ``margin``, except those named in ``allowed``; the held object against the arm below the
+        hand; robot self-collision (zero clearance; parent/child pairs and the overlapping pairs
+        among links 6-11 excluded).
+        """
         return self.why_invalid(q, allowed) is None
 
     def why_invalid(self, q: np.ndarray, allowed: Collection[str] = ()) -> str | None:
@@ -223,7 +236,9 @@ class CollisionChecker:
             for link in range(-1, n_joints)
             if pybullet.getCollisionShapeData(robot, link, physicsClientId=cid)
         ]
-        parent = {j: pybullet.getJointInfo(robot, j, physicsClientId=cid)[16] for j in range(n_joints)}
+        parent = {
+            j: pybullet.getJointInfo(robot, j, physicsClientId=cid)[16] for j in range(n_joints)
+        }
         return [
             (a, b)
             for a, b in itertools.combinations(links, 2)
@@ -233,13 +248,12 @@ class CollisionChecker:
     def _create_body(self, o: Obstacle) -> int:
         cid = self._cid
         if o.shape == "box":
-            shape = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=o.size, physicsClientId=cid)
+            kwargs = {"halfExtents": o.size}
         elif o.shape == "cylinder":
-            shape = pybullet.createCollisionShape(
-                pybullet.GEOM_CYLINDER, radius=o.size[0], height=o.size[1], physicsClientId=cid
-            )
+            kwargs = {"radius": o.size[0], "height": o.size[1]}
         else:
-            shape = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=o.size[0], physicsClientId=cid)
+            kwargs = {"radius": o.size[0]}
+        shape = pybullet.createCollisionShape(_GEOM[o.shape], physicsClientId=cid, **kwargs)
         return pybullet.createMultiBody(
             baseMass=0.0,
             baseCollisionShapeIndex=shape,
@@ -278,7 +292,9 @@ class CollisionChecker:
                 return f"held object {name!r} within {self.margin} m of robot link {c[4]}"
         return None
 
-    def _ik_from_seed(self, pos: np.ndarray, target: Rotation, seed: np.ndarray) -> np.ndarray | None:
+    def _ik_from_seed(
+        self, pos: np.ndarray, target: Rotation, seed: np.ndarray
+    ) -> np.ndarray | None:
         """One IK solve from ``seed``: PyBullet's null-space IK (limits, rest pose = seed), then a
         refinement without null space; None unless it meets the tolerances within the limits."""
         cid, robot = self._cid, self._robot

@@ -21,6 +21,8 @@ from scipy.spatial.transform import Rotation, Slerp
 from gravmad_core.motion.collision import CollisionChecker
 from gravmad_core.motion.panda import ARM_DOF, JOINT_LOWER, JOINT_UPPER
 
+START_LIMIT_TOLERANCE = 0.02  # rad
+
 # OMPL draws every new RNG's seed from one process-wide generator: plans must not interleave.
 _OMPL_LOCK = threading.Lock()
 
@@ -58,9 +60,11 @@ class PlannerConfig:
                     "linear_max_jump_rad", "ik_seeds")
         for name in positive:
             if getattr(self, name) <= 0:
-                raise ValueError(f"PlannerConfig.{name} must be positive, got {getattr(self, name)}")
+                raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.interpolate_step_rad < 0:
-            raise ValueError(f"PlannerConfig.interpolate_step_rad must be >= 0, got {self.interpolate_step_rad}")
+            raise ValueError(
+                f"PlannerConfig.interpolate_step_rad must be >= 0, got {self.interpolate_step_rad}"
+            )
 
 
 class MotionPlanner:
@@ -79,7 +83,9 @@ class MotionPlanner:
         Bit-identical for the same inputs, obstacles and ``seed`` (an int >= 0), whatever was
         planned before in this process. Returns the straight joint-space line when it is valid.
         """
-        q_start = self._check_config(q_start, "start", allowed)
+        if seed < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
+        q_start = self._check_config(self._clip_measured(q_start), "start", allowed)
         q_goal = self._check_config(q_goal, "goal", allowed)
         if self._segment_valid(q_start, q_goal, allowed):
             return self._densify(np.array([q_start, q_goal]))
@@ -95,13 +101,18 @@ class MotionPlanner:
     ) -> np.ndarray:
         """Path (N, 7) rad from ``q_start`` to a configuration placing the EE at ``pos`` (m) with
         ``quat`` (xyzw). IK goals nearest to ``q_start`` are tried first."""
-        q_start = self._check_config(q_start, "start", allowed)
+        q_start = self._check_config(self._clip_measured(q_start), "start", allowed)
         rng = np.random.default_rng(seed)
-        goals = self.checker.ik(pos, quat, rng, self.config.ik_seeds, q_hint=q_start, allowed=allowed)
+        goals: list[np.ndarray] = []
+        # Most poses solve from a few seeds; hard ones get a second, larger round.
+        for n_seeds in (self.config.ik_seeds, 4 * self.config.ik_seeds):
+            goals = self.checker.ik(pos, quat, rng, n_seeds, q_hint=q_start, allowed=allowed)
+            if goals:
+                break
         if not goals:
             raise PlanningError(
                 f"no collision-free IK solution for pos={np.round(pos, 4).tolist()} "
-                f"quat={np.round(quat, 4).tolist()} from {self.config.ik_seeds} seeds"
+                f"quat={np.round(quat, 4).tolist()} from {5 * self.config.ik_seeds} seeds"
             )
         failures = []
         for goal in goals:
@@ -119,7 +130,7 @@ class MotionPlanner:
         Returns (N, 7) rad including ``q_start``; PlanningError if a step has no continuous,
         collision-free solution."""
         cfg = self.config
-        q_start = self._check_config(q_start, "start", allowed)
+        q_start = self._check_config(self._clip_measured(q_start), "start", allowed)
         pos = np.asarray(pos, dtype=float)
         p0, quat0 = self.checker.fk(q_start)
         rotations = Rotation.from_quat(np.array([quat0, quat], dtype=float))
@@ -136,23 +147,39 @@ class MotionPlanner:
             p_k = p0 + f * (pos - p0)
             quat_k = slerp(f).as_quat()
             step = f"linear move step {k}/{n} at pos={np.round(p_k, 4).tolist()}"
-            solutions = self.checker.ik(p_k, quat_k, None, n_seeds=1, q_hint=path[-1], allowed=allowed)
+            solutions = self.checker.ik(
+                p_k, quat_k, None, n_seeds=1, q_hint=path[-1], allowed=allowed
+            )
             if not solutions:
                 raise PlanningError(f"{step}: no collision-free IK solution near the previous step")
             q = solutions[0]
             jump = float(np.max(np.abs(q - path[-1])))
             if jump > cfg.linear_max_jump_rad:
-                raise PlanningError(f"{step}: joint jump {jump:.3f} rad > {cfg.linear_max_jump_rad} rad")
+                raise PlanningError(
+                    f"{step}: joint jump {jump:.3f} rad > {cfg.linear_max_jump_rad} rad"
+                )
             if not self._segment_valid(path[-1], q, allowed):
                 raise PlanningError(f"{step}: the joint motion from the previous step collides")
             path.append(q)
         return np.array(path)
 
     # ----------------------------------------------------------------- internals
+    @staticmethod
+    def _clip_measured(q: np.ndarray) -> np.ndarray:
+        """A measured start state may overshoot a joint limit slightly under position
+        control: pull it back when within START_LIMIT_TOLERANCE (farther stays invalid)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (ARM_DOF,):
+            return q
+        excess = np.maximum(JOINT_LOWER - q, q - JOINT_UPPER)
+        return np.clip(q, JOINT_LOWER, JOINT_UPPER) if np.all(excess <= START_LIMIT_TOLERANCE) else q
+
     def _check_config(self, q: np.ndarray, label: str, allowed: Collection[str]) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape != (ARM_DOF,):
-            raise PlanningError(f"{label} configuration must have shape ({ARM_DOF},), got {q.shape}")
+            raise PlanningError(
+                f"{label} configuration must have shape ({ARM_DOF},), got {q.shape}"
+            )
         reason = self.checker.why_invalid(q, allowed)
         if reason is not None:
             raise PlanningError(f"{label} configuration is invalid: {reason}")
@@ -162,7 +189,9 @@ class MotionPlanner:
         """The straight joint-space segment qa -> qb (qa assumed valid) checked every
         resolution_rad."""
         n = math.ceil(float(np.linalg.norm(qb - qa)) / self.config.resolution_rad)
-        return all(self.checker.is_valid(qa + (qb - qa) * (i / n), allowed) for i in range(1, n + 1))
+        return all(
+            self.checker.is_valid(qa + (qb - qa) * (i / n), allowed) for i in range(1, n + 1)
+        )
 
     def _densify(self, vertices: np.ndarray) -> np.ndarray:
         step = self.config.interpolate_step_rad
@@ -178,8 +207,6 @@ class MotionPlanner:
         self, q_start: np.ndarray, q_goal: np.ndarray, seed: int, allowed: Collection[str]
     ) -> np.ndarray:
         """RRTConnect vertices (N, 7) rad, simplified if configured."""
-        if seed < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
         cfg = self.config
         checker = self.checker
 

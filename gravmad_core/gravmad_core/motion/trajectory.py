@@ -50,7 +50,7 @@ def time_parameterize(
 ) -> JointTrajectory:
     """Time the piecewise-linear path (N, 7) rad, sampled every ``dt`` s.
 
-    The path geometry is kept exactly: motion runs along each straight segment with a
+    Every sample lies on the path: motion runs along each straight segment with a
     trapezoidal speed profile (per-joint limits: rad/s, rad/s^2), speeds at waypoints are
     bounded by how sharply the path bends there (a sharp corner is a near-stop), and it starts
     and ends at rest at the path's endpoints. The result is slowed uniformly until the samples'

@@ -52,8 +52,10 @@ class Waypoint:
 def top_down(yaw: float = 0.0) -> tuple[float, float, float, float]:
     """Grasp-target orientation pointing straight down (hand z = -z), turned by yaw about z.
 
-    At yaw 0 the fingers close along the base y axis.
+    At yaw 0 the fingers close along the base y axis. The two fingers are alike, so yaw is
+    wrapped into [-pi/2, pi/2): that keeps the last wrist joint away from its limits.
     """
+    yaw = (yaw + np.pi / 2) % np.pi - np.pi / 2
     return tuple(Rotation.from_euler("xz", [np.pi, yaw]).as_quat())
 
 

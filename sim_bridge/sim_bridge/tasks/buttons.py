@@ -82,14 +82,20 @@ class _ButtonsTask(Task):
         lo, hi = self.world.aabb(self.buttons[color], 0)
         return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2]])
 
-    def press(self, color: str) -> Iterator[Waypoint]:
-        """Above the cap, straight down past the press point, back up; fingers closed."""
-        top, down = self.cap_top(color), top_down()
-        above = top + np.array([0, 0, 0.08])
-        pressed = top + np.array([0, 0, FINGERTIP_BELOW_EE - PRESS_DEPTH])
-        yield Waypoint(tuple(above), down, "close")
-        yield Waypoint(tuple(pressed), down, "close", "linear", (f"button_{color}",))
-        yield Waypoint(tuple(above), down, "close", "linear", (f"button_{color}",))
+    def press_in_order(self, colors: list[str]) -> Iterator[Waypoint]:
+        """For each button: above its cap, then straight down past the press point.
+
+        Fingers closed; two keyposes a button, as RLBench's push-button waypoints. The move
+        to the next button starts touching the last one, which it may therefore touch.
+        """
+        down, previous = top_down(), ()
+        for color in colors:
+            top = self.cap_top(color)
+            above = top + np.array([0, 0, 0.08])
+            pressed = top + np.array([0, 0, FINGERTIP_BELOW_EE - PRESS_DEPTH])
+            yield Waypoint(tuple(above), down, "close", "plan", previous)
+            yield Waypoint(tuple(pressed), down, "close", "linear", (f"button_{color}",))
+            previous = (f"button_{color}",)
 
     def objects(self) -> list[ObjectInfo]:
         return [
@@ -124,8 +130,7 @@ class PushButtons(_ButtonsTask):
         return first_presses == self.targets
 
     def expert(self) -> Iterator[Waypoint]:
-        for color in self.targets:
-            yield from self.press(color)
+        yield from self.press_in_order(self.targets)
 
 
 class PushButtonLight(_ButtonsTask):
@@ -156,7 +161,7 @@ class PushButtonLight(_ButtonsTask):
         return bool(self.presses) and self.presses[0] == self.targets[0]
 
     def expert(self) -> Iterator[Waypoint]:
-        yield from self.press(self.targets[0])
+        yield from self.press_in_order(self.targets[:1])
 
     def objects(self) -> list[ObjectInfo]:
         light = self.targets[0]

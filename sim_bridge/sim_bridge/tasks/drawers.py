@@ -82,7 +82,7 @@ class _DrawerTask(Task):
 
     def build(self) -> None:
         self.spec = cabinet(self.size)
-        x = self.rng.uniform(0.45, 0.58)
+        x = self.rng.uniform(0.42, 0.54)
         y = self.rng.uniform(0.34, 0.42)
         self.yaw = np.pi / 2 + self.rng.uniform(-np.pi / 12, np.pi / 12)
         orientation = Rotation.from_euler("z", self.yaw).as_quat()

@@ -63,7 +63,7 @@ class _GrillTask(Task):
         return bool(inside and pos[2] > 2 * GRILL_HALF[2])
 
     def expert(self) -> Iterator[Waypoint]:
-        """Top-down grasp, lift, carry (planned), lower, release, retreat."""
+        """Top-down grasp, lift, carry (planned), lower, release: RLBench's five keyposes."""
         pos, yaw = self.meat_pose()
         half = MEAT_HALF[self.meat]
         grasp = top_down(yaw)
@@ -76,7 +76,6 @@ class _GrillTask(Task):
         place_z = self.place_surface_z() + half[2] + (grasp_z - pos[2]) + 0.01
         yield Waypoint((goal[0], goal[1], place_z + LIFT), grasp, "close")
         yield Waypoint((goal[0], goal[1], place_z), grasp, "open", "linear", allowed)
-        yield Waypoint((goal[0], goal[1], place_z + LIFT), grasp, "open", "linear", allowed)
 
     def place_spot(self) -> np.ndarray:
         return self.spots["table" if self.start_on_grill else "grill"][self.meat]

@@ -103,7 +103,7 @@ class World:
             callback()
 
     def follow(self, trajectory: JointTrajectory, on_tick: Callable[[], None] | None = None,
-               settle_ticks: int = 3) -> None:
+               settle_ticks: int = 1) -> None:
         """Track a joint trajectory like a ros2_control trajectory controller, then hold."""
         start = self.time
         n = int(np.ceil(trajectory.duration / CONTROL_DT)) + settle_ticks

@@ -1,0 +1,229 @@
+"""Tests of gravmad_core.motion: URDF, collision checking, IK, planning, time parameterisation."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pybullet
+import pytest
+from scipy.spatial.transform import Rotation
+
+from gravmad_core.motion import (
+    ACCELERATION_LIMITS,
+    HOME_Q,
+    JOINT_LOWER,
+    JOINT_UPPER,
+    VELOCITY_LIMITS,
+    CollisionChecker,
+    MotionPlanner,
+    Obstacle,
+    PlannerConfig,
+    PlanningError,
+    panda_urdf_path,
+    time_parameterize,
+)
+
+TABLE = Obstacle("table", "box", (0.6, 0.6, 0.02), (0.4, 0.0, -0.025))
+# A thin wall in front of the robot, between the two configurations below.
+WALL = Obstacle("wall", "box", (0.15, 0.02, 0.3), (0.45, 0.0, 0.3))
+Q_LEFT = HOME_Q + np.array([0.9, 0, 0, 0, 0, 0, 0])
+Q_RIGHT = HOME_Q + np.array([-0.9, 0, 0, 0, 0, 0, 0])
+
+
+@pytest.fixture(scope="module")
+def checker() -> Iterator[CollisionChecker]:
+    with CollisionChecker() as c:
+        yield c
+
+
+@pytest.fixture
+def scene(checker: CollisionChecker) -> Iterator[CollisionChecker]:
+    """The shared checker with table and wall, no held object, fingers open."""
+    checker.detach()
+    checker.set_gripper(0.04)
+    checker.set_obstacles([TABLE, WALL])
+    yield checker
+    checker.detach()
+    checker.set_obstacles([])
+
+
+def _dense_states(path: np.ndarray, step: float = 0.005) -> np.ndarray:
+    """Every state along the path's straight segments, at most ``step`` rad apart."""
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+        out.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+    return np.concatenate(out)
+
+
+def test_urdf_uses_collision_meshes_and_loads() -> None:
+    path = panda_urdf_path()
+    assert path == panda_urdf_path()
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    assert "meshes/visual" not in text
+    assert "package://" not in text
+    cid = pybullet.connect(pybullet.DIRECT)
+    try:
+        robot = pybullet.loadURDF(path, useFixedBase=True, physicsClientId=cid)
+        assert pybullet.getNumJoints(robot, physicsClientId=cid) == 12
+        # Visual shapes come from the collision meshes.
+        files = {v[4].decode() for v in pybullet.getVisualShapeData(robot, physicsClientId=cid)}
+        assert files and all("meshes/collision" in f for f in files if f)
+    finally:
+        pybullet.disconnect(physicsClientId=cid)
+
+
+def test_obstacle_validates_sizes() -> None:
+    assert Obstacle("s", "sphere", np.array([0.1]), np.zeros(3)).size == (0.1,)
+    with pytest.raises(ValueError):
+        Obstacle("c", "cylinder", (0.1,), (0, 0, 0))
+    with pytest.raises(ValueError):
+        Obstacle("b", "box", (0.1, 0.1, 0.0), (0, 0, 0))
+
+
+def test_fk_ik_round_trip(checker: CollisionChecker) -> None:
+    checker.set_obstacles([])
+    rng = np.random.default_rng(3)
+    poses = []
+    while len(poses) < 12:
+        q = rng.uniform(JOINT_LOWER, JOINT_UPPER)
+        if checker.is_valid(q):
+            poses.append(checker.fk(q))
+    solved = 0
+    for pos, quat in poses:
+        solutions = checker.ik(pos, quat, rng, n_seeds=8)
+        solved += bool(solutions)
+        for q in solutions:
+            assert np.all(q >= JOINT_LOWER) and np.all(q <= JOINT_UPPER)
+            assert checker.is_valid(q)
+            p, r = checker.fk(q)
+            assert np.linalg.norm(p - pos) < 1e-3
+            assert (Rotation.from_quat(r) * Rotation.from_quat(quat).inv()).magnitude() < 0.01
+    assert solved >= 10
+
+
+def test_ik_sorted_by_distance_to_hint(checker: CollisionChecker) -> None:
+    checker.set_obstacles([])
+    pos, quat = checker.fk(HOME_Q)
+    solutions = checker.ik(pos, quat, np.random.default_rng(0), n_seeds=8, q_hint=HOME_Q)
+    assert solutions
+    distances = [np.linalg.norm(q - HOME_Q) for q in solutions]
+    assert distances == sorted(distances)
+    assert distances[0] < 1e-2
+
+
+def test_is_valid(checker: CollisionChecker) -> None:
+    checker.set_obstacles([])
+    assert checker.is_valid(HOME_Q)
+    hand_pos, _ = checker.fk(HOME_Q)
+    box = Obstacle("box", "box", (0.03, 0.03, 0.03), tuple(hand_pos + [0.0, 0.0, 0.08]))
+    checker.set_obstacles([box])
+    assert not checker.is_valid(HOME_Q)
+    assert "box" in checker.why_invalid(HOME_Q)
+    assert checker.is_valid(HOME_Q, allowed=("box",))
+    outside = HOME_Q.copy()
+    outside[3] = 0.1  # joint 4's upper limit is 0 rad
+    assert not checker.is_valid(outside, allowed=("box",))
+    checker.set_obstacles([])
+
+
+def test_plan_joints_around_wall_is_valid_and_deterministic(scene: CollisionChecker) -> None:
+    planner = MotionPlanner(scene)
+    assert scene.is_valid(Q_LEFT) and scene.is_valid(Q_RIGHT)
+    assert not scene.is_valid(0.5 * (Q_LEFT + Q_RIGHT))  # the straight line is blocked
+
+    path_a = planner.plan_joints(Q_LEFT, Q_RIGHT, seed=0)
+    assert np.array_equal(path_a[0], Q_LEFT) and np.array_equal(path_a[-1], Q_RIGHT)
+    assert all(scene.is_valid(q) for q in _dense_states(path_a))
+
+    planner.plan_joints(Q_RIGHT, HOME_Q + np.array([-0.5, 0.3, 0, 0, 0, 0, 0]), seed=5)
+    path_a_again = planner.plan_joints(Q_LEFT, Q_RIGHT, seed=0)
+    assert path_a.tobytes() == path_a_again.tobytes()
+
+
+def test_plan_joints_straight_line_fast_path(scene: CollisionChecker) -> None:
+    planner = MotionPlanner(scene, PlannerConfig(interpolate_step_rad=0.0))
+    goal = Q_LEFT + np.array([0.2, 0, 0, 0, 0, 0, 0])
+    path = planner.plan_joints(Q_LEFT, goal, seed=0)
+    assert np.array_equal(path, np.array([Q_LEFT, goal]))
+
+
+def test_plan_joints_goal_in_collision_raises(scene: CollisionChecker) -> None:
+    planner = MotionPlanner(scene)
+    q_in_wall = HOME_Q + np.array([0.0, 0.3, 0, 0, 0, 0, 0])
+    assert not scene.is_valid(q_in_wall)
+    with pytest.raises(PlanningError, match=r"goal configuration is invalid: .*'wall'"):
+        planner.plan_joints(Q_LEFT, q_in_wall, seed=0)
+
+
+def test_plan_pose_reaches_pose(scene: CollisionChecker) -> None:
+    planner = MotionPlanner(scene)
+    pos, quat = scene.fk(Q_RIGHT)
+    path = planner.plan_pose(Q_LEFT, pos, quat, seed=1)
+    p, r = scene.fk(path[-1])
+    assert np.linalg.norm(p - pos) < 1e-3
+    assert (Rotation.from_quat(r) * Rotation.from_quat(quat).inv()).magnitude() < 0.01
+    assert all(scene.is_valid(q) for q in _dense_states(path))
+
+
+def test_plan_linear_descent_is_straight(checker: CollisionChecker) -> None:
+    checker.set_obstacles([TABLE])
+    planner = MotionPlanner(checker)
+    p0, quat0 = checker.fk(HOME_Q)
+    target = p0 + np.array([0.0, 0.0, -0.1])
+    path = planner.plan_linear(HOME_Q, target, quat0)
+    assert np.array_equal(path[0], HOME_Q)
+    rot0 = Rotation.from_quat(quat0)
+    for q in _dense_states(path, step=0.002):
+        p, r = checker.fk(q)
+        assert np.linalg.norm(p[:2] - p0[:2]) < 2e-3  # on the vertical line
+        assert target[2] - 1e-3 < p[2] < p0[2] + 1e-3
+        assert (Rotation.from_quat(r) * rot0.inv()).magnitude() < 0.01
+    assert np.linalg.norm(checker.fk(path[-1])[0] - target) < 1e-3
+    with pytest.raises(PlanningError, match="linear move step"):
+        planner.plan_linear(HOME_Q, p0 + np.array([0.0, 0.0, -0.6]), quat0)  # through the table
+    checker.set_obstacles([])
+
+
+def test_time_parameterize_respects_limits(scene: CollisionChecker) -> None:
+    path = MotionPlanner(scene).plan_joints(Q_LEFT, Q_RIGHT, seed=0)
+    rng = np.random.default_rng(0)
+    curve = HOME_Q + np.cumsum(rng.normal(0.0, 0.02, (80, 7)), axis=0)
+    dt = 0.05
+    for p, scale in ((path, 1.0), (path, 0.4), (curve, 1.0), (path[[0, -1]], 1.0)):
+        traj = time_parameterize(p, dt=dt, velocity_scale=scale)
+        assert np.allclose(np.diff(traj.times), dt)
+        assert np.array_equal(traj.positions[0], p[0]) and np.array_equal(traj.positions[-1], p[-1])
+        assert not traj.velocities[0].any() and not traj.velocities[-1].any()
+        vel = np.abs(np.diff(traj.positions, axis=0)) / dt
+        acc = np.abs(np.diff(traj.positions, 2, axis=0)) / dt**2
+        assert np.all(vel <= VELOCITY_LIMITS * scale * (1 + 1e-6))
+        assert np.all(acc <= ACCELERATION_LIMITS * (1 + 1e-6))
+        assert np.all(np.abs(traj.velocities) <= VELOCITY_LIMITS * scale * (1 + 1e-6))
+        assert np.array_equal(traj.sample(-1.0), p[0])
+        assert np.array_equal(traj.sample(traj.duration + 1.0), p[-1])
+    single = time_parameterize(HOME_Q[None, :])
+    assert single.duration == 0.0 and np.array_equal(single.sample(0.3), HOME_Q)
+
+
+def test_attached_box_collides(checker: CollisionChecker) -> None:
+    pos, quat = checker.fk(HOME_Q)
+    # A block whose top is 9 cm below the grasp point: clear of the fingers, not of a held box
+    # reaching 10 cm below it.
+    block = Obstacle("block", "box", (0.05, 0.05, 0.02), tuple(pos - [0.0, 0.0, 0.11]))
+    checker.set_obstacles([block])
+    assert checker.is_valid(HOME_Q)
+    held = Obstacle("held", "box", (0.02, 0.02, 0.06), tuple(pos - [0.0, 0.0, 0.04]), tuple(quat))
+    checker.attach(held, HOME_Q)
+    try:
+        assert not checker.is_valid(HOME_Q)
+        assert "held" in checker.why_invalid(HOME_Q)
+        assert checker.is_valid(HOME_Q, allowed=("block",))
+        lifted = checker.ik(pos + [0.0, 0.0, 0.1], quat, None, n_seeds=1, q_hint=HOME_Q)
+        assert lifted and checker.is_valid(lifted[0])  # the box moves with the hand
+    finally:
+        checker.detach()
+        checker.set_obstacles([])
+    assert checker.is_valid(HOME_Q)
