@@ -1,0 +1,89 @@
+"""gravmad-sim from the shell: recording works, bad input gets one clear line and writes nothing."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from gravmad_core.data.episodes import EpisodeReader, episode_paths, exclusive_folder
+
+CLI = [sys.executable, "-m", "sim_bridge.cli"]
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=300)
+
+
+def error_lines(proc: subprocess.CompletedProcess) -> list[str]:
+    return [line for line in proc.stderr.splitlines() if line.startswith("gravmad-sim: error")]
+
+
+def test_collect_with_two_workers(tmp_path):
+    out = tmp_path / "rec"
+    proc = run("collect", "--task", "slide_block_to_color_target", "--episodes", "4", "--out", str(out),
+               "--workers", "2", "--image-size", "64")
+    assert proc.returncode == 0, proc.stderr
+    paths = episode_paths(out)
+    assert [p.name for p in paths] == [f"episode_{i:05d}.npz" for i in range(4)]
+    # Variations in turn, seeds counting up, the same assignment as one worker would make.
+    metas = [EpisodeReader(p).meta for p in paths]
+    assert [(m["variation"], m["seed"]) for m in metas] == [(0, 0), (1, 0), (2, 0), (3, 0)]
+    manifest = json.loads((out / "dataset.json").read_text())
+    assert manifest["episodes"] == 4 and manifest["format_version"] == 1
+    assert not (out / ".incoming").exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--task", "no_such_task"], "unknown task 'no_such_task'"),
+        (["--task", "open_drawer", "--variations", "3"], "variation(s) [3] out of range 0..2"),
+        (["--task", "open_drawer", "--episodes", "0"], "--episodes must be at least 1"),
+    ],
+)
+def test_bad_requests_write_nothing(tmp_path, args, message):
+    out = tmp_path / "rec"
+    proc = run("collect", "--episodes", "1", "--out", str(out), *args)
+    assert proc.returncode == 2
+    assert error_lines(proc) and message in error_lines(proc)[0] and len(error_lines(proc)) == 1
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_unwritable_output_folder(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    for out in (blocker / "rec", "/proc/gravmad_rec"):
+        proc = run("collect", "--task", "push_buttons", "--episodes", "1", "--out", str(out))
+        assert proc.returncode == 2 and "cannot create" in error_lines(proc)[0], proc.stderr
+        assert "Traceback" not in proc.stderr
+
+
+def test_second_writer_is_refused(tmp_path):
+    out = tmp_path / "rec"
+    out.mkdir()
+    with exclusive_folder(out):
+        proc = run("collect", "--task", "push_buttons", "--episodes", "1", "--out", str(out))
+    assert proc.returncode == 2
+    assert "being written by another process" in error_lines(proc)[0]
+    assert sorted(os.listdir(out)) == [".writer.lock"]
+
+
+def test_folder_with_episodes_is_not_overwritten(tmp_path):
+    out = tmp_path / "rec"
+    assert run("collect", "--task", "push_buttons", "--episodes", "1", "--out", str(out),
+               "--image-size", "64").returncode == 0
+    before = (out / "episode_00000.npz").read_bytes()
+    proc = run("collect", "--task", "push_buttons", "--episodes", "1", "--out", str(out))
+    assert proc.returncode == 2 and "already holds episodes" in error_lines(proc)[0]
+    assert (out / "episode_00000.npz").read_bytes() == before
+
+
+def test_list_names_every_task():
+    proc = run("list")
+    assert proc.returncode == 0
+    assert "push_button_light" in proc.stdout and "max_steps=3" in proc.stdout
