@@ -79,6 +79,28 @@ def cmd_demo(args: argparse.Namespace) -> None:
         sys.exit(1)
 
 
+def cmd_scenes(args: argparse.Namespace) -> None:
+    """A contact sheet of every task's first variation, front camera, with its name."""
+    import cv2
+    import imageio.v3 as iio
+
+    world = World(("front",), args.image_size)
+    tiles = []
+    for name in sorted(TASKS):
+        make_task(name, world, 0, args.seed)
+        tile = np.ascontiguousarray(world.render()["front"].rgb)
+        cv2.putText(tile, name, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        tiles.append(tile)
+    cols = 4
+    blank = np.full_like(tiles[0], 255)
+    tiles += [blank] * (-len(tiles) % cols)
+    rows = [np.concatenate(tiles[i:i + cols], axis=1) for i in range(0, len(tiles), cols)]
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(out, np.concatenate(rows, axis=0))
+    print(f"wrote {out}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gravmad-sim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -102,6 +124,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--image-size", type=int, default=256)
     d.add_argument("--gif", default="runs/demo/front.gif")
     d.set_defaults(func=cmd_demo)
+
+    s = sub.add_parser("scenes", help="save a contact sheet of every task's scene (front camera)")
+    s.add_argument("--out", default="docs/tasks.png")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--image-size", type=int, default=256)
+    s.set_defaults(func=cmd_scenes)
     return parser
 
 

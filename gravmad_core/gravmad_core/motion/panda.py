@@ -7,13 +7,13 @@ frame. Indices are PyBullet joint/link indices of pybullet_data's ``franka_panda
 from __future__ import annotations
 
 import functools
-import hashlib
 import os
 import re
-import tempfile
 
 import numpy as np
 import pybullet_data
+
+from gravmad_core.fileio import cached_text_file
 
 ARM_DOF = 7
 """Arm joints 0-6 (revolute); the planner works in this 7-dof joint space."""
@@ -73,16 +73,4 @@ def panda_urdf_path() -> str:
     The file lives in the system temp directory, named by a hash of its content, so every
     process of the same install shares one file; it is written atomically when missing.
     """
-    text = _urdf_text()
-    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
-    path = os.path.join(tempfile.gettempdir(), f"gravmad_panda_{digest}.urdf")
-    if not os.path.isfile(path):
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".urdf.tmp")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
-    return path
+    return cached_text_file(_urdf_text(), "gravmad_panda_", ".urdf")

@@ -59,11 +59,19 @@ def top_down(yaw: float = 0.0) -> tuple[float, float, float, float]:
     return tuple(Rotation.from_euler("xz", [np.pi, yaw]).as_quat())
 
 
-def facing_forward(yaw: float = 0.0, roll: float = 0.0) -> tuple[float, float, float, float]:
-    """Approach horizontally along +x turned by yaw about z; roll 0 closes the fingers vertically."""
+def facing_forward(yaw: float = 0.0) -> tuple[float, float, float, float]:
+    """Approach horizontally along +x turned by yaw about z, fingers closing vertically.
+
+    The two fingers are alike, so of the two hand rolls that do this the one with the hand's
+    x axis pointing away from the robot (as at the home pose) is chosen: it keeps the last
+    wrist joint away from its limits.
+    """
     # Columns are the hand axes in the base frame: x = +y, y (finger axis) = +z, z = +x.
     base = Rotation.from_matrix(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
-    return tuple((Rotation.from_euler("z", yaw) * base * Rotation.from_euler("z", roll)).as_quat())
+    hand = Rotation.from_euler("z", yaw) * base
+    if hand.as_matrix()[0, 0] < 0.0:
+        hand = hand * Rotation.from_euler("z", np.pi)
+    return tuple(hand.as_quat())
 
 
 class Task(abc.ABC):

@@ -146,9 +146,10 @@ class PushButtonLight(_ButtonsTask):
     def build(self) -> None:
         super().build()
         light = self.targets[0]
-        x, y = self.rng.uniform(0.72, 0.78), self.rng.uniform(-0.1, 0.1)
-        self.world.add_box("light_post", (0.01, 0.01, 0.1), (x, y, 0.1), (0.3, 0.3, 0.3, 1.0), mass=0.0)
-        self.world.add_box("light", (0.03, 0.03, 0.03), (x, y, 0.23), rgba(light), mass=0.0)
+        # Off to one side, so that it hides no button from the front camera.
+        x, y = self.rng.uniform(0.66, 0.72), self.rng.choice([-1, 1]) * self.rng.uniform(0.24, 0.3)
+        self.world.add_box("light_post", (0.01, 0.01, 0.04), (x, y, 0.04), (0.3, 0.3, 0.3, 1.0), mass=0.0)
+        self.world.add_box("light", (0.025, 0.025, 0.025), (x, y, 0.105), rgba(light), mass=0.0)
 
     def instructions(self) -> list[str]:
         return [

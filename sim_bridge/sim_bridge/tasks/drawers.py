@@ -76,7 +76,7 @@ class _DrawerTask(Task):
     variation_count = len(DRAWERS)
     size = CabinetSize()
     initial_opening = 0.0
-    pull_distance = 0.19  # m the expert pulls; success needs success_opening
+    pull_distance = 0.17  # m the expert pulls; success needs success_opening
     success_opening = 0.15  # RLBench's joint condition for open_drawer
     joint_friction = 4.0  # N, so a drawer stays where it is left
 

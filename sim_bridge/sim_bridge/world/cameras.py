@@ -139,7 +139,7 @@ def default_camera_specs(image_size: int = 256) -> dict[str, CameraSpec]:
     """
     size = dict(width=image_size, height=image_size)
     return {
-        "front": CameraSpec("front", eye=(1.2, 0.0, 0.7), target=(0.45, 0.0, 0.05), fov_deg=50.0, **size),
+        "front": CameraSpec("front", eye=(1.15, 0.0, 0.8), target=(0.38, 0.0, 0.05), fov_deg=55.0, **size),
         "left_shoulder": CameraSpec(
             "left_shoulder", eye=(-0.1, 0.55, 0.75), target=(0.5, -0.05, 0.0), fov_deg=55.0, **size
         ),
