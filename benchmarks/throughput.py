@@ -14,7 +14,6 @@ import argparse
 import json
 import multiprocessing as mp
 import platform
-import resource
 import tempfile
 import time
 from pathlib import Path
@@ -47,7 +46,7 @@ def render_times(frames: int = 50) -> dict[str, float]:
 
 
 def run_config(cameras: tuple[str, ...], workers: int, per_task: int) -> dict:
-    rows, seconds, demos = {}, 0.0, 0
+    rows, seconds, demos, peak_rss = {}, 0.0, 0, 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for name in sorted(TASKS):
             out = Path(tmp) / name
@@ -59,8 +58,10 @@ def run_config(cameras: tuple[str, ...], workers: int, per_task: int) -> dict:
                           "mb_per_20_demos": round(20 * size / per_task / 1e6, 2), "failed": report.failed}
             seconds += elapsed
             demos += per_task
+            peak_rss = max(peak_rss, report.peak_rss_mb)
     return {"cameras": list(cameras), "workers": workers, "demos": demos,
-            "demos_per_min": round(60 * demos / seconds, 1), "tasks": rows}
+            "demos_per_min": round(60 * demos / seconds, 1), "peak_rss_mb_per_process": round(peak_rss),
+            "tasks": rows}
 
 
 def main() -> None:
@@ -70,13 +71,11 @@ def main() -> None:
     renders = render_times()
     configs = [run_config(cams, w, args.demos_per_task)
                for cams in (("front",), ALL_CAMERAS) for w in (1, 2)]
-    peak_self = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    peak_children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     report = {
         "command": f"benchmarks/throughput.py --demos-per-task {args.demos_per_task}",
         "machine": f"{platform.processor() or platform.machine()}, {mp.cpu_count()} cores, no GPU",
         "image_size": 256, "render_ms_per_frame": {k: round(v, 2) for k, v in renders.items()},
-        "configs": configs, "peak_rss_mb": {"main_process": round(peak_self), "worker_process": round(peak_children)},
+        "configs": configs,
     }
     RESULTS.mkdir(exist_ok=True)
     atomic_write_bytes(RESULTS / "throughput.json", json.dumps(report, indent=1).encode())
@@ -84,15 +83,16 @@ def main() -> None:
         "# Recording throughput", "",
         f"`{report['command']}` on {report['machine']}; images 256x256; "
         f"{args.demos_per_task} demos of each of the {len(TASKS)} tasks per row.", "",
-        "| cameras | workers | demos/min | MB per 20 demos (mean over tasks, max) |", "|---|---|---|---|",
+        "| cameras | workers | demos/min | MB per 20 demos (mean over tasks, max) | peak RSS of a recording process, MB |",
+        "|---|---|---|---|---|",
     ]
     for c in configs:
         mb = [r["mb_per_20_demos"] for r in c["tasks"].values()]
-        lines.append(f"| {'+'.join(c['cameras'])} | {c['workers']} | {c['demos_per_min']} | {np.mean(mb):.1f}, {max(mb):.1f} |")
+        lines.append(f"| {'+'.join(c['cameras'])} | {c['workers']} | {c['demos_per_min']} | {np.mean(mb):.1f}, {max(mb):.1f} "
+                     f"| {c['peak_rss_mb_per_process']} |")
     lines += ["", "Render time per 256x256 frame (RGB, depth, segmentation), ms: "
               + ", ".join(f"{k} {v:.1f}" for k, v in report["render_ms_per_frame"].items()),
-              "", f"Peak RSS: main process {report['peak_rss_mb']['main_process']} MB, "
-              f"largest worker {report['peak_rss_mb']['worker_process']} MB.", "",
+              "",
               "Per task (front camera, 2 workers):", "", "| task | demos/min | MB per 20 demos |", "|---|---|---|"]
     front2 = next(c for c in configs if c["cameras"] == ["front"] and c["workers"] == 2)
     for name, r in front2["tasks"].items():

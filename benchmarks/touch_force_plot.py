@@ -34,7 +34,8 @@ def main() -> None:
         ax.axvline(t[k], color="gray", alpha=0.4, linewidth=1)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("touch force (N)")
-    ax.set_title(f"push_buttons: \"{episode.meta['instruction']}\" (grey: keyposes)")
+    ax.set_title(f"push_buttons, three presses (grey lines: keyposes)\n\"{episode.meta['instruction']}\"",
+                 fontsize=9)
     ax.legend(loc="upper left")
     fig.tight_layout()
     OUT.parent.mkdir(exist_ok=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
+import resource
 import shutil
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -45,6 +46,7 @@ class CollectReport:
     kept: int = 0
     failed: int = 0
     failures: list[str] = field(default_factory=list)
+    peak_rss_mb: float = 0.0  # the largest peak resident memory of a recording process
 
 
 _worker: tuple[World, ExpertRunner] | None = None
@@ -55,16 +57,27 @@ def _init_worker(cameras: tuple[str, ...], image_size: int) -> None:
     _worker = (World(cameras, image_size), ExpertRunner())
 
 
-def _attempt(job: tuple[str, int, int, int, str]) -> tuple[int, int, int, str | None, str]:
-    """Record one candidate (variation, seed) into a temporary file of the incoming folder."""
+def _close_worker() -> None:
+    global _worker
+    if _worker is not None:
+        _worker[0].close()
+        _worker[1].close()
+        _worker = None
+
+
+def _attempt(job: tuple[str, int, int, int, str]) -> tuple[str | None, str, float]:
+    """Record one candidate (variation, seed) into a temporary file of the incoming folder.
+
+    Returns (path or None, why it failed, this process's peak RSS in MB).
+    """
     task, k, variation, seed, incoming = job
     world, runner = _worker
     episode, why = record_episode(world, runner, task, variation, seed)
-    if episode is None:
-        return k, variation, seed, None, why
-    path = os.path.join(incoming, f"candidate_{k:06d}.npz")
-    write_episode(path, episode)
-    return k, variation, seed, path, ""
+    path = None
+    if episode is not None:
+        path = os.path.join(incoming, f"candidate_{k:06d}.npz")
+        write_episode(path, episode)
+    return path, why, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def _candidates(cfg: CollectConfig, variations: Sequence[int], incoming: Path) -> Iterator[tuple]:
@@ -132,7 +145,8 @@ def _collect_into(cfg: CollectConfig, variations: Sequence[int], incoming: Path,
         _init_worker(cfg.cameras, cfg.image_size)
         results = map(_attempt, jobs)
     try:
-        for _, variation, seed, path, why in results:
+        for path, why, rss_mb in results:
+            report.peak_rss_mb = max(report.peak_rss_mb, rss_mb)
             if path is None:
                 report.failed += 1
                 report.failures.append(why)
@@ -148,3 +162,5 @@ def _collect_into(cfg: CollectConfig, variations: Sequence[int], incoming: Path,
         if pool is not None:
             pool.terminate()
             pool.join()
+        else:
+            _close_worker()

@@ -60,7 +60,7 @@ class _ButtonsTask(Task):
     def _spread(self, n: int, min_gap: float = 0.13) -> list[np.ndarray]:
         """n positions on the table at least min_gap apart (rejection sampling, seeded)."""
         while True:
-            xy = np.column_stack([self.rng.uniform(0.35, 0.62, n), self.rng.uniform(-0.25, 0.25, n)])
+            xy = np.column_stack([self.rng.uniform(0.35, 0.58, n), self.rng.uniform(-0.23, 0.23, n)])
             gaps = [np.linalg.norm(a - b) for i, a in enumerate(xy) for b in xy[i + 1:]]
             if min(gaps, default=1.0) >= min_gap:
                 return list(xy)
