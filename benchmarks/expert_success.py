@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/expert_success.py --seeds 20 --workers 2
 
-Writes benchmarks/results/expert_success.{json,md}.
+Updates the rows of the tasks it ran in benchmarks/results/expert_success.{json,md}.
 """
 
 from __future__ import annotations
@@ -54,30 +54,34 @@ def main() -> None:
     with mp.get_context("forkserver").Pool(args.workers, _init) as pool:
         results = list(tqdm(pool.imap(_attempt, jobs, chunksize=4), total=len(jobs), desc="expert demos"))
     elapsed = time.perf_counter() - start
-    table: dict[str, dict] = {}
+    machine = f"{platform.processor() or platform.machine()}, {mp.cpu_count()} cores"
+    command = f"benchmarks/expert_success.py --seeds {args.seeds} --workers {args.workers} --tasks {' '.join(args.tasks)}"
+    # Rows of tasks not run now are kept from earlier runs, each with its own command.
+    path = RESULTS / "expert_success.json"
+    table: dict[str, dict] = json.loads(path.read_text())["tasks"] if path.exists() else {}
     for name in args.tasks:
         per_var = []
         for v in range(TASKS[name].variation_count):
             ok = [r[3] for r in results if r[0] == name and r[1] == v]
             per_var.append(float(np.mean(ok)))
         failures = [f"v{r[1]} seed {r[2]}: {r[4]}" for r in results if r[0] == name and not r[3]]
-        table[name] = {"variations": len(per_var), "min_success": min(per_var), "mean_success": float(np.mean(per_var)),
-                       "per_variation": per_var, "failures": failures}
-    report = {
-        "command": f"benchmarks/expert_success.py --seeds {args.seeds} --workers {args.workers}",
-        "machine": f"{platform.processor() or platform.machine()}, {mp.cpu_count()} cores",
-        "seeds_per_variation": args.seeds, "episodes": len(jobs), "wall_s": round(elapsed, 1), "tasks": table,
-    }
+        table[name] = {"variations": len(per_var), "seeds_per_variation": args.seeds,
+                       "min_success": min(per_var), "mean_success": float(np.mean(per_var)),
+                       "per_variation": per_var, "failures": failures, "command": command,
+                       "machine": machine, "wall_s_of_run": round(elapsed, 1)}
+    table = {k: table[k] for k in sorted(table)}
     RESULTS.mkdir(exist_ok=True)
-    atomic_write_bytes(RESULTS / "expert_success.json", json.dumps(report, indent=1).encode())
+    atomic_write_bytes(path, json.dumps({"tasks": table}, indent=1).encode())
     lines = [
         "# Expert success", "",
-        f"`{report['command']}` on {report['machine']}: {len(jobs)} episodes in {elapsed:.0f} s.", "",
-        "| task | variations | min success over variations | mean success | failures |",
-        "|---|---|---|---|---|",
+        "Each row: the expert's success over `seeds` seeds of every variation, from the command in",
+        "`expert_success.json` (rows are updated by the run that names their task).", "",
+        "| task | variations | seeds | min success over variations | mean success | failures |",
+        "|---|---|---|---|---|---|",
     ]
     for name, row in table.items():
-        lines.append(f"| {name} | {row['variations']} | {row['min_success']:.0%} | {row['mean_success']:.1%} | {len(row['failures'])} |")
+        lines.append(f"| {name} | {row['variations']} | {row['seeds_per_variation']} | {row['min_success']:.0%} "
+                     f"| {row['mean_success']:.1%} | {len(row['failures'])} |")
     atomic_write_bytes(RESULTS / "expert_success.md", ("\n".join(lines) + "\n").encode())
     print("\n".join(lines))
 
