@@ -12,8 +12,8 @@ WORKDIR /opt/gravmad
 COPY requirements/ requirements/
 # torch first and alone (CPU build), so nothing that depends on it pulls a CUDA build.
 RUN pip3 install --index-url https://download.pytorch.org/whl/cpu -r requirements/torch.txt
-# The ROS packages come from apt in this image; the rest of the stack from PyPI.
-RUN grep -v '^ros-jazzy' requirements/base.txt > /tmp/requirements-noros.txt \
+# The ROS packages and colcon come from apt in this image; the rest of the stack from PyPI.
+RUN grep -vE '^(ros-jazzy|catkin_pkg|colcon)' requirements/base.txt > /tmp/requirements-noros.txt \
     && pip3 install -r /tmp/requirements-noros.txt
 
 COPY . .

@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = "gravmad_nodes"
@@ -9,6 +11,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        ("share/" + package_name + "/rviz", glob("rviz/*.rviz")),
     ],
     install_requires=["setuptools", "gravmad-core"],
     zip_safe=True,
@@ -16,5 +21,11 @@ setup(
     maintainer_email="dev@gravmad-ros.org",
     description="GravMAD ROS 2 nodes: detector, planner, GravMap, policy and executor.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [
+            "executor_node = gravmad_nodes.executor_node:main",
+            "camera_pose_node = gravmad_nodes.camera_pose_node:main",
+            "gravmad-bringup = gravmad_nodes.bringup:main",
+        ],
+    },
 )

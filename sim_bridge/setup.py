@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = "sim_bridge"
@@ -9,6 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
     ],
     install_requires=["setuptools", "gravmad-core"],
     zip_safe=True,
@@ -19,6 +22,7 @@ setup(
     entry_points={
         "console_scripts": [
             "gravmad-sim = sim_bridge.cli:main",
+            "bridge_node = sim_bridge.bridge_node:main",
         ],
     },
 )

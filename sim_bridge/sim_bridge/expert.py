@@ -74,9 +74,10 @@ class ExpertRunner:
         self.checker.set_obstacles([o for o in obstacles if world.owner(o.name) != held])
         self.checker.set_gripper(float(np.mean(state.finger_positions)))
         self.checker.detach()
-        for o in obstacles:
-            if world.owner(o.name) == held:
-                self.checker.attach(o, state.joint_positions)
+        # Every primitive of the held body (a cup is several) moves with the hand.
+        parts = [o for o in obstacles if world.owner(o.name) == held]
+        if parts:
+            self.checker.attach(parts, state.joint_positions)
 
     @staticmethod
     def _allowed(task: Task, waypoint: Waypoint) -> tuple[str, ...]:

@@ -3,6 +3,12 @@
 A frame is a keypose when the gripper state changes, or when the arm has stopped (all
 joint velocities within `stopping_delta`) with the gripper stable around it and at least
 `cooldown` frames after the last stop; the last frame always is.
+
+One departure from the reference code: its gripper-stable test reads frame i - 2, which at
+i = 1 is frame -1 (Python wraps to the last frame). Our experts start from rest, so frame 1
+is nearly still; with the wrap it became a "stopped" keypose whenever the demo ends with
+the gripper as it started (open_drawer, meat_off_grill): a keypose at the start pose, i.e.
+a do-nothing training sample. Here the gripper-stable window never wraps.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ def _is_stopped(i: int, gripper_open: np.ndarray, joint_velocities: np.ndarray,
     n = len(gripper_open)
     second_to_last = i == n - 2
     gripper_stable = (
-        i < n - 2
+        2 <= i < n - 2
         and gripper_open[i] == gripper_open[i + 1]
         and gripper_open[i] == gripper_open[i - 1]
         and gripper_open[i - 2] == gripper_open[i - 1]

@@ -93,7 +93,8 @@ class CollisionChecker:
         )
         self._self_pairs = self._self_collision_pairs()
         self._obstacles: dict[str, int] = {}
-        self._held: tuple[str, int, np.ndarray, Rotation] | None = None
+        # The held object's primitives: (name, body, position and rotation relative to the EE).
+        self._held: list[tuple[str, int, np.ndarray, Rotation]] = []
         self._finger = FINGER_MAX
         self.set_gripper(FINGER_MAX)
 
@@ -127,22 +128,24 @@ class CollisionChecker:
         for j in FINGER_JOINTS:
             pybullet.resetJointState(self._robot, j, self._finger, physicsClientId=self._cid)
 
-    def attach(self, obstacle_in_world: Obstacle, q: np.ndarray) -> None:
-        """Hold ``obstacle_in_world``: it moves rigidly with the EE from its pose relative to the
-        EE at configuration ``q`` (7,) rad. An obstacle of the same name is ignored while held."""
+    def attach(self, obstacle_in_world: Obstacle | Iterable[Obstacle], q: np.ndarray) -> None:
+        """Hold an object (one primitive, or several that form one rigid object such as a cup):
+        it moves rigidly with the EE from its pose relative to the EE at configuration ``q``
+        (7,) rad. Obstacles of the same names are ignored while held."""
         self.detach()
+        parts = [obstacle_in_world] if isinstance(obstacle_in_world, Obstacle) else list(obstacle_in_world)
         ee_pos, ee_quat = self.fk(q)
         ee_rot_inv = Rotation.from_quat(ee_quat).inv()
-        rel_pos = ee_rot_inv.apply(np.asarray(obstacle_in_world.position) - ee_pos)
-        rel_rot = ee_rot_inv * Rotation.from_quat(obstacle_in_world.orientation)
-        body = self._create_body(obstacle_in_world)
-        self._held = (obstacle_in_world.name, body, rel_pos, rel_rot)
+        for part in parts:
+            rel_pos = ee_rot_inv.apply(np.asarray(part.position) - ee_pos)
+            rel_rot = ee_rot_inv * Rotation.from_quat(part.orientation)
+            self._held.append((part.name, self._create_body(part), rel_pos, rel_rot))
 
     def detach(self) -> None:
         """Release the held object, if any."""
-        if self._held is not None:
-            pybullet.removeBody(self._held[1], physicsClientId=self._cid)
-            self._held = None
+        for _, body, _, _ in self._held:
+            pybullet.removeBody(body, physicsClientId=self._cid)
+        self._held = []
 
     # ----------------------------------------------------------------- queries
     def is_valid(self, q: np.ndarray, allowed: Collection[str] = ()) -> bool:
@@ -166,16 +169,16 @@ class CollisionChecker:
             return f"joint {j} = {q[j]:.4f} rad outside [{JOINT_LOWER[j]}, {JOINT_UPPER[j]}]"
         self._set_arm(q)
         cid, robot = self._cid, self._robot
-        held_name = self._held[0] if self._held is not None else None
+        held_names = {name for name, _, _, _ in self._held}
         for name, body in self._obstacles.items():
-            if name in allowed or name == held_name:
+            if name in allowed or name in held_names:
                 continue
             for c in pybullet.getClosestPoints(robot, body, self.margin, physicsClientId=cid):
                 # The base is fixed: an obstacle touching it (the table) cannot be avoided.
                 if c[3] != _BASE_LINK:
                     return f"robot link {c[3]} within {self.margin} m of obstacle {name!r}"
-        if self._held is not None:
-            reason = self._held_collision(allowed)
+        if self._held:
+            reason = self._held_collision(allowed, held_names)
             if reason is not None:
                 return reason
         for a, b in self._self_pairs:
@@ -274,22 +277,22 @@ class CollisionChecker:
         )
         return np.array(state[4]), np.array(state[5])
 
-    def _held_collision(self, allowed: Collection[str]) -> str | None:
-        name, body, rel_pos, rel_rot = self._held
+    def _held_collision(self, allowed: Collection[str], held_names: set[str]) -> str | None:
         cid = self._cid
         ee_pos, ee_quat = self._ee_pose()
         ee_rot = Rotation.from_quat(ee_quat)
-        pybullet.resetBasePositionAndOrientation(
-            body, ee_pos + ee_rot.apply(rel_pos), (ee_rot * rel_rot).as_quat(), physicsClientId=cid
-        )
-        for other_name, other in self._obstacles.items():
-            if other_name in allowed or other_name == name:
-                continue
-            if pybullet.getClosestPoints(body, other, self.margin, physicsClientId=cid):
-                return f"held object {name!r} within {self.margin} m of obstacle {other_name!r}"
-        for c in pybullet.getClosestPoints(body, self._robot, self.margin, physicsClientId=cid):
-            if c[4] in _ARM_LINKS:
-                return f"held object {name!r} within {self.margin} m of robot link {c[4]}"
+        for name, body, rel_pos, rel_rot in self._held:
+            pybullet.resetBasePositionAndOrientation(
+                body, ee_pos + ee_rot.apply(rel_pos), (ee_rot * rel_rot).as_quat(), physicsClientId=cid
+            )
+            for other_name, other in self._obstacles.items():
+                if other_name in allowed or other_name in held_names:
+                    continue
+                if pybullet.getClosestPoints(body, other, self.margin, physicsClientId=cid):
+                    return f"held object {name!r} within {self.margin} m of obstacle {other_name!r}"
+            for c in pybullet.getClosestPoints(body, self._robot, self.margin, physicsClientId=cid):
+                if c[4] in _ARM_LINKS:
+                    return f"held object {name!r} within {self.margin} m of robot link {c[4]}"
         return None
 
     def _ik_from_seed(

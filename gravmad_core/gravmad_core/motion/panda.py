@@ -46,6 +46,12 @@ EE_LINK = 11
 FINGER_MAX = 0.04
 """Maximum opening per finger, m."""
 
+ARM_JOINT_NAMES = tuple(f"panda_joint{i}" for i in range(1, ARM_DOF + 1))
+"""URDF names of joints 0-6, as franka_ros2 publishes them on /joint_states."""
+
+FINGER_JOINT_NAMES = ("panda_finger_joint1", "panda_finger_joint2")
+"""URDF names of FINGER_JOINTS."""
+
 _MESH_RE = re.compile(r'filename="(?:package://)?meshes/(?:visual|collision)/([^"]+)"')
 
 

@@ -12,6 +12,7 @@ from collections.abc import Iterator
 import numpy as np
 import pybullet as p
 
+from ..world.world import World
 from .assets import COLOR_NAMES, Articulated, Box, PrismaticLink, articulated_urdf, rgba, urdf_file
 from .base import ObjectInfo, Task, TaskKind, Waypoint, top_down
 
@@ -25,14 +26,39 @@ FINGERTIP_BELOW_EE = 0.01  # m: closed fingertips reach this far past the grasp 
 BUTTONS = 3
 
 
-def button(color: str) -> Articulated:
-    housing = Box(HOUSING_HALF, (0, 0, HOUSING_HALF[2]), tuple(0.6 * c for c in rgba(color)[:3]) + (1.0,))
+def button(color: str, scale: float = 1.0) -> Articulated:
+    """A button of a colour; `scale` sizes its housing and cap across (not its travel)."""
+    housing_half = (HOUSING_HALF[0] * scale, HOUSING_HALF[1] * scale, HOUSING_HALF[2])
+    cap_half = (CAP_HALF[0] * scale, CAP_HALF[1] * scale, CAP_HALF[2])
+    housing = Box(housing_half, (0, 0, HOUSING_HALF[2]), tuple(0.6 * c for c in rgba(color)[:3]) + (1.0,))
     cap = PrismaticLink(
-        name="cap", boxes=(Box(CAP_HALF, (0, 0, CAP_HALF[2]), rgba(color)),),
+        name="cap", boxes=(Box(cap_half, (0, 0, CAP_HALF[2]), rgba(color)),),
         origin=(0.0, 0.0, 2 * HOUSING_HALF[2]), axis=(0.0, 0.0, -1.0), lower=0.0, upper=CAP_TRAVEL,
         mass=0.02, damping=0.1, friction=0.0,
     )
     return Articulated(f"button_{color}", (housing,), (cap,))
+
+
+def add_button(world: World, color: str, xy: np.ndarray, scale: float = 1.0) -> int:
+    """A button named button_<color> on the table at xy (m), its cap held up by the spring."""
+    body = world.load_urdf(f"button_{color}", urdf_file(articulated_urdf(button(color, scale))), (*xy, 0.0))
+    p.setJointMotorControl2(body, 0, p.POSITION_CONTROL, targetPosition=0.0, force=SPRING_FORCE,
+                            physicsClientId=world.client)
+    return body
+
+
+def is_pressed(world: World, body: int) -> bool:
+    """Whether a button's cap is past half its travel."""
+    return p.getJointState(body, 0, physicsClientId=world.client)[0] > PRESSED_AT
+
+
+def press(cap_top: np.ndarray, name: str, previous: tuple[str, ...] = (), yaw: float = 0.0) -> Iterator[Waypoint]:
+    """Two waypoints: above the cap (m, base frame), then straight down past the press point,
+    fingers closed, the hand turned by yaw (rad). `previous`: a body the move away may still
+    touch (the last button pressed)."""
+    down = top_down(yaw)
+    yield Waypoint(tuple(cap_top + np.array([0, 0, 0.08])), down, "close", "plan", previous)
+    yield Waypoint(tuple(cap_top + np.array([0, 0, FINGERTIP_BELOW_EE - PRESS_DEPTH])), down, "close", "linear", (name,))
 
 
 class _ButtonsTask(Task):
@@ -51,11 +77,15 @@ class _ButtonsTask(Task):
         self.colors = self.targets + extra
         positions = self._spread(len(self.colors))
         self.buttons: dict[str, int] = {}
-        for color, xy in zip(self.colors, positions):
-            self.buttons[color] = self._add_button(color, xy)
+        for color, xy, scale in zip(self.colors, positions, self.scales()):
+            self.buttons[color] = add_button(self.world, color, xy, scale)
         self.presses: list[str] = []
         self._down = {c: False for c in self.colors}
         self.world.on_tick(self._watch_presses)
+
+    def scales(self) -> list[float]:
+        """The size of each button in self.colors (1 = the standard button)."""
+        return [1.0] * len(self.colors)
 
     def _spread(self, n: int, min_gap: float = 0.13) -> list[np.ndarray]:
         """n positions on the table at least min_gap apart (rejection sampling, seeded)."""
@@ -65,15 +95,9 @@ class _ButtonsTask(Task):
             if min(gaps, default=1.0) >= min_gap:
                 return list(xy)
 
-    def _add_button(self, color: str, xy: np.ndarray) -> int:
-        body = self.world.load_urdf(f"button_{color}", urdf_file(articulated_urdf(button(color))), (*xy, 0.0))
-        p.setJointMotorControl2(body, 0, p.POSITION_CONTROL, targetPosition=0.0, force=SPRING_FORCE,
-                                physicsClientId=self.world.client)
-        return body
-
     def _watch_presses(self) -> None:
         for color, body in self.buttons.items():
-            down = p.getJointState(body, 0, physicsClientId=self.world.client)[0] > PRESSED_AT
+            down = is_pressed(self.world, body)
             if down and not self._down[color]:
                 self.presses.append(color)
             self._down[color] = down
@@ -88,13 +112,9 @@ class _ButtonsTask(Task):
         Fingers closed; two keyposes a button, as RLBench's push-button waypoints. The move
         to the next button starts touching the last one, which it may therefore touch.
         """
-        down, previous = top_down(), ()
+        previous: tuple[str, ...] = ()
         for color in colors:
-            top = self.cap_top(color)
-            above = top + np.array([0, 0, 0.08])
-            pressed = top + np.array([0, 0, FINGERTIP_BELOW_EE - PRESS_DEPTH])
-            yield Waypoint(tuple(above), down, "close", "plan", previous)
-            yield Waypoint(tuple(pressed), down, "close", "linear", (f"button_{color}",))
+            yield from press(self.cap_top(color), f"button_{color}", previous)
             previous = (f"button_{color}",)
 
     def objects(self) -> list[ObjectInfo]:

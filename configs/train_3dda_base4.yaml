@@ -1,0 +1,15 @@
+# The 3D Diffuser Actor baseline on the four base tasks, same budget, 20 demos each (as the paper). Record the data first:
+#   for t in open_drawer slide_block_to_color_target push_buttons meat_off_grill; do
+#     .venv/bin/gravmad-sim collect --task $t --episodes 20 --out data/$t --workers 2; done
+data: [data/open_drawer, data/slide_block_to_color_target, data/push_buttons, data/meat_off_grill]
+out: runs/3dda_base4
+policy_preset: 3d_diffuser_actor
+policy: {fps_tokens: 32}
+num_points: 1024
+batch_size: 8
+steps: 3000
+lr: 3.0e-4
+val_episodes: 2
+val_every: 500
+checkpoint_every: 500
+seed: 0

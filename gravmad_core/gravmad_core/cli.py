@@ -1,0 +1,39 @@
+"""`gravmad`: the core library's command line, a small dispatcher of command groups.
+
+Each group lives with its package and registers itself through `add_<group>_parser(subparsers)`,
+which adds its subparser and sets `func` (called with the parsed arguments).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .foundation.plan_command import add_plan_parser
+from .model.cli import add_train_parser
+from .viz.cli import add_viz_parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gravmad", description="GravMAD: sub-goals, GravMaps, the policy.")
+    subparsers = parser.add_subparsers(dest="command", required=True)
+    add_viz_parser(subparsers)
+    add_plan_parser(subparsers)
+    add_train_parser(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, OSError) as e:  # bad input of any command: one line, exit code 2
+        print(f"gravmad: error: {e}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("gravmad: interrupted", file=sys.stderr)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""The Composer: a sub-task -> a sub-goal position defined relative to objects + gripper openness.
+
+The paper's composer writes code calling get_cost_map('a point 30cm into the topmost
+drawer handle') and get_gripper_map('close everywhere'). Here both backends answer with a
+TargetSpec (data): an anchor point of a context object, an offset, an optional move along
+the drawer's outward normal or towards another object, an optional absolute height, and
+the gripper openness before and at the sub-goal. `realize` turns it into a SubGoal from the
+context geometry; the offline composer builds specs from the skills below.
+
+Frames and units: base frame, metres; gripper 1 open, 0 closed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from gravmad_core.geometry.workspace import WORKSPACE
+
+from .context import SceneContext, SceneObject, SubGoal, SubTask
+
+# Skill parameters (metres). The fingertip figures are the Panda's closed fingers.
+GRASP_DEPTH = 0.018  # the fingers close this far below an object's top face (not below its centre)
+PLACE_CLEARANCE = 0.01  # a released object's bottom starts this far above the surface
+BESIDE_CLEARANCE = 0.13  # gap between a support's edge and the spot "to the side" of it
+PULL_DISTANCE = 0.17  # how far a drawer is pulled out along its outward normal
+FINGERTIP_REACH = 0.015  # closed fingertips reach this far beyond the grasp point (horizontal)
+SHUT_MARGIN = 0.01  # push a drawer in to this far from fully closed (the cabinet stops the rest)
+FINGER_HALF_THICKNESS = 0.012  # closed fingers' half size along a push
+CLOSED_OPENING = 0.02  # a drawer out by less than this counts as closed
+
+ACTIONS: dict[str, tuple[float, float, bool]] = {
+    # action: (gripper before, gripper at, holding after)
+    "press": (0.0, 0.0, False),
+    "grasp": (1.0, 0.0, True),
+    "place_on": (0.0, 1.0, False),
+    "place_beside": (0.0, 1.0, False),
+    "place_in": (0.0, 1.0, False),
+    "pull_open": (0.0, 1.0, False),  # pulled with closed fingers, released on arrival
+    "push_shut": (0.0, 0.0, False),
+    "push_to": (0.0, 0.0, False),
+}
+
+
+class ComposeError(ValueError):
+    """A sub-task cannot be turned into a sub-goal in this scene; the message says why."""
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    """Where a sub-goal is, relative to context objects (the composer's answer, as data).
+
+    anchor: 'center', 'top' (centre of the top face), 'bottom' or 'grasp' (the centre,
+    raised to GRASP_DEPTH below the top face); offset: (3,) metres added in the base frame;
+    direction: move `distance` metres along the object's drawer 'outward'/'inward' normal or
+    'toward' the object `toward` (horizontally); z: an absolute height that replaces the
+    anchor's, metres.
+    """
+
+    object: str
+    anchor: Literal["center", "top", "bottom", "grasp"] = "center"
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    direction: Literal["none", "outward", "inward", "toward"] = "none"
+    toward: str | None = None
+    distance: float = 0.0
+    z: float | None = None
+    gripper_before: float = 1.0
+    gripper_at: float = 1.0
+
+
+def anchor_point(o: SceneObject, anchor: str) -> np.ndarray:
+    """(3,) the anchor point of an object, base frame."""
+    if anchor == "center":
+        return o.position.copy()
+    if anchor == "top":
+        return np.array([o.position[0], o.position[1], o.upper[2]])
+    if anchor == "bottom":
+        return np.array([o.position[0], o.position[1], o.lower[2]])
+    if anchor == "grasp":
+        return np.array([o.position[0], o.position[1], max(o.position[2], o.upper[2] - GRASP_DEPTH)])
+    raise ComposeError(f"unknown anchor {anchor!r}; known: center, top, bottom, grasp")
+
+
+def _horizontal_unit(v: np.ndarray) -> np.ndarray | None:
+    v = np.array([v[0], v[1], 0.0])
+    n = np.linalg.norm(v)
+    return v / n if n > 1e-9 else None
+
+
+def drawer_state(handle: SceneObject, ctx: SceneContext) -> tuple[np.ndarray, float]:
+    """The outward normal (3,) of the drawer a handle belongs to and how far it is out (m).
+
+    A drawer that is out shows as an offset from its closed siblings (drawer links or, in
+    a detected scene, the other handles): that offset gives both. With all drawers closed,
+    the normal is perpendicular to the handle's long axis when it was measured, else the
+    direction from the cabinet's centre to the handle; it points away from the cabinet or,
+    with no cabinet in the context, towards the robot (drawers face the robot to be used).
+    """
+    placement = handle.attributes.get("placement")
+    drawers = [o for o in ctx.of_kind("drawer") if "placement" in o.attributes]
+    own = [d for d in drawers if d.attributes["placement"] == placement]
+    if own:
+        mine, siblings = own[0].position, [d.position for d in drawers if d is not own[0]]
+    else:
+        mine = handle.position
+        siblings = [h.position for h in ctx.of_kind("handle") if h is not handle]
+    offsets = [mine - s for s in siblings]
+    out_offsets = [d for d in offsets if np.linalg.norm(d[:2]) >= CLOSED_OPENING]
+    cabinets = ctx.of_kind("cabinet")
+    cabinet = min(cabinets, key=lambda c: np.linalg.norm(c.position[:2] - handle.position[:2])) if cabinets else None
+    if out_offsets and len(out_offsets) == len(offsets):
+        # every sibling is further in: this drawer is out by the (median) offset
+        mean = np.mean([d[:2] for d in out_offsets], axis=0)
+        out = _horizontal_unit(mean)
+        opening = float(np.median([float(np.dot(d[:2], out[:2])) for d in out_offsets]))
+        return out, opening
+    out = None
+    if handle.axis is not None:
+        out = _horizontal_unit(np.array([-handle.axis[1], handle.axis[0], 0.0]))
+    elif cabinet is not None:
+        out = _horizontal_unit(handle.position - cabinet.position)
+    if out is None:
+        raise ComposeError(f"cannot tell which way the drawer of {handle.name} opens (no cabinet in the context)")
+    away = handle.position[:2] - cabinet.position[:2] if cabinet is not None else -handle.position[:2]
+    if np.dot(away, out[:2]) < 0:
+        out = -out
+    return out, 0.0
+
+
+def realize(spec: TargetSpec, subtask: SubTask, ctx: SceneContext) -> SubGoal:
+    """The sub-goal of a spec in this scene (ComposeError when it names unknown objects,
+    is not finite, or leaves the workspace)."""
+    obj = _get(ctx, spec.object)
+    point = anchor_point(obj, spec.anchor)
+    if spec.direction in ("outward", "inward"):
+        if obj.kind != "handle":
+            raise ComposeError(f"'{spec.direction}' needs a drawer handle, not {obj.name} ({obj.kind})")
+        out, _ = drawer_state(obj, ctx)
+        point = point + (spec.distance if spec.direction == "outward" else -spec.distance) * out
+    elif spec.direction == "toward":
+        if spec.toward is None:
+            raise ComposeError("'toward' needs the object to move towards")
+        u = _horizontal_unit(_get(ctx, spec.toward).position - point)
+        if u is None:
+            raise ComposeError(f"{spec.toward} is directly above or below {obj.name}: no direction")
+        point = point + spec.distance * u
+    elif spec.direction != "none":
+        raise ComposeError(f"unknown direction {spec.direction!r}")
+    point = point + np.asarray(spec.offset, dtype=float)
+    if spec.z is not None:
+        point[2] = spec.z
+    if not np.all(np.isfinite(point)):
+        raise ComposeError(f"the sub-goal of {subtask.text!r} is not a finite position")
+    if not WORKSPACE.contains(point):
+        raise ComposeError(
+            f"the sub-goal of {subtask.text!r} at {np.round(point, 3).tolist()} m is outside the workspace "
+            f"{WORKSPACE.lower}..{WORKSPACE.upper}"
+        )
+    for g in (spec.gripper_before, spec.gripper_at):
+        if g not in (0.0, 1.0):
+            raise ComposeError(f"gripper openness must be 0 or 1, got {g}")
+    if subtask.action not in ACTIONS:
+        raise ComposeError(f"unknown action {subtask.action!r}; known: {', '.join(ACTIONS)}")
+    holding = ACTIONS[subtask.action][2]
+    return SubGoal(position=point, gripper_before=float(spec.gripper_before), gripper_at=float(spec.gripper_at),
+                   text=subtask.text, object=subtask.object, reference=subtask.reference, action=subtask.action,
+                   holding_after=holding)
+
+
+def _get(ctx: SceneContext, name: str) -> SceneObject:
+    try:
+        return ctx.get(name)
+    except KeyError as e:
+        raise ComposeError(str(e.args[0])) from None
+
+
+def grasp_height(o: SceneObject) -> float:
+    """How far above an object's bottom the fingers hold it (m), by the grasp anchor."""
+    return float(anchor_point(o, "grasp")[2] - o.lower[2])
+
+
+def _extent_along(o: SceneObject, u: np.ndarray) -> float:
+    """Half the object's AABB size along the horizontal unit vector u."""
+    return float(np.abs(u[:2]) @ (o.extent[:2] / 2))
+
+
+def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
+    """The skill library: the TargetSpec of each action from the objects' geometry."""
+    if subtask.action not in ACTIONS:
+        raise ComposeError(f"unknown action {subtask.action!r}; known: {', '.join(ACTIONS)}")
+    before, at, _ = ACTIONS[subtask.action]
+    obj = _get(ctx, subtask.object)
+    ref = _get(ctx, subtask.reference) if subtask.reference else None
+    g = dict(gripper_before=before, gripper_at=at)
+    a = subtask.action
+    if a == "press":
+        return TargetSpec(obj.name, "top", **g)
+    if a == "grasp":
+        return TargetSpec(obj.name, "grasp", **g)
+    if a == "pull_open":
+        return TargetSpec(obj.name, "center", direction="outward", distance=PULL_DISTANCE, **g)
+    if a == "push_shut":
+        _, opening = drawer_state(obj, ctx)
+        if opening < CLOSED_OPENING:
+            placement = obj.attributes.get("placement", "")
+            raise ComposeError(f"the {placement + ' ' if placement else ''}drawer is closed already")
+        return TargetSpec(obj.name, "center", direction="inward",
+                          distance=opening - SHUT_MARGIN - FINGERTIP_REACH, **g)
+    if ref is None:
+        raise ComposeError(f"{a} needs a reference object")
+    if a in ("place_on", "place_in"):
+        return TargetSpec(ref.name, "top", offset=(0.0, 0.0, grasp_height(obj) + PLACE_CLEARANCE), **g)
+    if a == "place_beside":
+        # On the table beside the support, on the lateral side nearer the robot's midline
+        # (better reach), clear of the support's edge.
+        side = -1.0 if ref.position[1] >= 0 else 1.0
+        dy = side * (ref.extent[1] / 2 + BESIDE_CLEARANCE)
+        z = ctx.table_height + grasp_height(obj) + PLACE_CLEARANCE
+        return TargetSpec(ref.name, "center", offset=(0.0, dy, 0.0), z=z, **g)
+    if a == "push_to":
+        u = _horizontal_unit(ref.position - obj.position)
+        if u is None:
+            raise ComposeError(f"{obj.name} is on {ref.name} already")
+        # The fingers stop behind the object's far side when it covers the target centre.
+        return TargetSpec(ref.name, "center", direction="toward", toward=obj.name,
+                          distance=_extent_along(obj, u) + FINGER_HALF_THICKNESS, z=float(obj.position[2]), **g)
+    raise ComposeError(f"no skill for {a!r}")

@@ -1,0 +1,363 @@
+"""The offline planner's grammar: instruction text -> commands with noun phrases.
+
+A small recursive-descent parser, deterministic and total: it returns commands or raises
+GrammarError with what it could not read. Coverage:
+- verbs: press/push (down), open, close/shut, pull/slide ... open, push/slide ... shut,
+  grip/grasp/pick up, take ... off, remove ... from, put/place/set/lay ... on/in/beside,
+  stack ... on, slide/push/move ... to/onto/towards/until it is on, cover ... with;
+- noun phrases: determiners and counts ('the', 'a', 'two', 'both', 'all', plurals),
+  colours, placement (top/middle/bottom), size (small/large), left/right, and relations:
+  'closer to X', 'with the same color as X', 'whose color matches X', "that has X's
+  color", 'of the most common color', 'if it exists'; pronouns 'it'/'them', 'one';
+- sequences: ', then', 'then', 'and then', 'after that', ';', and 'and' before a verb.
+What is meant by each word against a scene is the resolver's business (planner.py).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+from .vocabulary import KNOWN_NOUN_WORDS, color_word, noun_for_word
+
+
+class GrammarError(ValueError):
+    """The instruction is outside the grammar; the message says where."""
+
+
+PLACEMENTS = {
+    "top": "top", "topmost": "top", "upper": "top", "uppermost": "top", "highest": "top",
+    "middle": "middle", "center": "middle", "centre": "middle", "central": "middle",
+    "bottom": "bottom", "bottommost": "bottom", "lowest": "bottom", "lower": "bottom",
+}
+SIZES = {"small": "small", "smaller": "small", "smallest": "small", "little": "small", "tiny": "small",
+         "big": "large", "bigger": "large", "biggest": "large", "large": "large", "larger": "large",
+         "largest": "large"}
+SIDES = {"left": "left", "leftmost": "left", "right": "right", "rightmost": "right"}
+COUNTS = {"one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "both": 2}
+DETERMINERS = {"the", "a", "an", "any", "all", "every", "each", "some"}
+NEGATIONS = {"not", "never", "don't", "dont", "without", "nothing", "no"}
+FILLERS = {"please", "now", "first", "firstly", "finally", "next", "then", "and", "also", "just", "carefully",
+           "robot", "gently", "quickly", "slowly", "you", "can", "could"}
+POSTURES = {"sitting", "lying", "resting", "standing", "placed", "located"}
+
+# verb word -> verb class; a class with particles may change by its particle
+VERBS: dict[str, str] = {
+    "press": "press", "hit": "press", "tap": "press", "depress": "press",
+    "push": "push", "shove": "push",
+    "open": "open",
+    "close": "close", "shut": "close",
+    "pull": "pull", "draw": "pull", "yank": "pull",
+    "slide": "slide", "move": "move", "drag": "slide",
+    "grip": "grasp", "grasp": "grasp", "grab": "grasp", "hold": "grasp", "pick": "grasp", "lift": "grasp",
+    "take": "take", "remove": "take", "get": "take",
+    "put": "place", "place": "place", "set": "place", "lay": "place", "drop": "place", "leave": "place",
+    "stack": "stack",
+    "cover": "cover",
+}
+PARTICLES = {"up", "down", "open", "shut", "closed", "in", "out", "off", "away", "aside", "over"}
+
+
+@dataclass
+class NounPhrase:
+    """A reference to objects: kind (vocabulary noun) and constraints on them."""
+
+    text: str
+    kind: str | None = None
+    pronoun: bool = False
+    count: int | None = None  # None: exactly one ('the'); 0: all ('all', plurals)
+    indefinite: bool = False  # 'a', 'any': one of several is fine
+    colors: list[str] = field(default_factory=list)
+    placements: list[str] = field(default_factory=list)
+    sizes: list[str] = field(default_factory=list)
+    sides: list[str] = field(default_factory=list)
+    same_color_as: NounPhrase | None = None
+    most_common_color: bool = False
+    closer_to: NounPhrase | None = None
+    optional: bool = False  # 'if it exists'
+
+
+@dataclass
+class Command:
+    """One clause: a verb class, what it acts on, and where to (if anywhere)."""
+
+    text: str
+    verb: str  # a VERBS class
+    verb_word: str
+    object: NounPhrase
+    destination: NounPhrase | None = None
+    relation: str | None = None  # 'on', 'in', 'to', 'beside' for the destination
+    source: NounPhrase | None = None  # 'from X', 'off X'
+    particles: list[str] = field(default_factory=list)
+
+
+def tokenize(text: str) -> list[str]:
+    """Lower-case words, "'s" and sentence punctuation (',' ';' '.') as tokens."""
+    text = text.lower().replace("colour", "color").replace("’", "'")
+    text = re.sub(r"\bcolor(ed)?\b", "color", text)
+    tokens = re.findall(r"[a-z]+(?:'t)?|\d+|'s|[,;.]", text)
+    leftover = re.sub(r"[a-z]+(?:'t)?|\d+|'s|[,;.!?:\-\"()]|\s", "", text)
+    if leftover:
+        raise GrammarError(f"cannot read the characters {leftover[:20]!r}")
+    return tokens
+
+
+def split_clauses(tokens: list[str]) -> list[list[str]]:
+    """Split at sequence words: ', then', 'then', 'and then', 'after that', ';', '.', and
+    at 'and' or ',' directly before a verb."""
+    clauses: list[list[str]] = [[]]
+    i = 0
+    while i < len(tokens):
+        t = tokens[i]
+        nxt = tokens[i + 1] if i + 1 < len(tokens) else None
+        if t in (";", ".") or t == "then" or (t == "after" and nxt == "that"):
+            clauses.append([])
+            i += 2 if t == "after" else 1
+            continue
+        if t in (",", "and") and (nxt in VERBS or nxt in ("then", "after")):
+            clauses.append([])
+            i += 1
+            continue
+        if t == ",":
+            i += 1
+            continue
+        clauses[-1].append(t)
+        i += 1
+    return [c for c in clauses if c]
+
+
+class _Cursor:
+    def __init__(self, tokens: list[str]) -> None:
+        self.tokens, self.i = tokens, 0
+
+    def peek(self, k: int = 0) -> str | None:
+        j = self.i + k
+        return self.tokens[j] if j < len(self.tokens) else None
+
+    def take(self, *words: str) -> bool:
+        """Consume the words in order if they are next."""
+        if all(self.peek(k) == w for k, w in enumerate(words)):
+            self.i += len(words)
+            return True
+        return False
+
+    def next(self) -> str:
+        t = self.peek()
+        if t is None:
+            raise GrammarError("unexpected end of the instruction")
+        self.i += 1
+        return t
+
+    def done(self) -> bool:
+        return self.i >= len(self.tokens)
+
+    def rest(self) -> str:
+        return " ".join(self.tokens[self.i:])
+
+
+def parse(text: str) -> list[Command]:
+    """Commands of an instruction, in order (GrammarError when it is outside the grammar)."""
+    tokens = tokenize(text)
+    negated = [t for t in tokens if t in NEGATIONS]
+    if negated:
+        raise GrammarError(f"negations ({negated[0]!r}) are not supported: say what to do, not what not to do")
+    commands: list[Command] = []
+    for clause in split_clauses(tokens):
+        commands.append(_parse_clause(clause, commands[-1] if commands else None))
+    if not commands:
+        raise GrammarError("no action found in the instruction")
+    return commands
+
+
+def _parse_clause(tokens: list[str], previous: Command | None) -> Command:
+    c = _Cursor(tokens)
+    while c.peek() in FILLERS and c.peek() not in VERBS:
+        c.next()
+    word = c.peek()
+    if word in VERBS:
+        c.next()
+        verb_word = word
+    elif previous is not None and (word in DETERMINERS or word in COUNTS or word is None):
+        # 'push the red button, then the violet button': the verb carries over
+        verb_word = previous.verb_word
+    else:
+        known = ", ".join(sorted(VERBS))
+        raise GrammarError(f"unsupported action {word!r} in {' '.join(tokens)!r}; known verbs: {known}")
+    cmd = Command(text=" ".join(tokens), verb=VERBS[verb_word], verb_word=verb_word,
+                  object=NounPhrase(text=""))
+    # Particles may come before the object ('pick up the chicken', 'push down the button').
+    while c.peek() in PARTICLES and c.peek() not in ("in", "open") and c.peek(1) is not None:
+        cmd.particles.append(c.next())
+    if verb_word == "cover":
+        # 'cover the green target with the block (by pushing the block ...)'
+        cmd.destination, cmd.relation = _noun_phrase(c), "on"
+        if not c.take("with"):
+            raise GrammarError(f"expected 'cover X with Y' in {cmd.text!r}")
+        cmd.object = _noun_phrase(c)
+    else:
+        cmd.object = _noun_phrase(c)
+    _clause_tail(c, cmd)
+    return cmd
+
+
+def _clause_tail(c: _Cursor, cmd: Command) -> None:
+    """Particles, 'from/off X', destinations and trailing conditions after the object."""
+    while not c.done():
+        t = c.peek()
+        if t == "by" and (c.peek(1) or "").endswith("ing"):
+            c.next()
+            gerund = c.next()
+            if gerund[:-3] not in VERBS and gerund[:-3] + "e" not in VERBS:
+                raise GrammarError(f"cannot read 'by {gerund}' in {cmd.text!r}")
+            c.i = len(c.tokens)  # the manner ('by pushing the block in its direction') adds nothing
+        elif c.take("in", "its", "direction") or c.take("towards", "it") or c.take("in", "place"):
+            pass
+        elif c.take("if", "it", "exists") or c.take("if", "there", "is", "one") or c.take("if", "present") \
+                or c.take("if", "any") or c.take("if", "possible") or c.take("if", "they", "exist"):
+            cmd.object.optional = True
+        elif t in ("from", "off", "out") and (c.peek(1) in DETERMINERS | {"of"} or c.peek(1) in KNOWN_NOUN_WORDS):
+            c.next()
+            c.take("of")
+            cmd.source = _noun_phrase(c)
+        elif c.take("on", "the", "side") or c.take("to", "the", "side") or c.take("on", "one", "side") \
+                or c.take("aside") or c.take("beside", "it") or c.take("to", "one", "side"):
+            _set_destination(cmd, "beside", None)
+        elif t in ("next", "beside", "near", "by") and (t != "next" or c.peek(1) == "to"):
+            c.next()
+            c.take("to")
+            _set_destination(cmd, "beside", _noun_phrase(c))
+        elif c.take("until"):
+            # 'until it is (sitting) on (top of) the X'
+            c.take("it")
+            c.take("is")
+            while c.peek() in POSTURES:
+                c.next()
+            rel = _relation_word(c)
+            if rel is None:
+                raise GrammarError(f"cannot read 'until {c.rest()}' in {cmd.text!r}")
+            _set_destination(cmd, rel, _noun_phrase(c))
+        elif (rel := _relation_word(c)) is not None:
+            _set_destination(cmd, rel, _noun_phrase(c))
+        elif t in PARTICLES:
+            cmd.particles.append(c.next())
+        else:
+            raise GrammarError(f"cannot read {c.rest()!r} in {cmd.text!r}")
+
+
+def _set_destination(cmd: Command, relation: str, np: NounPhrase | None) -> None:
+    if cmd.relation is not None and (cmd.relation, cmd.destination) != (relation, np):
+        raise GrammarError(f"two destinations in {cmd.text!r}")
+    cmd.relation, cmd.destination = relation, np
+
+
+def _relation_word(c: _Cursor) -> str | None:
+    """'on', 'onto', 'on top of', 'in', 'into', 'inside', 'to', 'towards', 'over' -> relation."""
+    if c.take("on", "top", "of") or c.take("onto", "the", "top", "of") or c.take("onto") or c.take("on") \
+            or c.take("over") or c.take("atop"):
+        return "on"
+    if c.take("into") or c.take("inside") or c.take("in"):
+        return "in"
+    if c.take("towards") or c.take("toward") or c.take("to") or c.take("at"):
+        return "to"
+    return None
+
+
+def _noun_phrase(c: _Cursor, possessive: bool = False) -> NounPhrase:
+    """A noun phrase; `possessive`: the owner in "the light's color" (no modifiers)."""
+    start = c.i
+    np = NounPhrase(text="")
+    if c.peek() in ("it", "them", "this", "that"):
+        c.next()
+        np.pronoun = True
+        np.count = 0 if c.tokens[c.i - 1] == "them" else None
+        np.text = c.tokens[c.i - 1]
+        return np
+    det = c.peek()
+    if det in DETERMINERS:
+        c.next()
+        if det in ("a", "an", "any", "some"):
+            np.indefinite = True
+        elif det in ("all", "every", "each"):
+            np.count = 0
+            c.take("the")
+    if c.peek() in COUNTS or (c.peek() or "").isdigit():
+        word = c.next()
+        np.count = int(word) if word.isdigit() else COUNTS[word]
+        if np.count < 1:
+            raise GrammarError(f"cannot act on {word} objects")
+        c.take("of")
+        c.take("the")
+    while True:
+        t = c.peek()
+        if t is None:
+            break
+        if color_word(t):
+            np.colors.append(color_word(c.next()))
+        elif t in PLACEMENTS:
+            np.placements.append(PLACEMENTS[c.next()])
+        elif t in SIZES:
+            np.sizes.append(SIZES[c.next()])
+        elif t in SIDES:
+            np.sides.append(SIDES[c.next()])
+        elif t in ("most", "more") and c.peek(1) in PLACEMENTS | SIDES:
+            c.next()
+        elif t == "one" and np.kind is None:
+            c.next()
+            np.kind = "one"
+            break
+        elif t == "color" and np.colors:
+            c.next()  # 'the red colored button'
+        else:
+            n = noun_for_word(t)
+            if n is None:
+                word = t if t not in (",", ";") else "nothing"
+                raise GrammarError(f"unknown object {word!r} in {' '.join(c.tokens)!r}")
+            c.next()
+            np.kind = n.kind
+            if t.endswith("s") and t != n.kind and t[:-1] in n.words and np.count is None and not np.indefinite:
+                np.count = 0  # a plural noun: all of them
+            # 'drawer handle', 'grill top': the last noun names the thing
+            while noun_for_word(c.peek() or "") is not None and c.peek() not in ("side",):
+                n = noun_for_word(c.next())
+                np.kind = n.kind
+            break
+    if np.kind is None:
+        got = c.peek() or "the end of the instruction"
+        raise GrammarError(f"expected an object after {' '.join(c.tokens[start:c.i]) or 'the verb'!r}, got {got!r}")
+    if not possessive:
+        _post_modifiers(c, np)
+    np.text = " ".join(c.tokens[start:c.i])
+    return np
+
+
+def _post_modifiers(c: _Cursor, np: NounPhrase) -> None:
+    while True:
+        if c.take("with", "the", "same", "color", "as") or c.take("of", "the", "same", "color", "as") \
+                or c.take("in", "the", "same", "color", "as") or c.take("that", "is", "the", "same", "color", "as") \
+                or c.take("whose", "color", "matches") or c.take("that", "matches") or c.take("matching") \
+                or c.take("which", "matches") or c.take("the", "same", "color", "as"):
+            np.same_color_as = _noun_phrase(c)
+        elif any(c.take(w, "the", "most", "common", "color") for w in ("of", "with", "in")):
+            np.most_common_color = True
+        elif any(c.take(w, "to") for w in ("closer", "closest", "nearer", "nearest")) \
+                or c.take("closest") or c.take("nearest"):
+            np.closer_to = _noun_phrase(c)
+        elif (ref := _possessive_color(c)) is not None:
+            np.same_color_as = ref
+        else:
+            return
+
+
+def _possessive_color(c: _Cursor) -> NounPhrase | None:
+    """"that has the light's color", "with the light's color", "of the light's color"; the
+    cursor stays put when the words do not read so ('cover X with the block')."""
+    start = c.i
+    if c.take("that", "has") or c.take("which", "has") or c.take("with") or c.take("of") or c.take("in"):
+        try:
+            ref = _noun_phrase(c, possessive=True)
+        except GrammarError:
+            ref = None
+        if ref is not None and c.take("'s", "color"):
+            return ref
+    c.i = start
+    return None

@@ -1,0 +1,127 @@
+"""The scene vocabulary: colour names and the nouns the planner and the detectors know.
+
+The colour set is RLBench's (the task suite's variations use it). Each noun has its
+synonyms, an optional category ('meat') and, for the som detector, what it looks like:
+footprint and height ranges, shape cues and, for objects of a fixed colour, a prototype
+colour. That table stands in for an open-vocabulary recogniser (no CLIP or SAM weights
+can be had here); a real scene gets its own entries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# name -> rgb in 0..1 (RLBench's colour set).
+COLORS: dict[str, tuple[float, float, float]] = {
+    "red": (1.0, 0.0, 0.0),
+    "maroon": (0.5, 0.0, 0.0),
+    "lime": (0.0, 1.0, 0.0),
+    "green": (0.0, 0.5, 0.0),
+    "blue": (0.0, 0.0, 1.0),
+    "navy": (0.0, 0.0, 0.5),
+    "yellow": (1.0, 1.0, 0.0),
+    "cyan": (0.0, 1.0, 1.0),
+    "magenta": (1.0, 0.0, 1.0),
+    "silver": (0.75, 0.75, 0.75),
+    "gray": (0.5, 0.5, 0.5),
+    "orange": (1.0, 0.5, 0.0),
+    "olive": (0.5, 0.5, 0.0),
+    "purple": (0.5, 0.0, 0.5),
+    "teal": (0.0, 0.5, 0.5),
+    "azure": (0.0, 0.5, 1.0),
+    "violet": (0.5, 0.0, 1.0),
+    "rose": (1.0, 0.0, 0.5),
+    "black": (0.0, 0.0, 0.0),
+    "white": (1.0, 1.0, 1.0),
+}
+COLOR_SYNONYMS: dict[str, str] = {"grey": "gray", "pink": "rose"}
+
+
+def color_word(word: str) -> str | None:
+    """The colour name a word denotes, or None."""
+    word = COLOR_SYNONYMS.get(word, word)
+    return word if word in COLORS else None
+
+
+def nearest_color(rgb: np.ndarray) -> tuple[str, float]:
+    """The colour name nearest to rgb (3,) in 0..1, and its distance (Euclidean in RGB)."""
+    names = list(COLORS)
+    d = np.linalg.norm(np.array([COLORS[n] for n in names]) - np.asarray(rgb, float), axis=1)
+    i = int(np.argmin(d))
+    return names[i], float(d[i])
+
+
+@dataclass(frozen=True)
+class Noun:
+    """A kind of object: its words, its category and how the som detector recognises it.
+
+    footprint: (min, max) of the larger horizontal size, m; width: (min, max) of the
+    smaller one, m; height: (min, max) z size, m;
+    elevated: its bottom is above the table (True), on it (False) or either (None);
+    elongated: its footprint is at least 1.8:1 (True), within 1.5:1 (False) or either;
+    prototype: rgb 0..1 of an object of fixed appearance, None when any colour goes.
+    """
+
+    kind: str
+    words: tuple[str, ...]
+    category: str | None = None
+    footprint: tuple[float, float] = (0.0, 10.0)
+    width: tuple[float, float] = (0.0, 10.0)
+    height: tuple[float, float] = (0.0, 10.0)
+    elevated: bool | None = None
+    elongated: bool | None = None
+    prototype: tuple[float, float, float] | None = None
+    recognised: bool = True  # whether the som selector may label a mark with it
+
+
+NOUNS: tuple[Noun, ...] = (
+    Noun("button", ("button", "buttons"), footprint=(0.04, 0.10), height=(0.015, 0.06), elevated=False,
+         elongated=False),
+    Noun("light", ("light", "lamp", "bulb"), footprint=(0.03, 0.08), height=(0.03, 0.08), elevated=True,
+         elongated=False),
+    Noun("handle", ("handle", "handles"), footprint=(0.04, 0.16), width=(0.01, 0.06), height=(0.008, 0.035),
+         elevated=True, elongated=True),
+    Noun("drawer", ("drawer", "drawers"), recognised=False),
+    Noun("cabinet", ("cabinet", "chest", "dresser"), footprint=(0.2, 0.8), width=(0.15, 0.8), height=(0.2, 0.8)),
+    Noun("block", ("block", "cube", "blocks", "cubes"), footprint=(0.03, 0.08), height=(0.03, 0.08),
+         elevated=False, elongated=False),
+    Noun("target", ("target", "square", "plane", "targets", "squares", "spot"), footprint=(0.06, 0.16),
+         height=(0.0, 0.008), elevated=False, elongated=False),
+    Noun("grill", ("grill", "barbecue", "bbq"), footprint=(0.15, 0.5), height=(0.05, 0.2), elevated=False,
+         prototype=(0.15, 0.15, 0.15)),
+    Noun("chicken", ("chicken",), category="meat", footprint=(0.04, 0.12), height=(0.01, 0.06),
+         prototype=(0.93, 0.78, 0.52)),
+    Noun("steak", ("steak", "beef"), category="meat", footprint=(0.04, 0.14), height=(0.01, 0.05),
+         prototype=(0.55, 0.12, 0.1)),
+    Noun("meat", ("meat",), recognised=False),
+    Noun("table", ("table", "side"), recognised=False),
+)
+_BY_WORD = {w: n for n in NOUNS for w in n.words}
+_BY_KIND = {n.kind: n for n in NOUNS}
+
+
+def noun_for_word(word: str) -> Noun | None:
+    return _BY_WORD.get(word)
+
+
+def noun(kind: str) -> Noun:
+    return _BY_KIND[kind]
+
+
+def kind_for_name(name: str, attributes: dict[str, str]) -> str:
+    """The vocabulary kind of a ground-truth object named like 'button_red' or
+    'cabinet/drawer_bottom/handle': the last path part's first known word, else its
+    'kind' attribute, else the name itself."""
+    for word in name.split("/")[-1].split("_"):
+        n = _BY_WORD.get(word)
+        if n is not None:
+            return n.kind
+    kind = attributes.get("kind")
+    if kind and kind in _BY_KIND:
+        return kind
+    return kind or name
+
+
+KNOWN_NOUN_WORDS: tuple[str, ...] = tuple(sorted(_BY_WORD))

@@ -1,0 +1,22 @@
+"""`gravmad train`: train a policy from a YAML config."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _run(args: argparse.Namespace) -> None:
+    from .training import load_train_config, train  # torch and diffusers load only for this command
+
+    cfg = load_train_config(args.config, out=args.out, steps=args.steps)
+    ckpt = train(cfg, resume=args.resume)
+    print(f"checkpoint: {ckpt}")
+
+
+def add_train_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("train", help="train a policy (GravMAD, an ablation, or 3D Diffuser Actor)")
+    p.add_argument("--config", required=True, help="YAML training config (see configs/)")
+    p.add_argument("--out", help="run folder (overrides the config's 'out')")
+    p.add_argument("--steps", type=int, help="training steps (overrides the config)")
+    p.add_argument("--resume", action="store_true", help="continue from <out>/checkpoint")
+    p.set_defaults(func=_run)

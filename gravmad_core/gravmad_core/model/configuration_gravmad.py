@@ -1,0 +1,98 @@
+"""The policy's configuration: one dataclass for GravMAD, its ablations and the 3D Diffuser
+Actor baseline. It is saved with the weights, so a checkpoint alone rebuilds the model."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+GUIDANCE = ("gravmap", "raw_subgoal", "none")
+
+
+@dataclass
+class GravMADConfig:
+    """Hyper-parameters (paper Table "hyper-parameters" where it gives them).
+
+    guidance: what conditions the prediction heads.
+      'gravmap' - GravMAD: a GravMap token (DP3 or PointNet encoder) in the heads.
+      'raw_subgoal' - the "w/o GravMap" ablation: the raw g_pos and g_open, embedded.
+      'none' - 3D Diffuser Actor: the heads attend to language tokens instead.
+    """
+
+    name: str = "gravmad"
+    guidance: Literal["gravmap", "raw_subgoal", "none"] = "gravmap"
+    gravmap_encoder: Literal["dp3", "pointnet"] = "dp3"
+    gravmap_variant: Literal["full", "no_cost", "no_gripper"] = "full"  # which maps the GravMap carries
+    aux_losses: bool = True  # auxiliary openness and position heads (sub-goal prediction)
+    contrastive: bool = True
+    guided_rotation: bool = False  # the rotation head also attends to the GravMap
+    token_dim: int = 120
+    num_heads: int = 4  # token_dim / num_heads must be a multiple of 6 (3D rotary pairs)
+    fps_tokens: int = 64  # farthest-point-sampled scene tokens in self-attention
+    language_tokens: int = 32
+    num_layers: int = 2  # denoising trunk: cross-attention + self-attention blocks
+    proprio_history: int = 1
+    diffusion_steps: int = 100
+    position_schedule: str = "scaled_linear"
+    rotation_schedule: str = "squaredcos_cap_v2"
+    # The paper predicts the noise (epsilon); we predict the sample, as DP3 does, for CPU budgets:
+    # on a two-sample overfit the epsilon loss went 0.66 -> 0.54 in 500 steps, the sample loss
+    # 0.49 -> 0.035 in 100 (tests/model/test_policy.py sizes).
+    prediction_type: Literal["epsilon", "sample"] = "sample"
+    fast_sampling_steps: int = 10  # DDIM steps at inference
+    contrastive_negatives: int = 7  # N - 1 randomly generated GravMaps per sample
+    contrastive_temperature: float = 0.1
+    loss_weights: dict[str, float] = field(default_factory=lambda: {
+        "open": 1.0, "position": 30.0, "rotation": 10.0, "aux_position": 30.0, "aux_open": 1.0, "contrastive": 10.0,
+    })
+
+    def __post_init__(self) -> None:
+        if self.guidance not in GUIDANCE:
+            raise ValueError(f"guidance must be one of {GUIDANCE}, got {self.guidance!r}")
+        if self.token_dim % self.num_heads or (self.token_dim // self.num_heads) % 6:
+            raise ValueError("token_dim / num_heads must be a multiple of 6 for the 3D rotary encoding")
+        if self.guidance != "gravmap" and (self.contrastive or self.guided_rotation):
+            raise ValueError("contrastive loss and guided rotation need guidance='gravmap'")
+        if self.guidance == "none" and self.aux_losses:
+            raise ValueError("auxiliary sub-goal heads need a sub-goal: guidance 'gravmap' or 'raw_subgoal'")
+        if self.prediction_type not in ("epsilon", "sample"):
+            raise ValueError(f"prediction_type must be 'epsilon' or 'sample', got {self.prediction_type!r}")
+        missing = {"open", "position", "rotation", "aux_position", "aux_open", "contrastive"} - set(self.loss_weights)
+        if missing:
+            raise ValueError(f"loss_weights lacks {sorted(missing)}")
+        for key in ("fps_tokens", "diffusion_steps", "fast_sampling_steps", "num_layers"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"{key} must be positive")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GravMADConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown policy config keys {sorted(unknown)}")
+        return cls(**data)
+
+
+# The paper's comparisons as configurations of the same code (no copies).
+PRESETS: dict[str, dict[str, Any]] = {
+    "gravmad": {},
+    "3d_diffuser_actor": {"guidance": "none", "aux_losses": False, "contrastive": False},
+    "wo_gravmap": {"guidance": "raw_subgoal", "contrastive": False},
+    "wo_gripper_map": {"gravmap_variant": "no_gripper"},
+    "wo_cost_map": {"gravmap_variant": "no_cost"},
+    "wo_contrastive": {"contrastive": False},
+    "wo_aux_losses": {"aux_losses": False},
+    "guided_rotation": {"guided_rotation": True},
+    "pointnet": {"gravmap_encoder": "pointnet"},
+}
+
+
+def preset(name: str, **overrides: Any) -> GravMADConfig:
+    """A named configuration (PRESETS) with overrides."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; known: {sorted(PRESETS)}")
+    return GravMADConfig(name=name, **{**PRESETS[name], **overrides})

@@ -1,0 +1,228 @@
+"""The GravMAD policy: a 3D scene encoder, a GravMap encoder, and a GravMap-guided
+denoising network over the next keypose (position + 6D rotation), trained as a diffusion
+model, with openness, auxiliary sub-goal and contrastive objectives (paper Section 3.3).
+
+Verbs (diffusion_policy / lerobot style): `compute_loss(batch)` for training and
+`predict_action(obs)` for inference. The batch / observation keys are the dataset's schema
+(`gravmad_core.data.dataset`), plus GRAVMAP_NEGATIVES for the contrastive loss. Positions
+are normalized to [-1, 1] with the workspace bounds held by the policy (saved with the
+weights).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from diffusers import DDIMScheduler, DDPMScheduler
+from torch import nn
+
+from ..data import dataset as K
+from ..geometry.rotations import quat_xyzw_to_rot6d, rot6d_to_matrix
+from .configuration_gravmad import GravMADConfig
+from .language import EMBEDDING_DIM, LanguageEncoder
+from .layers import Attention, Block, DP3Encoder, PointNetEncoder, Rotary3D, farthest_point_indices, sinusoidal_embedding
+
+PROPRIO_DIM = 10  # position (3, normalized) + 6D rotation + openness
+GRAVMAP_NEGATIVES = "train.gravmap_negatives"  # (N-1, N_p, 5) random GravMaps of the same scene
+GRAVMAP_DIM = 5  # x, y, z (normalized), cost, gripper
+
+
+def _mlp(in_dim: int, out_dim: int, hidden: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(in_dim, hidden), nn.GELU(), nn.Linear(hidden, out_dim))
+
+
+class GravMADPolicy(nn.Module):
+    """One class for GravMAD, its ablations and the 3D Diffuser Actor baseline (by config)."""
+
+    def __init__(self, config: GravMADConfig, workspace_lower: tuple[float, float, float],
+                 workspace_upper: tuple[float, float, float]) -> None:
+        super().__init__()
+        self.config = c = config
+        d = c.token_dim
+        self.register_buffer("ws_lower", torch.tensor(workspace_lower, dtype=torch.float32))
+        self.register_buffer("ws_upper", torch.tensor(workspace_upper, dtype=torch.float32))
+        self.language = LanguageEncoder(c.language_tokens)
+        self.rotary = Rotary3D(d // c.num_heads)
+        # Scene encoder: per-point features, then each point reads the instruction.
+        self.point_mlp = _mlp(6, d, d)
+        self.language_proj = nn.Linear(EMBEDDING_DIM, d)
+        self.scene_language = Block(d, c.num_heads)
+        # Guidance for the heads.
+        if c.guidance == "gravmap":
+            encoder = DP3Encoder if c.gravmap_encoder == "dp3" else PointNetEncoder
+            self.guidance_encoder = encoder(GRAVMAP_DIM, d)
+        elif c.guidance == "raw_subgoal":
+            self.guidance_encoder = _mlp(4, d, d)
+        # Denoising trunk.
+        self.time_mlp = _mlp(d, d, d)
+        self.proprio_mlp = _mlp(PROPRIO_DIM * c.proprio_history, d, d)
+        self.action_in = _mlp(9, d, d)
+        self.cross = nn.ModuleList(Block(d, c.num_heads) for _ in range(c.num_layers))
+        self.self_attn = nn.ModuleList(Block(d, c.num_heads) for _ in range(c.num_layers))
+        # Heads: position and openness read the guidance; rotation reads the scene.
+        self.position_attn = Attention(d, c.num_heads)
+        self.rotation_attn = Attention(d, c.num_heads)
+        self.position_head = _mlp(d, 3, d)
+        self.rotation_head = _mlp(d, 6, d)
+        self.open_head = _mlp(d, 1, d)
+        if c.aux_losses:
+            self.aux_position_head = _mlp(d, 3, d)
+            self.aux_open_head = _mlp(d, 1, d)
+        if c.contrastive:
+            self.contrastive_proj = nn.Linear(d, d)
+        # Positions are normalized to [-1, 1] and 6D rotations are unit columns: clip x0 there.
+        self.position_scheduler = DDPMScheduler(num_train_timesteps=c.diffusion_steps, beta_schedule=c.position_schedule,
+                                                prediction_type=c.prediction_type, clip_sample=True)
+        self.rotation_scheduler = DDPMScheduler(num_train_timesteps=c.diffusion_steps, beta_schedule=c.rotation_schedule,
+                                                prediction_type=c.prediction_type, clip_sample=True)
+
+    # -- normalization -------------------------------------------------------------------
+    def normalize_position(self, xyz: torch.Tensor) -> torch.Tensor:
+        """Base-frame metres -> [-1, 1] over the workspace."""
+        return 2 * (xyz - self.ws_lower) / (self.ws_upper - self.ws_lower) - 1
+
+    def denormalize_position(self, xyz: torch.Tensor) -> torch.Tensor:
+        return (xyz + 1) / 2 * (self.ws_upper - self.ws_lower) + self.ws_lower
+
+    # -- encoders --------------------------------------------------------------------------
+    def encode_context(self, obs: dict) -> dict[str, torch.Tensor]:
+        """Scene tokens, language tokens, guidance token and conditioning, from an observation."""
+        c = self.config
+        if obs[K.PROPRIO].shape[1:] != (c.proprio_history, 8):
+            raise ValueError(f"proprio must be (B, {c.proprio_history}, 8), got {tuple(obs[K.PROPRIO].shape)}")
+        if not (torch.isfinite(obs[K.POINTS]).all() and obs[K.POINTS].shape[1] > 0):
+            raise ValueError("the observation's point cloud is empty or not finite")
+        xyz = self.normalize_position(obs[K.POINTS])  # (B, P, 3)
+        scene = self.point_mlp(torch.cat([xyz, obs[K.COLORS]], dim=-1))  # (B, P, D)
+        tokens, mask = self.language.encode(list(obs[K.INSTRUCTION]))
+        language = self.language_proj(tokens.to(scene.device))  # (B, L, D)
+        mask = mask.to(scene.device)
+        cond0 = self.proprio_mlp(self.proprio_features(obs[K.PROPRIO]).flatten(1))
+        scene = self.scene_language(scene, language, cond0, context_mask=mask)
+        fps = farthest_point_indices(xyz, min(c.fps_tokens, xyz.shape[1]))  # (B, S)
+        rows = torch.arange(xyz.shape[0], device=xyz.device)[:, None]
+        fps_xyz = xyz[rows, fps]
+        # Rotary angles of the context are computed once per observation, not per denoising step.
+        out = {"scene": scene, "scene_rot": self.rotary(xyz), "fps": scene[rows, fps], "fps_rot": self.rotary(fps_xyz),
+               "language": language, "language_mask": mask, "proprio": cond0}
+        if c.guidance == "gravmap":
+            out["guidance"] = self.encode_gravmap(obs[K.GRAVMAP])[:, None]  # (B, 1, D)
+        elif c.guidance == "raw_subgoal":
+            raw = torch.cat([self.normalize_position(obs[K.SUBGOAL_POSITION]), obs[K.SUBGOAL_OPEN].view(-1, 1)], dim=-1)
+            out["guidance"] = self.guidance_encoder(raw)[:, None]
+        return out
+
+    def proprio_features(self, proprio: torch.Tensor) -> torch.Tensor:
+        """(B, H, 8) position (m), quaternion xyzw, open -> (B, H, 10) normalized position, 6D, open."""
+        rot6d = torch.as_tensor(quat_xyzw_to_rot6d(proprio[..., 3:7].detach().cpu().numpy()), device=proprio.device)
+        return torch.cat([self.normalize_position(proprio[..., :3]), rot6d, proprio[..., 7:8]], dim=-1)
+
+    def encode_gravmap(self, gravmap: torch.Tensor) -> torch.Tensor:
+        """(B, N, 5) base-frame (x, y, z, cost, gripper) -> (B, D)."""
+        return self.guidance_encoder(torch.cat([self.normalize_position(gravmap[..., :3]), gravmap[..., 3:]], dim=-1))
+
+    # -- denoising network ------------------------------------------------------------------
+    def denoise(self, ctx: dict[str, torch.Tensor], noisy_pos: torch.Tensor, noisy_rot: torch.Tensor,
+                t: torch.Tensor) -> dict[str, torch.Tensor]:
+        """noisy_pos (B, 3) normalized, noisy_rot (B, 6), t (B,) -> predictions (noise or sample, by
+        config.prediction_type) and logits."""
+        c = self.config
+        cond = self.time_mlp(sinusoidal_embedding(t, c.token_dim)) + ctx["proprio"]
+        q = self.action_in(torch.cat([noisy_pos, noisy_rot], dim=-1))[:, None]  # (B, 1, D)
+        q_rot = self.rotary(noisy_pos[:, None].clamp(-1.5, 1.5))
+        scene_rot, fps_rot = ctx["scene_rot"], ctx["fps_rot"]
+        for cross, self_block in zip(self.cross, self.self_attn):
+            q = cross(q, ctx["scene"], cond, x_rot=q_rot, context_rot=scene_rot)
+            joint = torch.cat([q, ctx["fps"]], dim=1)
+            joint_rot = tuple(torch.cat([a, b], dim=1) for a, b in zip(q_rot, fps_rot))
+            joint = self_block(joint, None, cond, x_rot=joint_rot, context_rot=joint_rot)
+            q = joint[:, :1]
+        if c.guidance == "none":
+            guide, guide_mask = ctx["language"], ctx["language_mask"]
+        else:
+            guide, guide_mask = ctx["guidance"], None
+        pos_feat = (q + self.position_attn(q, guide, context_mask=guide_mask))[:, 0]
+        rot_context = torch.cat([ctx["fps"], ctx["guidance"]], dim=1) if c.guided_rotation else ctx["fps"]
+        rot_feat = (q + self.rotation_attn(q, rot_context))[:, 0]
+        out = {"position_pred": self.position_head(pos_feat), "rotation_pred": self.rotation_head(rot_feat),
+               "open_logit": self.open_head(pos_feat)[:, 0], "state": q[:, 0]}
+        if c.aux_losses:
+            out["aux_position"] = self.aux_position_head(pos_feat)
+            out["aux_open_logit"] = self.aux_open_head(pos_feat)[:, 0]
+        return out
+
+    # -- training ---------------------------------------------------------------------------
+    def compute_loss(self, batch: dict) -> tuple[torch.Tensor, dict[str, float]]:
+        """The paper's loss: L_open + 30 L_pos + 10 L_rot + 30 L_aux_pos + L_aux_open + 10 L_con."""
+        c, w = self.config, self.config.loss_weights
+        ctx = self.encode_context(batch)
+        pos = self.normalize_position(batch[K.ACTION_POSITION])  # (B, 3)
+        rot = batch[K.ACTION_ROT6D]  # (B, 6)
+        b = pos.shape[0]
+        t = torch.randint(0, c.diffusion_steps, (b,), device=pos.device)
+        pos_noise, rot_noise = torch.randn_like(pos), torch.randn_like(rot)
+        noisy_pos = self.position_scheduler.add_noise(pos, pos_noise, t)
+        noisy_rot = self.rotation_scheduler.add_noise(rot, rot_noise, t)
+        out = self.denoise(ctx, noisy_pos, noisy_rot, t)
+        sample = c.prediction_type == "sample"
+        terms = {
+            "position": F.l1_loss(out["position_pred"], pos if sample else pos_noise),
+            "rotation": F.l1_loss(out["rotation_pred"], rot if sample else rot_noise),
+            "open": F.binary_cross_entropy_with_logits(out["open_logit"], batch[K.ACTION_OPEN].view(-1).float()),
+        }
+        if c.aux_losses:
+            terms["aux_position"] = F.l1_loss(out["aux_position"], self.normalize_position(batch[K.SUBGOAL_POSITION]))
+            terms["aux_open"] = F.binary_cross_entropy_with_logits(out["aux_open_logit"],
+                                                                   batch[K.SUBGOAL_OPEN].view(-1).float())
+        if c.contrastive:
+            terms["contrastive"] = self._contrastive(out["state"], ctx["guidance"][:, 0], batch[GRAVMAP_NEGATIVES])
+        loss = sum(w[k] * v for k, v in terms.items())
+        return loss, {k: float(v.detach()) for k, v in terms.items()}
+
+    def forward(self, batch: dict) -> tuple[torch.Tensor, dict[str, float]]:
+        """compute_loss, so that DistributedDataParallel can wrap the policy."""
+        return self.compute_loss(batch)
+
+    def _contrastive(self, state: torch.Tensor, positive: torch.Tensor, negatives: torch.Tensor) -> torch.Tensor:
+        """InfoNCE: the state must pick its own GravMap among N-1 random ones.
+
+        state (B, D), positive (B, D), negatives (B, N-1, 1024, 5) GravMaps.
+        """
+        b, n = negatives.shape[:2]
+        neg = self.encode_gravmap(negatives.flatten(0, 1)).view(b, n, -1)
+        candidates = F.normalize(torch.cat([positive[:, None], neg], dim=1), dim=-1)  # (B, N, D)
+        query = F.normalize(self.contrastive_proj(state), dim=-1)[:, None]  # (B, 1, D)
+        logits = (query * candidates).sum(-1) / self.config.contrastive_temperature
+        return F.cross_entropy(logits, torch.zeros(b, dtype=torch.long, device=logits.device))
+
+    # -- inference --------------------------------------------------------------------------
+    @torch.no_grad()
+    def predict_action(self, obs: dict, steps: int | None = None, generator: torch.Generator | None = None) -> dict:
+        """The next keypose: position (B, 3) base frame metres, rotation (B, 3, 3), open prob (B,).
+
+        steps: None = the full DDPM chain (diffusion_steps); k < diffusion_steps = DDIM with k steps.
+        """
+        c = self.config
+        ctx = self.encode_context(obs)
+        b = ctx["scene"].shape[0]
+        device = ctx["scene"].device
+        if steps is None or steps >= c.diffusion_steps:
+            schedulers = (self.position_scheduler, self.rotation_scheduler)
+            steps = c.diffusion_steps
+        else:
+            schedulers = tuple(DDIMScheduler.from_config(s.config) for s in (self.position_scheduler, self.rotation_scheduler))
+        for s in schedulers:
+            s.set_timesteps(steps)
+        pos = torch.randn(b, 3, generator=generator, device=device)
+        rot = torch.randn(b, 6, generator=generator, device=device)
+        for t in schedulers[0].timesteps:
+            tt = torch.full((b,), int(t), device=device, dtype=torch.long)
+            out = self.denoise(ctx, pos, rot, tt)
+            pos = schedulers[0].step(out["position_pred"], t, pos, generator=generator).prev_sample
+            rot = schedulers[1].step(out["rotation_pred"], t, rot, generator=generator).prev_sample
+        return {
+            "position": self.denormalize_position(pos),
+            "rotation": rot6d_to_matrix(rot),
+            "open": torch.sigmoid(out["open_logit"]),
+        }
+

@@ -1,0 +1,239 @@
+"""`gravmad train --config FILE`: the training workspace for every policy configuration.
+
+A YAML file gives the data, the policy preset and overrides, and the schedule. Progress bar,
+periodic validation on held-out episodes, CSV and TensorBoard logs, atomic checkpoints
+(safetensors + config + dataset stats), resume, seeds. Several processes train with
+`torchrun --nproc_per_node N -m gravmad_core.cli train ...` (DDP over gloo on CPU).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+import yaml
+from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler
+from tqdm import tqdm
+
+from ..data import dataset as K
+from ..data.dataset import DatasetConfig, KeyposeDataset
+from ..geometry.rotations import rot6d_to_matrix
+from ..gravmap import GravMapConfig
+from .checkpoint import load_checkpoint, save_checkpoint
+from .configuration_gravmad import preset
+from .modeling_gravmad import GRAVMAP_NEGATIVES, GravMADPolicy
+
+
+@dataclass
+class TrainConfig:
+    """One training run. data: recording folders; out: the run folder (checkpoint, logs)."""
+
+    data: list[str]
+    out: str
+    policy_preset: str = "gravmad"
+    policy: dict[str, Any] = field(default_factory=dict)  # GravMADConfig overrides
+    num_points: int = 2048
+    batch_size: int = 8
+    steps: int = 2000
+    lr: float = 3e-4
+    weight_decay: float = 1e-4
+    warmup_steps: int = 100
+    val_episodes: int = 2  # held out per recording folder
+    val_every: int = 250
+    checkpoint_every: int = 250
+    sampling_steps: int = 10  # DDIM steps used in validation
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.data:
+            raise ValueError("train config: 'data' must list at least one recording folder")
+        for key in ("batch_size", "steps", "val_every", "checkpoint_every"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"train config: {key} must be positive")
+
+
+def load_train_config(path: str | os.PathLike, **overrides: Any) -> TrainConfig:
+    """Read a YAML training config (safe_load: a config can never run code)."""
+    try:
+        raw = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as e:
+        raise ValueError(f"{path}: cannot read the training config ({e})") from None
+    raw.update({k: v for k, v in overrides.items() if v is not None})
+    known = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = set(raw) - known
+    if unknown:
+        raise ValueError(f"{path}: unknown keys {sorted(unknown)}; known: {sorted(known)}")
+    return TrainConfig(**raw)
+
+
+class WithNegatives(Dataset):
+    """Adds N-1 random GravMaps of the same scene to each sample, for the contrastive loss."""
+
+    def __init__(self, base: KeyposeDataset, negatives: int, seed: int) -> None:
+        self.base, self.negatives, self.seed = base, negatives, seed
+        self.epoch = 0
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        sample = self.base[i]
+        if self.negatives:
+            rng = np.random.default_rng([self.seed, self.epoch, i])
+            generator = self.base.gravmap_generator(sample[K.TASK])
+            scene = self.base.scene(i)
+            lo, hi = np.asarray(generator.bounds.lower), np.asarray(generator.bounds.upper)
+            sample[GRAVMAP_NEGATIVES] = np.stack([
+                generator.generate(scene, rng.uniform(lo, hi), float(rng.integers(0, 2)), float(rng.integers(0, 2)))
+                for _ in range(self.negatives)
+            ])
+        return sample
+
+
+def _split(cfg: TrainConfig) -> tuple[list[Path], list[Path]]:
+    """Episodes for training and validation: the last `val_episodes` of each folder are held out."""
+    train, val = [], []
+    for folder in cfg.data:
+        paths = sorted(Path(folder).glob("episode_*.npz"))
+        if len(paths) <= cfg.val_episodes:
+            raise ValueError(f"{folder}: {len(paths)} episodes, need more than val_episodes={cfg.val_episodes}")
+        train += paths[: len(paths) - cfg.val_episodes]
+        val += paths[len(paths) - cfg.val_episodes:]
+    return train, val
+
+
+def _to_torch(batch: dict[str, Any]) -> dict[str, Any]:
+    return {k: v.float() if torch.is_tensor(v) and v.is_floating_point() else v for k, v in batch.items()}
+
+
+def validate(policy: GravMADPolicy, loader: DataLoader, steps: int) -> dict[str, float]:
+    """Shares of position errors < 1 cm and rotation errors < 0.025, and openness accuracy.
+
+    Rotation error: mean absolute difference of the rotation matrices' entries (3D Diffuser
+    Actor reports an L1 error on the rotation with this threshold)."""
+    policy.eval()
+    pos_ok, rot_ok, open_ok, n = 0, 0, 0, 0
+    generator = torch.Generator().manual_seed(0)
+    for batch in loader:
+        batch = _to_torch(batch)
+        out = policy.predict_action(batch, steps=steps, generator=generator)
+        pos_err = (out["position"] - batch[K.ACTION_POSITION]).norm(dim=-1)
+        rot_err = (out["rotation"] - rot6d_to_matrix(batch[K.ACTION_ROT6D])).abs().mean(dim=(-1, -2))
+        pos_ok += int((pos_err < 0.01).sum())
+        rot_ok += int((rot_err < 0.025).sum())
+        open_ok += int(((out["open"] > 0.5) == (batch[K.ACTION_OPEN].view(-1) > 0.5)).sum())
+        n += len(pos_err)
+    policy.train()
+    return {"val_pos_lt_1cm": pos_ok / n, "val_rot_lt_0.025": rot_ok / n, "val_open_acc": open_ok / n}
+
+
+def train(cfg: TrainConfig, resume: bool = False) -> Path:
+    """Train; return the checkpoint folder (`<out>/checkpoint`)."""
+    distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
+    if distributed:
+        dist.init_process_group("gloo")
+    rank = dist.get_rank() if distributed else 0
+    torch.manual_seed(cfg.seed + rank)
+    out = Path(cfg.out)
+    ckpt_dir = out / "checkpoint"
+    policy_cfg = preset(cfg.policy_preset, **cfg.policy)
+    # The ablations without the cost or the gripper map change the GravMaps the data carry.
+    gravmap_cfg = GravMapConfig(maps=policy_cfg.gravmap_variant)
+    data_cfg = DatasetConfig(num_points=cfg.num_points, history=policy_cfg.proprio_history, gravmap=gravmap_cfg,
+                             seed=cfg.seed)
+    train_eps, val_eps = _split(cfg)
+    train_set = KeyposeDataset(train_eps, data_cfg, train=True)
+    val_set = KeyposeDataset(val_eps, data_cfg, train=False)
+    negatives = policy_cfg.contrastive_negatives if policy_cfg.contrastive else 0
+    train_data = WithNegatives(train_set, negatives, cfg.seed)
+
+    start_step = 0
+    if resume and ckpt_dir.exists():
+        policy, meta = load_checkpoint(ckpt_dir, expect=policy_cfg)
+        start_step = int(meta["step"])
+    else:
+        bounds = data_cfg.bounds_for("")
+        policy = GravMADPolicy(policy_cfg, bounds.lower, bounds.upper)
+    policy.train()
+    model = torch.nn.parallel.DistributedDataParallel(policy) if distributed else policy
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    if start_step and (ckpt_dir / "optimizer.pt").exists():
+        optimizer.load_state_dict(torch.load(ckpt_dir / "optimizer.pt", weights_only=True))
+    def lr_factor(s: int) -> float:  # linear warm-up, then cosine decay; s counts from start_step
+        s += start_step
+        return min(1.0, (s + 1) / cfg.warmup_steps) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / cfg.steps)))
+
+    schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_factor)
+
+    sampler = (DistributedSampler(train_data, seed=cfg.seed) if distributed
+               else RandomSampler(train_data, replacement=True, num_samples=10**9,
+                                  generator=torch.Generator().manual_seed(cfg.seed + start_step)))
+    loader = DataLoader(train_data, batch_size=cfg.batch_size, sampler=sampler, drop_last=True)
+    val_loader = DataLoader(val_set, batch_size=cfg.batch_size)
+    writer = log = None
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tensorboard"))
+        log_path = out / "log.csv"
+        new_log = not log_path.exists() or not resume
+        log = open(log_path, "w" if new_log else "a", newline="")
+    extra = {"train_config": dataclasses.asdict(cfg), "gravmap": dataclasses.asdict(gravmap_cfg),
+             "dataset_stats": train_set.stats()}
+
+    step, epoch, t0 = start_step, 0, time.perf_counter()
+    bar = tqdm(total=cfg.steps, initial=start_step, desc="train", unit="it", disable=rank != 0, dynamic_ncols=True)
+    csv_writer = None
+    while step < cfg.steps:
+        if distributed:
+            sampler.set_epoch(epoch)
+        train_data.epoch = epoch
+        train_set.set_epoch(epoch)
+        for batch in loader:
+            loss, terms = model(_to_torch(batch))  # forward = compute_loss; DDP all-reduces its gradients
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)
+            optimizer.step()
+            schedule.step()
+            step += 1
+            bar.update()
+            bar.set_postfix(loss=f"{float(loss):.3f}")
+            if rank == 0:
+                row = {"step": step, "loss": float(loss), "lr": schedule.get_last_lr()[0],
+                       "seconds": round(time.perf_counter() - t0, 2), **terms}
+                if step % cfg.val_every == 0 or step == cfg.steps:
+                    row.update(validate(policy, val_loader, cfg.sampling_steps))
+                for k, v in row.items():
+                    if k != "step":
+                        writer.add_scalar(k, v, step)
+                if csv_writer is None:
+                    csv_writer = csv.DictWriter(log, fieldnames=list(row) + ["val_pos_lt_1cm", "val_rot_lt_0.025",
+                                                                              "val_open_acc"], extrasaction="ignore")
+                    if log.tell() == 0:
+                        csv_writer.writeheader()
+                csv_writer.writerow(row)
+                log.flush()
+                if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+                    save_checkpoint(ckpt_dir, policy, extra={**extra, "step": step}, optimizer=optimizer)
+            if step >= cfg.steps:
+                break
+        epoch += 1
+    bar.close()
+    if rank == 0:
+        writer.close()
+        log.close()
+    if distributed:
+        dist.destroy_process_group()
+    return ckpt_dir
+

@@ -1,0 +1,20 @@
+# Executor node (gravmad_nodes.executor_node): the execute_keypose action server.
+/**:
+  ros__parameters:
+    arm_command_topic: /panda_arm_controller/joint_trajectory
+    gripper_command_topic: /panda_gripper_controller/joint_trajectory
+    camera_namespace: camera          # depth, camera_info and pose under /<ns>/...
+    obstacles_topic: /sim_bridge/obstacles
+    base_frame: panda_link0
+    scene_source: pointcloud          # pointcloud | ground_truth (simulation) | none (table only)
+    goal_tolerance_rad: 0.02          # arrival: every joint this close to the trajectory's end
+    arrival_timeout_s: 3.0            # after the trajectory's duration
+    gripper_timeout_s: 2.0
+    input_timeout_s: 2.0              # waiting for fresh joint states / a fresh depth frame
+    planning_time_s: 5.0              # cap on one RRTConnect search
+    velocity_scale: 1.0               # (0, 1], of the Panda's joint velocity limits
+    collision_margin: 0.005           # m, clearance kept from obstacles
+    voxel_size: 0.02                  # m, point cloud -> box obstacles
+    target_clearance: 0.05            # m, cleared around the grasp target and the hand there
+    robot_padding: 0.03               # m, points this close to the robot's links are the robot
+    seed: 0                           # planning seed of the first goal; +1 per goal

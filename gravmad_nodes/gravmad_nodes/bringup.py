@@ -1,0 +1,182 @@
+"""gravmad-bringup: start the node graph without `ros2 launch` (which the wheels lack).
+
+One process per node, each started as `python -m <module> --ros-args --params-file <yaml>`,
+its output prefixed with the node's name; Ctrl-C (or SIGTERM) is forwarded as SIGINT to every
+node, which then has `--shutdown-timeout` seconds before SIGTERM and SIGKILL. Exits 0 when
+every node exited cleanly. The launch files in launch/ start the same graph on a ROS install.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    package: str
+    module: str
+    config: str  # YAML in the package's config/ folder
+
+
+NODES: dict[str, NodeSpec] = {
+    "sim_bridge": NodeSpec("sim_bridge", "sim_bridge.bridge_node", "sim_bridge.yaml"),
+    "executor": NodeSpec("gravmad_nodes", "gravmad_nodes.executor_node", "executor.yaml"),
+    "camera_pose": NodeSpec("gravmad_nodes", "gravmad_nodes.camera_pose_node", "camera_pose.yaml"),
+}
+GRAPHS: dict[str, list[str]] = {
+    "sim": ["sim_bridge", "executor"],
+    "real": ["camera_pose", "executor"],
+}
+
+
+def config_path(package: str, module: str, name: str) -> Path:
+    """A package's config file: the installed share/<pkg>/config (colcon), else the source tree
+    beside the folder of the package's ``module`` (an editable install)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        share = Path(get_package_share_directory(package)) / "config" / name
+        if share.is_file():
+            return share
+    except (ImportError, OSError, PackageNotFoundError, ValueError):  # OSError: AMENT_PREFIX_PATH unset
+        pass
+    # The module, not the package: run from the repository root, the top-level name resolves to
+    # the project folder as a namespace package, which has no file.
+    spec = importlib.util.find_spec(module)
+    if spec is None or spec.origin is None:
+        raise FileNotFoundError(f"module {module!r} is not installed")
+    source = Path(spec.origin).resolve().parents[1] / "config" / name
+    if not source.is_file():
+        raise FileNotFoundError(f"no config {name!r} for {package!r} (looked in share/ and {source.parent})")
+    return source
+
+
+def node_command(name: str, params_file: Path | None, params: list[str]) -> list[str]:
+    spec = NODES[name]
+    cmd = [sys.executable, "-u", "-m", spec.module, "--ros-args",
+           "--params-file", str(params_file or config_path(spec.package, spec.module, spec.config))]
+    for p in params:
+        cmd += ["-p", p]
+    return cmd
+
+
+class Bringup:
+    """Owns the node processes: starts, prefixes their output, stops them in order."""
+
+    def __init__(self, commands: dict[str, list[str]], shutdown_timeout: float, out=sys.stdout) -> None:
+        self.commands = commands
+        self.shutdown_timeout = shutdown_timeout
+        self.out = out
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self._print_lock = threading.Lock()
+        self._stop = threading.Event()
+
+    def _print(self, line: str) -> None:
+        with self._print_lock:
+            self.out.write(line + "\n")
+            self.out.flush()
+
+    def _pump(self, name: str, stream) -> None:
+        width = max(map(len, self.commands))
+        for raw in iter(stream.readline, b""):
+            self._print(f"[{name:<{width}}] {raw.decode(errors='replace').rstrip()}")
+
+    def start(self) -> None:
+        for name, cmd in self.commands.items():
+            # A session of its own: a terminal's Ctrl-C reaches only us, and we stop nodes in order.
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+            self.procs[name] = proc
+            threading.Thread(target=self._pump, args=(name, proc.stdout), daemon=True).start()
+            self._print(f"[bringup] started {name} (pid {proc.pid})")
+
+    def request_stop(self, *_: object) -> None:
+        self._stop.set()
+
+    def wait(self) -> int:
+        """Until a stop request or every node has exited; then stop the rest. Exit code 0 if clean."""
+        reported: set[str] = set()
+        while not self._stop.is_set():
+            for name, proc in self.procs.items():
+                if proc.poll() is not None and name not in reported:
+                    reported.add(name)
+                    self._print(f"[bringup] {name} exited with code {proc.returncode}")
+            if len(reported) == len(self.procs):
+                break
+            self._stop.wait(0.2)
+        return self.stop()
+
+    def stop(self) -> int:
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + self.shutdown_timeout
+        for name, proc in self.procs.items():
+            try:
+                proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self._print(f"[bringup] {name} ignored SIGINT for {self.shutdown_timeout} s: SIGTERM")
+                proc.terminate()
+                try:
+                    proc.wait(2.0)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+        codes = {name: proc.returncode for name, proc in self.procs.items()}
+        self._print(f"[bringup] stopped: {codes}")
+        # A node stopped by our SIGINT may report -2 (killed by the signal): that is clean too.
+        return 0 if all(c in (0, -signal.SIGINT) for c in codes.values()) else 1
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="gravmad-bringup", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--graph", choices=sorted(GRAPHS), default="sim", help="which nodes to start (default sim)")
+    parser.add_argument("--nodes", help=f"comma-separated subset instead of a graph, from {sorted(NODES)}")
+    parser.add_argument("--params-file", action="append", default=[], metavar="NODE=YAML",
+                        help="use this parameter file for a node instead of its config/ default")
+    parser.add_argument("-p", "--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
+                        help="override one parameter of one node, e.g. sim_bridge:task:=open_drawer")
+    parser.add_argument("--shutdown-timeout", type=float, default=10.0, help="seconds between SIGINT and SIGTERM")
+    args = parser.parse_args(argv)
+    args.node_list = args.nodes.split(",") if args.nodes else GRAPHS[args.graph]
+    unknown = [n for n in args.node_list if n not in NODES]
+    if unknown:
+        parser.error(f"unknown node(s) {unknown}; known: {sorted(NODES)}")
+    args.files = {}
+    for item in args.params_file:
+        node, sep, path = item.partition("=")
+        if not sep or node not in args.node_list or not Path(path).is_file():
+            parser.error(f"--params-file {item!r}: expected NODE=YAML with a started node and an existing file")
+        args.files[node] = Path(path)
+    args.params = {n: [] for n in args.node_list}
+    for item in args.param:
+        node, sep, rest = item.partition(":")
+        if not sep or node not in args.node_list or ":=" not in rest:
+            parser.error(f"--param {item!r}: expected NODE:NAME:=VALUE with a started node")
+        args.params[node].append(rest)
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        commands = {n: node_command(n, args.files.get(n), args.params[n]) for n in args.node_list}
+    except FileNotFoundError as e:
+        print(f"gravmad-bringup: error: {e}", file=sys.stderr)
+        return 2
+    bringup = Bringup(commands, args.shutdown_timeout)
+    signal.signal(signal.SIGINT, bringup.request_stop)
+    signal.signal(signal.SIGTERM, bringup.request_stop)
+    bringup.start()
+    return bringup.wait()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

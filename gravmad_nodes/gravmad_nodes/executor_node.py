@@ -1,0 +1,387 @@
+"""The executor node: the execute_keypose action server.
+
+A goal's keypose is checked (finite, unit quaternion, inside the workspace), the scene is
+taken from the camera's point cloud (or the simulator's ground truth), IK + OMPL RRTConnect
+plan a collision-free path (gravmad_core.motion, the experts' code), which goes to the arm
+controller as a JointTrajectory; the node waits for arrival on /joint_states, then sets the
+gripper. Refusals and failures abort the goal with the reason and go to ~/status.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
+from trajectory_msgs.msg import JointTrajectoryPoint
+from visualization_msgs.msg import MarkerArray
+
+from gravmad_core.geometry.pointcloud import depth_to_points
+from gravmad_core.motion import panda
+from gravmad_core.motion.keypose import KeyposePlanner, PlanningError, TargetRefused, check_target
+from gravmad_core.motion.scene import RobotShape, SceneConfig, scene_from_obstacles, scene_from_points, target_region
+from gravmad_interfaces.action import ExecuteKeypose
+from gravmad_interfaces.msg import Keypose
+
+from .conversions import (camera_matrix, depth_to_metres, joint_arrays, markers_to_obstacles, pose_to_arrays,
+                          pose_to_matrix, seconds_to_duration, trajectory_to_msg)
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
+POLL_S = 0.02  # arrival polling period
+GRIPPER_SETTLE_S = 0.15  # the fingers must have stopped this long
+GRIPPER_OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
+STATUS_REPEAT_S = 5.0  # the same input error goes to ~/status at most this often
+_POSITIVE = ("goal_tolerance_rad", "arrival_timeout_s", "gripper_timeout_s", "input_timeout_s", "planning_time_s",
+             "velocity_scale", "collision_margin", "voxel_size", "target_clearance", "robot_padding")
+
+
+class GoalFailed(Exception):
+    """Ends a goal with success = False and this message."""
+
+
+class ExecutorNode(Node):
+    """Plans and executes one keypose at a time; everything else runs beside it."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to rclpy's Node (context, parameter_overrides: tests use them)."""
+        super().__init__("executor", **node_kwargs)
+        read_only = ParameterDescriptor(read_only=True)
+        self.declare_parameter("arm_command_topic", "/panda_arm_controller/joint_trajectory", read_only)
+        self.declare_parameter("gripper_command_topic", "/panda_gripper_controller/joint_trajectory", read_only)
+        self.declare_parameter("camera_namespace", "camera", read_only)
+        self.declare_parameter("obstacles_topic", "/sim_bridge/obstacles", read_only)
+        self.declare_parameter("base_frame", "panda_link0", read_only)
+        self.declare_parameter("scene_source", "pointcloud")
+        self.declare_parameter("goal_tolerance_rad", 0.02)
+        self.declare_parameter("arrival_timeout_s", 3.0)
+        self.declare_parameter("gripper_timeout_s", 2.0)
+        self.declare_parameter("input_timeout_s", 2.0)
+        self.declare_parameter("planning_time_s", 5.0)
+        self.declare_parameter("velocity_scale", 1.0)
+        self.declare_parameter("collision_margin", 0.005, read_only)
+        self.declare_parameter("voxel_size", 0.02, read_only)
+        self.declare_parameter("target_clearance", 0.05, read_only)
+        self.declare_parameter("robot_padding", 0.03, read_only)
+        self.declare_parameter("seed", 0)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        check = self._validate_parameters([self.get_parameter(n) for n in ("scene_source", "seed", *_POSITIVE)])
+        if not check.successful:
+            raise ValueError(check.reason)
+
+        self._planner = KeyposePlanner(margin=self.get_parameter("collision_margin").value)
+        self._robot_shape = RobotShape()
+        self._scene_config = SceneConfig(voxel_size=self.get_parameter("voxel_size").value,
+                                         target_clearance=self.get_parameter("target_clearance").value,
+                                         robot_padding=self.get_parameter("robot_padding").value)
+        self._lock = threading.Lock()  # guards the latest inputs below
+        self._joints: tuple[float, np.ndarray, np.ndarray, JointState] | None = None  # (receipt, q (9,), v (9,), msg)
+        self._frames: dict[tuple[int, int], dict[str, object]] = {}  # stamp -> depth / info / pose
+        self._depth: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # (receipt, depth m, K, T)
+        self._obstacles: MarkerArray | None = None
+        self._busy = False
+        self._goals = 0
+        self._last_input_error = ("", 0.0)
+
+        inputs = MutuallyExclusiveCallbackGroup()
+        ns = self.get_parameter("camera_namespace").value
+        self._status_pub = self.create_publisher(String, "~/status", LATCHED)
+        self._arm_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("arm_command_topic").value, 10)
+        self._gripper_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("gripper_command_topic").value, 10)
+        self.create_subscription(JointState, "/joint_states", self.on_joint_state, qos_profile_sensor_data,
+                                 callback_group=inputs)
+        self.create_subscription(Image, f"/{ns}/aligned_depth_to_color/image_raw",
+                                 lambda m: self._on_frame_part("depth", m), qos_profile_sensor_data, callback_group=inputs)
+        self.create_subscription(CameraInfo, f"/{ns}/aligned_depth_to_color/camera_info",
+                                 lambda m: self._on_frame_part("info", m), qos_profile_sensor_data, callback_group=inputs)
+        self.create_subscription(PoseStamped, f"/{ns}/pose",
+                                 lambda m: self._on_frame_part("pose", m), qos_profile_sensor_data, callback_group=inputs)
+        self.create_subscription(MarkerArray, self.get_parameter("obstacles_topic").value, self.on_obstacles, LATCHED,
+                                 callback_group=inputs)
+        self._server = ActionServer(
+            self, ExecuteKeypose, "execute_keypose", execute_callback=self.execute,
+            goal_callback=self.on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+            # Reentrant: cancel requests and new goals are served while a goal executes.
+            callback_group=ReentrantCallbackGroup())
+        self._status(f"ready: scene from {self.get_parameter('scene_source').value}")
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            if param.name == "scene_source" and param.value not in SCENE_SOURCES:
+                return SetParametersResult(successful=False, reason=f"scene_source must be one of {SCENE_SOURCES}")
+            if param.name == "velocity_scale" and not 0.0 < param.value <= 1.0:
+                return SetParametersResult(successful=False, reason="velocity_scale must be in (0, 1]")
+            if param.name == "seed" and param.value < 0:
+                return SetParametersResult(successful=False, reason="seed must be >= 0")
+            if param.name in _POSITIVE and not param.value > 0.0:
+                return SetParametersResult(successful=False, reason=f"{param.name} must be > 0, got {param.value}")
+        return SetParametersResult(successful=True)
+
+    # -- inputs -----------------------------------------------------------------------------
+    def on_joint_state(self, msg: JointState) -> None:
+        try:
+            q, v = joint_arrays(msg, (*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES))
+        except ValueError as e:
+            self._status(f"error: ignored a joint state: {e}", throttle=True)
+            return
+        with self._lock:
+            self._joints = (time.monotonic(), q, v, msg)
+
+    def _on_frame_part(self, part: str, msg: Image | CameraInfo | PoseStamped) -> None:
+        """Collect depth, camera_info and pose of one stamp; check and keep the latest complete one."""
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        with self._lock:
+            parts = self._frames.setdefault(stamp, {})
+            parts[part] = msg
+            for old in sorted(self._frames)[:-4]:  # keep the last few stamps only
+                del self._frames[old]
+            if len(parts) < 3:
+                return
+            del self._frames[stamp]
+        try:
+            depth = depth_to_metres(parts["depth"])
+            K = camera_matrix(parts["info"], depth.shape)
+            T = pose_to_matrix(parts["pose"].pose)
+        except ValueError as e:
+            self._status(f"error: ignored a camera frame: {e}", throttle=True)
+            return
+        with self._lock:
+            self._depth = (time.monotonic(), depth, K, T)
+
+    def on_obstacles(self, msg: MarkerArray) -> None:
+        with self._lock:
+            self._obstacles = msg
+
+    # -- the action -------------------------------------------------------------------------
+    def on_goal(self, goal: ExecuteKeypose.Goal) -> GoalResponse:
+        with self._lock:
+            if self._busy:
+                self._status("error: goal rejected: another keypose is being executed")
+                return GoalResponse.REJECT
+            self._busy = True
+        return GoalResponse.ACCEPT
+
+    def execute(self, goal_handle: ServerGoalHandle) -> ExecuteKeypose.Result:
+        result = ExecuteKeypose.Result()
+        try:
+            self._execute(goal_handle, result)
+            result.success = True
+            goal_handle.succeed()
+        except GoalFailed as e:
+            result.message = str(e)
+            if goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+            else:
+                goal_handle.abort()
+        except Exception as e:  # a bug must not leave the client without a reason
+            self.get_logger().error(f"internal error: {e!r}\n{traceback.format_exc()}")
+            self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))
+            result.message = f"internal error: {e!r}"
+            goal_handle.abort()
+        finally:
+            with self._lock:
+                self._busy = False
+        self._status(("done: " if result.success else "error: ") + result.message)
+        return result
+
+    def _execute(self, goal_handle: ServerGoalHandle, result: ExecuteKeypose.Result) -> None:
+        request: ExecuteKeypose.Goal = goal_handle.request
+        accepted = time.monotonic()
+        feedback = ExecuteKeypose.Feedback(stage="validating")
+        goal_handle.publish_feedback(feedback)
+        k = request.target
+        position, orientation = pose_to_arrays(k.pose)
+        try:
+            if k.motion not in (Keypose.MOTION_PLAN, Keypose.MOTION_LINEAR):
+                raise TargetRefused(f"unknown motion {k.motion}")
+            target = check_target(position, orientation, k.gripper_open,
+                                  "linear" if k.motion == Keypose.MOTION_LINEAR else "plan", k.ignore_collisions)
+            if k.header.frame_id not in ("", self.get_parameter("base_frame").value):
+                raise TargetRefused(f"keypose frame {k.header.frame_id!r} is not the base frame")
+            if not (np.isfinite(request.timeout_s) and request.timeout_s >= 0.0):
+                raise TargetRefused(f"timeout_s must be >= 0, got {request.timeout_s}")
+        except TargetRefused as e:
+            raise GoalFailed(f"refused: {e}") from e
+
+        feedback.stage = "perceiving"
+        goal_handle.publish_feedback(feedback)
+        q_all, _ = self._wait_joints(after=accepted)
+        q_now, width = q_all[:panda.ARM_DOF], float(np.mean(q_all[panda.ARM_DOF:]))
+        region = target_region(target.position, target.orientation)
+        robot_boxes = self._robot_shape.link_aabbs(q_now, width)
+        source = self.get_parameter("scene_source").value
+        if target.ignore_collisions or source == "none":
+            obstacles = [self._scene_config.table()]
+        elif source == "ground_truth":
+            with self._lock:
+                markers = self._obstacles
+            if markers is None:
+                raise GoalFailed(f"no ground-truth obstacles on {self.get_parameter('obstacles_topic').value}")
+            obstacles = scene_from_obstacles(markers_to_obstacles(markers), robot_boxes, region, self._scene_config)
+        else:
+            points = self._wait_cloud(after=accepted)
+            obstacles = scene_from_points(points, robot_boxes, region, self._scene_config)
+
+        feedback.stage = "planning"
+        goal_handle.publish_feedback(feedback)
+        self._planner.planner.config.max_time_s = self.get_parameter("planning_time_s").value
+        self._planner.velocity_scale = self.get_parameter("velocity_scale").value
+        t0 = time.monotonic()
+        try:
+            trajectory = self._planner.plan(q_now, width, target, obstacles, seed=self.get_parameter("seed").value + self._goals)
+        except (PlanningError, TargetRefused) as e:
+            raise GoalFailed(f"no motion ({len(obstacles)} obstacles): {e}") from e
+        finally:
+            self._goals += 1
+            result.planning_time_s = time.monotonic() - t0
+        if goal_handle.is_cancel_requested:
+            raise GoalFailed("canceled before moving")
+
+        feedback.stage = "moving"
+        t0 = time.monotonic()
+        self._arm_pub.publish(trajectory_to_msg(trajectory, panda.ARM_JOINT_NAMES))
+        q_end = trajectory.positions[-1]
+        timeout = request.timeout_s or self.get_parameter("arrival_timeout_s").value
+        tolerance = self.get_parameter("goal_tolerance_rad").value
+        deadline = t0 + trajectory.duration + timeout
+        while True:
+            if goal_handle.is_cancel_requested:
+                self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))  # stop: hold
+                raise GoalFailed("canceled: the arm stopped where it was")
+            q, _ = self._latest_joints()
+            error = float(np.max(np.abs(q[:panda.ARM_DOF] - q_end)))
+            elapsed = time.monotonic() - t0
+            feedback.progress = float(min(1.0, elapsed / max(trajectory.duration, 1e-6)))
+            feedback.joint_error = error
+            goal_handle.publish_feedback(feedback)
+            if elapsed >= trajectory.duration and error <= tolerance:
+                break
+            if time.monotonic() > deadline:
+                self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))
+                raise GoalFailed(f"the arm did not arrive within {trajectory.duration + timeout:.1f} s "
+                                 f"(joint error {error:.3f} rad > {tolerance} rad)")
+            time.sleep(POLL_S)
+
+        want_open = target.gripper_open >= 0.5
+        q, _ = self._latest_joints()
+        if want_open != bool(np.mean(q[panda.ARM_DOF:]) >= GRIPPER_OPEN_WIDTH):
+            feedback.stage = "gripper"
+            goal_handle.publish_feedback(feedback)
+            self._move_gripper(want_open)
+        result.execution_time_s = time.monotonic() - t0
+
+        with self._lock:
+            _, q, _, msg = self._joints
+        result.final_state = msg
+        pos, quat = self._planner.checker.fk(q[:panda.ARM_DOF])
+        result.position_error = float(np.linalg.norm(pos - target.position))
+        result.orientation_error = float((Rotation.from_quat(quat) * Rotation.from_quat(target.orientation).inv()).magnitude())
+        result.message = (f"reached in {result.execution_time_s:.2f} s (planning {result.planning_time_s:.2f} s, "
+                          f"{len(obstacles)} obstacles); error {1000 * result.position_error:.1f} mm")
+
+    def _move_gripper(self, open_: bool) -> None:
+        width = panda.FINGER_MAX if open_ else 0.0
+        self._gripper_pub.publish(JointTrajectoryMsg(
+            joint_names=list(panda.FINGER_JOINT_NAMES),
+            points=[JointTrajectoryPoint(positions=[width, width], time_from_start=seconds_to_duration(0.5))]))
+        start = time.monotonic()
+        still_since = None
+        while time.monotonic() - start < self.get_parameter("gripper_timeout_s").value:
+            time.sleep(POLL_S)
+            _, v = self._latest_joints()
+            now = time.monotonic()
+            moving = np.max(np.abs(v[panda.ARM_DOF:])) > 0.005
+            still_since = None if moving else (still_since or now)
+            if now - start > GRIPPER_SETTLE_S and still_since is not None and now - still_since >= GRIPPER_SETTLE_S:
+                return
+        raise GoalFailed(f"the gripper did not settle within {self.get_parameter('gripper_timeout_s').value} s")
+
+    # -- helpers ----------------------------------------------------------------------------
+    def _wait_joints(self, after: float) -> tuple[np.ndarray, np.ndarray]:
+        deadline = time.monotonic() + self.get_parameter("input_timeout_s").value
+        while time.monotonic() < deadline:
+            with self._lock:
+                if self._joints is not None and self._joints[0] >= after:
+                    return self._joints[1].copy(), self._joints[2].copy()
+            time.sleep(POLL_S)
+        raise GoalFailed("no joint states on /joint_states: is the arm (or the sim bridge) running?")
+
+    def _latest_joints(self) -> tuple[np.ndarray, np.ndarray]:
+        """The latest joint state; GoalFailed when the stream stopped (the arm is unobserved)."""
+        with self._lock:
+            received, q, v, _ = self._joints
+        if time.monotonic() - received > self.get_parameter("input_timeout_s").value:
+            self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))
+            raise GoalFailed("joint states stopped arriving on /joint_states")
+        return q.copy(), v.copy()
+
+    def _wait_cloud(self, after: float) -> np.ndarray:
+        """Points (H, W, 3), base frame, of the first depth frame received after the goal: the
+        scene now. Back-projected here, not per frame: only goals need it."""
+        deadline = time.monotonic() + self.get_parameter("input_timeout_s").value
+        while time.monotonic() < deadline:
+            with self._lock:
+                frame = self._depth
+            if frame is not None and frame[0] >= after:
+                return depth_to_points(*frame[1:])
+            time.sleep(POLL_S)
+        ns = self.get_parameter("camera_namespace").value
+        raise GoalFailed(f"no matching depth, camera_info and pose on /{ns}/... within "
+                         f"{self.get_parameter('input_timeout_s').value} s")
+
+    def _status(self, text: str, throttle: bool = False) -> None:
+        """Log and publish; a repeated input error (a bad stream at camera rate) is throttled."""
+        if throttle:
+            now = time.monotonic()
+            last_text, last_time = self._last_input_error
+            if text == last_text and now - last_time < STATUS_REPEAT_S:
+                return
+            self._last_input_error = (text, now)
+        # rclpy's logger fixes one severity per call site: two calls, not one chosen call.
+        if text.startswith("error"):
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
+        self._status_pub.publish(String(data=text))
+
+    def destroy_node(self) -> None:
+        self._server.destroy()
+        self._planner.close()
+        self._robot_shape.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ExecutorNode()
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,7 @@
+# One sub-goal of the planner/composer (paper: g_pos with the gripper openness before and
+# at the sub-goal, and its text). The position is in the robot base frame, metres.
+
+geometry_msgs/Point position      # g_pos, base frame, m
+float32 gripper_open_initial      # openness while approaching: 1 open .. 0 closed
+float32 gripper_open_target       # openness at the sub-goal: 1 open .. 0 closed
+string text                       # e.g. "grasp the top drawer handle"

@@ -1,0 +1,363 @@
+"""The sim bridge node: the PyBullet world on the topics a RealSense camera and a Franka use.
+
+Publishes, with one stamp per control tick shared by everything taken at that tick:
+  <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
+  <ns>/color/camera_info, <ns>/aligned_depth_to_color/camera_info, <ns>/pose (optical frame in the base frame) for each camera
+  (ns "camera" for the first by default), /joint_states, and ~/obstacles (ground truth).
+Executes trajectory_msgs/JointTrajectory on the arm and gripper controller topics like a
+ros2_control trajectory controller. Services ~/reset_task and ~/check_success.
+Errors go to ~/status (latched) and the node keeps running.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pybullet as p
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, qos_profile_sensor_data
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Header, String
+from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
+from visualization_msgs.msg import Marker, MarkerArray
+
+from gravmad_core.motion import panda
+from gravmad_core.motion.collision import Obstacle
+from gravmad_core.motion.trajectory import JointTrajectory
+from gravmad_interfaces.msg import DetectedObject
+from gravmad_interfaces.srv import CheckSuccess, ResetTask
+
+from .tasks import Task, make_task
+from .world.world import CONTROL_DT, World
+
+CONTROL_RATE_HZ = 1.0 / CONTROL_DT
+# Like a joint_trajectory_controller's checks: a first point at t=0 must be where the arm is,
+# and no segment may ask for more than the joint velocity limits.
+START_TOLERANCE = 0.05  # rad
+VELOCITY_SLACK = 1.2
+MAX_TRAJECTORY_S = 300.0
+DEPTH_ENCODINGS = ("16UC1", "32FC1")
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class TrajectoryRejected(ValueError):
+    """A command that is not executed; the message says why."""
+
+
+def numpy_to_image(array: np.ndarray, encoding: str, header: Header) -> Image:
+    """Image of a contiguous (H, W) or (H, W, C) array (little-endian)."""
+    array = np.ascontiguousarray(array)
+    h, w = array.shape[:2]
+    return Image(header=header, height=h, width=w, encoding=encoding, is_bigendian=0,
+                 step=array.strides[0], data=array.tobytes())
+
+
+def parse_arm_trajectory(msg: JointTrajectoryMsg, q_now: np.ndarray) -> JointTrajectory | None:
+    """The commanded trajectory from the measured ``q_now`` (7,) rad; None for an empty one (stop).
+
+    Points are reordered to panda_joint1..7; a first point later than t=0 is reached from q_now.
+    """
+    if not msg.points:
+        return None
+    names = list(msg.joint_names)
+    if sorted(names) != sorted(panda.ARM_JOINT_NAMES) or len(set(names)) != len(names):
+        raise TrajectoryRejected(f"joint_names must be {list(panda.ARM_JOINT_NAMES)} (any order), got {names}")
+    order = [names.index(n) for n in panda.ARM_JOINT_NAMES]
+    times, positions = [], []
+    for k, point in enumerate(msg.points):
+        if len(point.positions) != panda.ARM_DOF:
+            raise TrajectoryRejected(f"point {k} has {len(point.positions)} positions, expected {panda.ARM_DOF}")
+        t = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
+        times.append(t)
+        positions.append(np.asarray(point.positions, dtype=float)[order])
+    q = np.array(positions)
+    t = np.array(times)
+    if not np.all(np.isfinite(q)):
+        raise TrajectoryRejected("trajectory has non-finite positions")
+    out = (q < panda.JOINT_LOWER - 1e-6) | (q > panda.JOINT_UPPER + 1e-6)
+    if out.any():
+        k, j = (int(v[0]) for v in np.nonzero(out))
+        raise TrajectoryRejected(f"point {k}: {panda.ARM_JOINT_NAMES[j]} = {q[k, j]:.4f} rad outside "
+                                 f"[{panda.JOINT_LOWER[j]}, {panda.JOINT_UPPER[j]}]")
+    if t[0] <= 0.0:
+        if np.max(np.abs(q[0] - q_now)) > START_TOLERANCE:
+            raise TrajectoryRejected(f"the first point (t=0) is {np.max(np.abs(q[0] - q_now)):.3f} rad from the "
+                                     f"current state (tolerance {START_TOLERANCE} rad)")
+        t[0] = 0.0
+    else:
+        t, q = np.concatenate([[0.0], t]), np.vstack([q_now, q])
+    if np.any(np.diff(t) <= 0.0):
+        raise TrajectoryRejected("time_from_start must increase strictly from point to point")
+    if t[-1] > MAX_TRAJECTORY_S:
+        raise TrajectoryRejected(f"trajectory lasts {t[-1]:.1f} s > {MAX_TRAJECTORY_S} s")
+    speed = np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None]
+    too_fast = speed > panda.VELOCITY_LIMITS * VELOCITY_SLACK + 1e-3
+    if too_fast.any():
+        k, j = (int(v[0]) for v in np.nonzero(too_fast))
+        raise TrajectoryRejected(f"segment {k} moves {panda.ARM_JOINT_NAMES[j]} at {speed[k, j]:.2f} rad/s, "
+                                 f"limit {panda.VELOCITY_LIMITS[j]} rad/s")
+    return JointTrajectory(t, q, np.zeros_like(q))
+
+
+def parse_gripper_command(msg: JointTrajectoryMsg) -> bool:
+    """Open (True) or close (False) from the last point of a finger-joint trajectory."""
+    names = list(msg.joint_names)
+    if not names or any(n not in panda.FINGER_JOINT_NAMES for n in names):
+        raise TrajectoryRejected(f"gripper joint_names must be among {list(panda.FINGER_JOINT_NAMES)}, got {names}")
+    if not msg.points or len(msg.points[-1].positions) != len(names):
+        raise TrajectoryRejected("gripper command needs a last point with one position per joint")
+    width = np.asarray(msg.points[-1].positions, dtype=float)
+    if not np.all(np.isfinite(width)) or np.any(width < -1e-6) or np.any(width > panda.FINGER_MAX + 1e-6):
+        raise TrajectoryRejected(f"finger positions {width.tolist()} outside 0..{panda.FINGER_MAX} m")
+    # The simulated hand opens fully or closes with its grasp force, like franka_gripper.
+    return bool(np.mean(width) >= panda.FINGER_MAX / 2)
+
+
+def obstacle_marker(o: Obstacle, index: int, header: Header) -> Marker:
+    m = Marker(header=header, ns=o.name, id=index, action=Marker.ADD)
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = o.position
+    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = o.orientation
+    if o.shape == "box":
+        m.type, (m.scale.x, m.scale.y, m.scale.z) = Marker.CUBE, (2 * s for s in o.size)
+    elif o.shape == "cylinder":
+        m.type, m.scale.x, m.scale.y, m.scale.z = Marker.CYLINDER, 2 * o.size[0], 2 * o.size[0], o.size[1]
+    else:
+        m.type, m.scale.x, m.scale.y, m.scale.z = Marker.SPHERE, *(2 * o.size[0],) * 3
+    m.color.r, m.color.g, m.color.b, m.color.a = 0.5, 0.5, 0.9, 0.4
+    return m
+
+
+class SimBridgeNode(Node):
+    """Steps the PyBullet world in (scaled) real time and exposes it over ROS."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to rclpy's Node (context, parameter_overrides: tests use them)."""
+        super().__init__("sim_bridge", **node_kwargs)
+        read_only = ParameterDescriptor(read_only=True)
+        self.declare_parameter("task", "", read_only)
+        self.declare_parameter("variation", 0, read_only)
+        self.declare_parameter("seed", 0, read_only)
+        self.declare_parameter("cameras", ["front"], read_only)
+        self.declare_parameter("camera_namespaces", ["camera"], read_only)
+        self.declare_parameter("image_size", 256, read_only)
+        self.declare_parameter("base_frame", "panda_link0", read_only)
+        self.declare_parameter("arm_command_topic", "/panda_arm_controller/joint_trajectory", read_only)
+        self.declare_parameter("gripper_command_topic", "/panda_gripper_controller/joint_trajectory", read_only)
+        self.declare_parameter("real_time_factor", 1.0, read_only)
+        self.declare_parameter("camera_rate_hz", 5.0)
+        self.declare_parameter("joint_state_rate_hz", CONTROL_RATE_HZ)
+        self.declare_parameter("depth_encoding", "16UC1")
+        self.declare_parameter("publish_obstacles", True)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        result = self._validate_parameters([self.get_parameter(n) for n in
+                                            ("camera_rate_hz", "joint_state_rate_hz", "depth_encoding")])
+        rtf = self.get_parameter("real_time_factor").value
+        cameras = list(self.get_parameter("cameras").value)
+        namespaces = list(self.get_parameter("camera_namespaces").value)
+        if not result.successful or rtf <= 0 or len(cameras) != len(namespaces):
+            raise ValueError(result.reason or "real_time_factor must be > 0 and cameras match camera_namespaces")
+        self._base_frame = self.get_parameter("base_frame").value
+
+        self.world = World(cameras=cameras, image_size=self.get_parameter("image_size").value)
+        self.task: Task | None = None
+        self._trajectory: JointTrajectory | None = None
+        self._trajectory_start = 0.0
+        self._tick_count = 0
+
+        self._status_pub = self.create_publisher(String, "~/status", LATCHED)
+        self._joint_pub = self.create_publisher(JointState, "/joint_states", 10)
+        self._obstacle_pub = self.create_publisher(MarkerArray, "~/obstacles", LATCHED)
+        self._camera_pubs = {
+            name: (
+                self.create_publisher(Image, f"/{ns}/color/image_raw", qos_profile_sensor_data),
+                self.create_publisher(Image, f"/{ns}/aligned_depth_to_color/image_raw", qos_profile_sensor_data),
+                self.create_publisher(CameraInfo, f"/{ns}/color/camera_info", qos_profile_sensor_data),
+                self.create_publisher(CameraInfo, f"/{ns}/aligned_depth_to_color/camera_info", qos_profile_sensor_data),
+                self.create_publisher(PoseStamped, f"/{ns}/pose", qos_profile_sensor_data),
+                f"{ns}_color_optical_frame",
+            )
+            for name, ns in zip(cameras, namespaces)
+        }
+        self.create_subscription(JointTrajectoryMsg, self.get_parameter("arm_command_topic").value,
+                                 self.on_arm_command, 10)
+        self.create_subscription(JointTrajectoryMsg, self.get_parameter("gripper_command_topic").value,
+                                 self.on_gripper_command, 10)
+        self.create_service(ResetTask, "~/reset_task", self.on_reset_task)
+        self.create_service(CheckSuccess, "~/check_success", self.on_check_success)
+
+        task = self.get_parameter("task").value
+        if task:
+            self._reset(task, self.get_parameter("variation").value, self.get_parameter("seed").value)
+        self.create_timer(CONTROL_DT / rtf, self.on_tick)
+        self._status(f"ready: task {task or '(empty scene)'}, cameras {cameras}, {rtf}x real time")
+
+    # -- parameters -------------------------------------------------------------------------
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            if param.name in ("camera_rate_hz", "joint_state_rate_hz") and not 0.0 < param.value <= CONTROL_RATE_HZ:
+                return SetParametersResult(successful=False,
+                                           reason=f"{param.name} must be in (0, {CONTROL_RATE_HZ}] Hz, got {param.value}")
+            if param.name == "depth_encoding" and param.value not in DEPTH_ENCODINGS:
+                return SetParametersResult(successful=False,
+                                           reason=f"depth_encoding must be one of {DEPTH_ENCODINGS}, got {param.value!r}")
+        return SetParametersResult(successful=True)
+
+    def _every(self, rate_parameter: str) -> int:
+        """Publish every n-th control tick for the rate (Hz) in ``rate_parameter``."""
+        return max(1, round(CONTROL_RATE_HZ / self.get_parameter(rate_parameter).value))
+
+    # -- callbacks --------------------------------------------------------------------------
+    def on_tick(self) -> None:
+        trajectory, start = self._trajectory, self._trajectory_start
+        self.world.tick(None if trajectory is None else (lambda t: trajectory.sample(t - start)))
+        if trajectory is not None and self.world.time - start > trajectory.duration:
+            self._trajectory = None  # done: the motors keep the last target
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self._base_frame)
+        self._tick_count += 1
+        if self._tick_count % self._every("joint_state_rate_hz") == 0:
+            self._publish_joint_state(header)
+        if self._tick_count % self._every("camera_rate_hz") == 0:
+            self._publish_cameras(header)
+            if self.get_parameter("publish_obstacles").value:
+                self._publish_obstacles(header)
+
+    def on_arm_command(self, msg: JointTrajectoryMsg) -> None:
+        q_now = self.world.robot.state().joint_positions
+        try:
+            trajectory = parse_arm_trajectory(msg, q_now)
+        except TrajectoryRejected as e:
+            self._status(f"error: arm trajectory rejected, the arm holds: {e}")
+            return
+        if trajectory is None:
+            self.world.robot.command_arm(q_now)
+            self._trajectory = None
+            self._status("arm: empty trajectory, holding the current position")
+            return
+        self._trajectory, self._trajectory_start = trajectory, self.world.time
+
+    def on_gripper_command(self, msg: JointTrajectoryMsg) -> None:
+        try:
+            open_ = parse_gripper_command(msg)
+        except TrajectoryRejected as e:
+            self._status(f"error: gripper command rejected: {e}")
+            return
+        self.world.robot.command_gripper(open_)
+
+    def on_reset_task(self, request: ResetTask.Request, response: ResetTask.Response) -> ResetTask.Response:
+        try:
+            task = self._reset(request.task, request.variation, request.seed)
+        except (KeyError, ValueError) as e:
+            response.success, response.message = False, str(e)
+            self._status(f"error: reset refused: {e}")
+            return response
+        response.success = True
+        response.message = f"reset {request.task or '(empty scene)'} variation {request.variation} seed {request.seed}"
+        if task is not None:
+            response.instruction = task.instruction
+            response.variation_count = task.variation_count
+            response.max_steps = task.max_steps
+            for o in task.objects():
+                d = DetectedObject(name=o.name, mark_id=-1, color=o.color or "", score=1.0)
+                d.position.x, d.position.y, d.position.z = o.position
+                d.extent.x, d.extent.y, d.extent.z = o.extent
+                response.objects.append(d)
+        self._status(response.message)
+        return response
+
+    def on_check_success(self, request: CheckSuccess.Request, response: CheckSuccess.Response) -> CheckSuccess.Response:
+        response.task_loaded = self.task is not None
+        if self.task is None:
+            response.message = "no task loaded; call ~/reset_task first"
+            return response
+        response.task = self.task.name
+        response.success = bool(self.task.success())
+        response.message = f"{self.task.name}: {'success' if response.success else 'not done'}"
+        return response
+
+    # -- helpers ----------------------------------------------------------------------------
+    def _reset(self, task: str, variation: int, seed: int) -> Task | None:
+        """Rebuild the world (empty scene for task ''); the arm is home, the gripper open."""
+        self._trajectory = None
+        if task:
+            self.task = make_task(task, self.world, int(variation), int(seed))
+        else:
+            self.task = None
+            self.world.reset()
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self._base_frame)
+        self._publish_obstacles(header)
+        return self.task
+
+    def _publish_joint_state(self, header: Header) -> None:
+        joints = self.world.robot.state()
+        msg = JointState(header=header, name=[*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES])
+        msg.position = [*joints.joint_positions.tolist(), *joints.finger_positions.tolist()]
+        # PandaState has no finger velocities; the executor needs them to see the hand settle.
+        fingers = p.getJointStates(self.world.robot.body_id, list(panda.FINGER_JOINTS),
+                                   physicsClientId=self.world.client)
+        msg.velocity = [*joints.joint_velocities.tolist(), *(float(f[1]) for f in fingers)]
+        self._joint_pub.publish(msg)
+
+    def _publish_cameras(self, header: Header) -> None:
+        depth_encoding = self.get_parameter("depth_encoding").value
+        for name, frame in self.world.render(list(self._camera_pubs)).items():
+            rgb_pub, depth_pub, info_pub, depth_info_pub, pose_pub, optical_frame = self._camera_pubs[name]
+            cam_header = Header(stamp=header.stamp, frame_id=optical_frame)
+            depth = frame.depth if depth_encoding == "32FC1" else np.round(frame.depth * 1000.0).astype(np.uint16)
+            rgb_pub.publish(numpy_to_image(frame.rgb, "rgb8", cam_header))
+            depth_pub.publish(numpy_to_image(depth, depth_encoding, cam_header))
+            h, w = frame.depth.shape
+            K = frame.K
+            info = CameraInfo(header=cam_header, height=h, width=w, distortion_model="plumb_bob",
+                              d=[0.0] * 5, k=K.ravel().tolist(), r=np.eye(3).ravel().tolist(),
+                              p=np.hstack([K, np.zeros((3, 1))]).ravel().tolist())
+            info_pub.publish(info)
+            depth_info_pub.publish(info)  # aligned to colour: the same intrinsics
+            pose = PoseStamped(header=header)
+            T = frame.T_base_cam
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = T[:3, 3].tolist()
+            q = Rotation.from_matrix(T[:3, :3]).as_quat()
+            pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z, pose.pose.orientation.w = q.tolist()
+            pose_pub.publish(pose)
+
+    def _publish_obstacles(self, header: Header) -> None:
+        markers = MarkerArray(markers=[Marker(header=header, action=Marker.DELETEALL)])
+        markers.markers += [obstacle_marker(o, i, header) for i, o in enumerate(self.world.obstacles())]
+        self._obstacle_pub.publish(markers)
+
+    def _status(self, text: str) -> None:
+        # rclpy's logger fixes one severity per call site: two calls, not one chosen call.
+        if text.startswith("error"):
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
+        self._status_pub.publish(String(data=text))
+
+    def destroy_node(self) -> None:
+        self.world.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimBridgeNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,173 @@
+"""Glue between the simulated tasks and gravmad_core.foundation (detector, planner, composer).
+
+The core never imports the simulator; this module converts at the boundary: observations
+(the four cameras, the robot's joints, ground truth as data), the reference sub-goals of
+a task's expert, whether the gripper holds something, and the ground-truth labels of the
+som detector's marks (from the segmentation images, for scoring only: never an input).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+from gravmad_core.foundation.context import CameraView, GroundTruthObject, Observation, SceneContext
+from gravmad_core.foundation.som import Segmentation
+
+from .tasks import Task, TaskKind
+from .tasks.drawers import DRAWERS, _DrawerTask
+from .tasks.grill import _GrillTask
+from .tasks.slide_block import SlideBlockToColorTarget
+from .tasks.buttons import _ButtonsTask
+from .world.cameras import CameraFrame
+from .world.world import World
+
+ALL_CAMERAS = ("front", "left_shoulder", "right_shoulder", "wrist")
+# The tasks whose reference sub-goals this module knows (the foundation stage's eight).
+PLANNED_TASKS = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill",
+                 "close_drawer", "open_drawer_small", "push_button_light", "meat_on_grill")
+TABLE_HEIGHT = 0.0  # m: the table top is z = 0 in the base frame (world.py)
+_BODY_MASK = 0xFFFFFF
+
+
+def make_world(image_size: int = 256) -> World:
+    """A world with the four cameras the detector fuses."""
+    return World(cameras=ALL_CAMERAS, image_size=image_size)
+
+
+def ground_truth(task: Task) -> tuple[GroundTruthObject, ...]:
+    """The task's ObjectInfo list as core data."""
+    return tuple(
+        GroundTruthObject(o.name, tuple(o.position), tuple(o.extent), o.color, o.rgba, dict(o.attributes))
+        for o in task.objects()
+    )
+
+
+def observe(task: Task) -> tuple[Observation, dict[str, CameraFrame]]:
+    """Render every camera of the task's world; the observation and the raw frames (with seg)."""
+    frames = task.world.render()
+    views = tuple(CameraView(n, f.rgb, f.depth, f.K, f.T_base_cam) for n, f in frames.items())
+    obs = Observation(views=views, ground_truth=ground_truth(task),
+                      joint_positions=task.world.robot.state().joint_positions, table_height=TABLE_HEIGHT)
+    return obs, frames
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceSubGoal:
+    """A sub-goal of the expert: position (3,) base frame m, gripper openness before/at,
+    the object acted on and the reference object (ground-truth names)."""
+
+    position: np.ndarray
+    gripper_before: float
+    gripper_at: float
+    object: str
+    reference: str | None
+
+
+def _objects_acted_on(task: Task) -> list[tuple[str, str | None]]:
+    """(object, reference) of each expert sub-goal, from the task's own attributes."""
+    if isinstance(task, _ButtonsTask):
+        colors = task.targets if task.name == "push_buttons" else task.targets[:1]
+        return [(f"button_{c}", None) for c in colors]
+    if isinstance(task, _DrawerTask):
+        handle = f"cabinet/drawer_{task.drawer}/handle"
+        return [(handle, None)] if task.kind is TaskKind.TOUCH else [(handle, None), (handle, None)]
+    if isinstance(task, _GrillTask):
+        return [(task.meat, None), (task.meat, "grill")]
+    if isinstance(task, SlideBlockToColorTarget):
+        return [("block", f"target_{task.color}")]
+    raise TypeError(f"no reference sub-goals for task {task.name}")
+
+
+def expert_subgoals(task: Task) -> list[ReferenceSubGoal]:
+    """The expert's sub-goals, from its waypoints without running them.
+
+    Stands in for sub-goal keypose discovery on recorded demos (paper Algorithm 4): a
+    waypoint is a sub-goal when the gripper changes there (grasping tasks) or when contact
+    with a new set of objects starts there (a straight-line move allowed to touch them).
+    The experts read the scene only at the start, so their waypoints need no execution.
+    """
+    out: list[tuple[np.ndarray, float, float]] = []
+    gripper, allowed = 1.0, ()
+    for wp in task.expert():
+        g = 1.0 if wp.gripper == "open" else 0.0
+        gripper_change = task.kind is TaskKind.GRASPING and g != gripper
+        contact = wp.motion == "linear" and bool(wp.allowed) and set(wp.allowed) != set(allowed)
+        if gripper_change or contact:
+            out.append((np.asarray(wp.position, dtype=float), gripper, g))
+        gripper, allowed = g, wp.allowed
+    names = _objects_acted_on(task)
+    if len(names) != len(out):
+        raise RuntimeError(f"{task.name}: {len(out)} expert sub-goals but {len(names)} objects")
+    return [ReferenceSubGoal(pos, before, at, o, r) for (pos, before, at), (o, r) in zip(out, names)]
+
+
+HOLD_GAP = 0.002  # m per finger: fingers this far apart or more have something between them
+
+
+def is_holding(world: World) -> bool:
+    """Whether both fingers touch the same body (or link) other than the robot with a gap
+    between them (closed fingers pressing on a button touch it with both, holding nothing)."""
+    robot, c = world.robot.body_id, world.client
+    if float(np.min(world.robot.state().finger_positions)) < HOLD_GAP:
+        return False
+    touched = [{(pt[2], pt[4]) for pt in p.getContactPoints(bodyA=robot, linkIndexA=link, physicsClientId=c)
+                if pt[2] != robot} for link in (9, 10)]
+    return bool(touched[0] & touched[1])
+
+
+def handle_boxes(task: Task) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Ground-truth AABB (lower, upper) of every drawer handle of a drawer task, by name."""
+    if not isinstance(task, _DrawerTask):
+        return {}
+    out = {}
+    half = np.array([0.0075, task.size.handle_length / 2, 0.0075])
+    for j, name in enumerate(DRAWERS):
+        link_pos, link_orn = p.getLinkState(task.body, j, physicsClientId=task.world.client)[4:6]
+        centre = np.asarray(p.multiplyTransforms(link_pos, link_orn, task.spec.links[j].boxes[5].center,
+                                                 (0, 0, 0, 1))[0])
+        out[f"cabinet/drawer_{name}/handle"] = (centre - half, centre + half)
+    return out
+
+
+def segment_labels(task: Task, frames: dict[str, CameraFrame], segmentation: Segmentation) -> dict[int, str | None]:
+    """The ground-truth name of each mark: the body (or link) most of its pixels show, a
+    handle when its centre lies within 2 cm of that handle's box; None for the table,
+    the robot and marks of several objects. For scoring only."""
+    world = task.world
+    handles = handle_boxes(task)
+    votes: dict[int, Counter] = {m.mark: Counter() for m in segmentation.marks}
+    for view_name, labels in segmentation.labels.items():
+        seg = frames[view_name].seg
+        for mark in votes:
+            ids = seg[labels == mark]
+            if ids.size:
+                votes[mark].update(Counter(zip((ids & _BODY_MASK).tolist(), ((ids >> 24) - 1).tolist())))
+    out: dict[int, str | None] = {}
+    for m in segmentation.marks:
+        bodies = Counter()
+        for (body, _), n in votes[m.mark].items():
+            bodies[body] += n
+        body, n = bodies.most_common(1)[0] if bodies else (None, 0)
+        if body is None or n < 0.6 * sum(bodies.values()) or body not in world.names or body == world.robot.body_id:
+            out[m.mark] = None
+            continue
+        name = world.names[body]
+        if name == "cabinet":  # the cabinet's drawers are its links
+            links = Counter({link: k for (b, link), k in votes[m.mark].items() if b == body})
+            link, k = links.most_common(1)[0]
+            if link >= 0 and k >= 0.6 * n:
+                name = world.link_name(body, link)
+        for handle, (lo, hi) in handles.items():
+            if handle.startswith(name + "/") and np.all(m.position >= lo - 0.02) and np.all(m.position <= hi + 0.02):
+                name = handle
+        out[m.mark] = None if name == "table" else name
+    return out
+
+
+def context_labels(context: SceneContext, marks: dict[int, str | None]) -> dict[str, str | None]:
+    """Context object name -> ground-truth name, through the marks."""
+    return {o.name: marks.get(o.mark) for o in context.objects}

@@ -1,0 +1,143 @@
+"""The detector -> planner -> composer pipeline in the real PyBullet scenes of the eight tasks,
+against the experts' sub-goals; Set-of-Mark on the real four-camera renders; progress
+tracking along a real expert run."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gravmad_core.foundation.context import Observation
+from gravmad_core.foundation.detector import DetectionError, ManualDetector, SomDetector
+from gravmad_core.foundation.planner import OfflinePlanner
+from gravmad_core.foundation.progress import ProgressTracker
+from gravmad_core.foundation.som import segment
+from sim_bridge import foundation_glue as glue
+from sim_bridge.expert import ExpertRunner
+from sim_bridge.tasks import make_task
+
+# (task, variation, seed): seeds unlike the benchmark's (1000+)
+SCENES = [("open_drawer", 2, 3), ("slide_block_to_color_target", 1, 3), ("push_buttons", 47, 3),
+          ("meat_off_grill", 1, 3), ("close_drawer", 0, 3), ("open_drawer_small", 1, 3),
+          ("push_button_light", 9, 3), ("meat_on_grill", 0, 3)]
+PLACE_ERROR = 0.08  # m: a set-down spot is under-determined by the words (the success radius is 8 cm)
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = glue.make_world()
+    yield w
+    w.close()
+
+
+def sequence(plan, names=lambda n: n):
+    return [(names(g.object), names(g.reference) if g.reference else None, g.gripper_before, g.gripper_at)
+            for g in plan.subgoals]
+
+
+def reference(ref):
+    return [(r.object, r.reference, r.gripper_before, r.gripper_at) for r in ref]
+
+
+def tolerance(task_name: str, subgoal, detector: str) -> float:
+    if subgoal.action.startswith("place"):
+        return PLACE_ERROR
+    if subgoal.action == "pull_open":  # a fixed 17 cm pull; the small drawer's expert pulls 15 cm
+        return 0.025 if detector == "manual" else 0.03
+    return 0.01 if detector == "manual" else 0.02
+
+
+@pytest.mark.parametrize("name, variation, seed", SCENES)
+def test_manual_and_som_plans_match_the_expert(world, name, variation, seed):
+    task = make_task(name, world, variation, seed)
+    obs, frames = glue.observe(task)
+    ref = glue.expert_subgoals(task)
+    manual = ManualDetector().detect(task.instruction, obs)
+    # every phrasing of the task (at least three) gives the expert's sequence
+    assert len(task.instructions()) >= 3
+    for instruction in task.instructions():
+        plan = OfflinePlanner().plan(instruction, manual)
+        assert sequence(plan) == reference(ref), (instruction, plan.error)
+        for g, r in zip(plan.subgoals, ref):
+            assert np.linalg.norm(g.position - r.position) <= tolerance(name, g, "manual"), (instruction, g.text)
+    result = SomDetector().run(task.instruction, obs)
+    labels = glue.context_labels(result.context, glue.segment_labels(task, frames, result.segmentation))
+    plan = OfflinePlanner().plan(task.instruction, result.context)
+    assert plan.ok, (plan.error, result.context.describe())
+    assert sequence(plan, labels.get) == reference(ref)
+    for g, r in zip(plan.subgoals, ref):
+        assert np.linalg.norm(g.position - r.position) <= tolerance(name, g, "som"), g.text
+    # the marks drawn on each view: the views' own size, marks tinted somewhere
+    assert all(im.shape == (256, 256, 3) for im in result.images.values())
+
+
+def test_som_labels_colours_and_is_deterministic(world):
+    task = make_task("push_buttons", world, 45, 4)
+    obs, frames = glue.observe(task)
+    a = SomDetector().run(task.instruction, obs)
+    b = SomDetector().run(task.instruction, obs)
+    assert [o.describe() for o in a.context.objects] == [o.describe() for o in b.context.objects]
+    labels = glue.context_labels(a.context, glue.segment_labels(task, frames, a.segmentation))
+    # every button found, each named with its true colour: precision and recall 1
+    assert sorted(labels.values()) == sorted(f"button_{c}" for c in task.colors)
+    assert all(labels[o.name] == f"button_{o.color}" for o in a.context.objects)
+
+
+def test_robot_points_are_removed_by_its_joint_state(world):
+    task = make_task("push_buttons", world, 0, 4)
+    obs, frames = glue.observe(task)
+    robot = world.robot.body_id
+
+    def robot_pixels(seg):
+        return sum(int(((frames[n].seg & 0xFFFFFF) == robot)[lab > 0].sum()) for n, lab in seg.labels.items())
+
+    assert robot_pixels(segment(obs.views, None)) > 50  # the hand hangs over the table
+    assert robot_pixels(segment(obs.views, obs.joint_positions)) == 0
+
+
+def test_detectors_need_their_inputs():
+    with pytest.raises(DetectionError, match="ground truth"):
+        ManualDetector().detect("x", Observation())
+    with pytest.raises(DetectionError, match="camera views"):
+        SomDetector().detect("x", Observation())
+
+
+@pytest.mark.parametrize("name, variation, seed", [("open_drawer", 1, 5), ("push_buttons", 25, 5)])
+def test_progress_follows_a_real_expert_run(world, name, variation, seed):
+    task = make_task(name, world, variation, seed)
+    obs, _ = glue.observe(task)
+    plan = OfflinePlanner().plan(task.instruction, ManualDetector().detect(task.instruction, obs))
+    tracker = ProgressTracker(plan)
+    advanced = []
+
+    def on_tick():
+        state = world.robot.state()
+        before = tracker.index
+        tracker.update(state.ee_position, state.gripper_open, glue.is_holding(world))
+        if tracker.index != before:
+            advanced.append((tracker.index, glue.is_holding(world)))
+
+    runner = ExpertRunner()
+    try:
+        runner.run(task, on_tick)
+    finally:
+        runner.close()
+    assert task.success() and tracker.done
+    assert [i for i, _ in advanced] == list(range(1, len(plan.subgoals) + 1))
+    assert [h for _, h in advanced] == [g.holding_after for g in plan.subgoals]
+
+
+def test_core_library_does_not_import_the_simulator():
+    code = ("import sys, gravmad_core.foundation.plan_command, gravmad_core.foundation.llm_backend; "
+            "assert 'sim_bridge' not in sys.modules and 'rclpy' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_core_colour_vocabulary_is_the_simulators():
+    from gravmad_core.foundation.vocabulary import COLORS
+    from sim_bridge.tasks.assets import COLORS as SIM_COLORS
+
+    assert COLORS == SIM_COLORS

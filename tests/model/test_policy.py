@@ -1,0 +1,112 @@
+"""The policy: every configuration trains a step, checkpoints round-trip exactly, a tiny
+problem is overfit, bad checkpoints are refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from gravmad_core.geometry.rotations import matrix_to_rot6d
+from gravmad_core.geometry.workspace import WORKSPACE
+from gravmad_core.model import PRESETS, GravMADPolicy, preset
+from gravmad_core.data import dataset as K
+from gravmad_core.model.modeling_gravmad import GRAVMAP_NEGATIVES
+from gravmad_core.model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+
+TINY = dict(token_dim=60, num_heads=2, fps_tokens=16, num_layers=1, contrastive_negatives=3)
+
+
+def make_batch(b: int = 2, p: int = 128, seed: int = 0) -> dict:
+    g = torch.Generator().manual_seed(seed)
+    lower, upper = torch.tensor(WORKSPACE.lower), torch.tensor(WORKSPACE.upper)
+    rand_xyz = lambda *s: lower + torch.rand(*s, 3, generator=g) * (upper - lower)  # noqa: E731
+    gravmap = torch.cat([rand_xyz(b, 1024), torch.rand(b, 1024, 2, generator=g)], dim=-1)
+    return {
+        K.POINTS: rand_xyz(b, p), K.COLORS: torch.rand(b, p, 3, generator=g),
+        K.INSTRUCTION: [f"push the {c} button" for c in ("red", "blue", "green", "olive")[:b]],
+        K.PROPRIO: torch.cat([rand_xyz(b, 1), torch.tensor([0.0, 0.0, 0.0, 1.0]).expand(b, 1, 4),
+                              torch.ones(b, 1, 1)], dim=-1),
+        K.GRAVMAP: gravmap,
+        K.SUBGOAL_POSITION: rand_xyz(b), K.SUBGOAL_OPEN: torch.randint(0, 2, (b, 1), generator=g).float(),
+        K.ACTION_POSITION: rand_xyz(b), K.ACTION_ROT6D: matrix_to_rot6d(torch.eye(3).expand(b, 3, 3)),
+        K.ACTION_OPEN: torch.tensor([[1.0], [0.0], [1.0], [0.0]])[:b],
+        GRAVMAP_NEGATIVES: torch.cat([rand_xyz(b, 3, 1024), torch.rand(b, 3, 1024, 2, generator=g)], dim=-1),
+    }
+
+
+def policy_for(name: str, **kw) -> GravMADPolicy:
+    torch.manual_seed(0)
+    return GravMADPolicy(preset(name, **{**TINY, **kw}), WORKSPACE.lower, WORKSPACE.upper)
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_every_configuration_trains_a_step(name):
+    policy = policy_for(name)
+    opt = torch.optim.AdamW(policy.parameters(), lr=1e-3)
+    loss, terms = policy.compute_loss(make_batch())
+    loss.backward()
+    opt.step()
+    assert torch.isfinite(loss)
+    expected = {"position", "rotation", "open"}
+    if policy.config.aux_losses:
+        expected |= {"aux_position", "aux_open"}
+    if policy.config.contrastive:
+        expected |= {"contrastive"}
+    assert set(terms) == expected
+
+
+def test_baseline_ignores_the_gravmap_and_gravmad_does_not():
+    batch = make_batch()
+    other = dict(batch, **{K.GRAVMAP: make_batch(seed=5)[K.GRAVMAP]})
+    for name, should_change in (("3d_diffuser_actor", False), ("gravmad", True)):
+        policy = policy_for(name).eval()
+        a = policy.predict_action(batch, steps=3, generator=torch.Generator().manual_seed(1))["position"]
+        b = policy.predict_action(other, steps=3, generator=torch.Generator().manual_seed(1))["position"]
+        assert (not torch.allclose(a, b)) == should_change, name
+
+
+def test_checkpoint_round_trip_is_exact(tmp_path):
+    policy = policy_for("gravmad").eval()
+    save_checkpoint(tmp_path / "ckpt", policy, extra={"step": 7})
+    loaded, meta = load_checkpoint(tmp_path / "ckpt", expect=policy.config)
+    assert meta["step"] == 7
+    for (k, v), (k2, v2) in zip(policy.state_dict().items(), loaded.state_dict().items()):
+        assert k == k2 and torch.equal(v, v2)
+    batch = make_batch()
+    a = policy.predict_action(batch, steps=4, generator=torch.Generator().manual_seed(3))
+    b = loaded.predict_action(batch, steps=4, generator=torch.Generator().manual_seed(3))
+    assert torch.equal(a["position"], b["position"]) and torch.equal(a["rotation"], b["rotation"])
+
+
+def test_bad_checkpoints_are_refused(tmp_path):
+    policy = policy_for("gravmad")
+    save_checkpoint(tmp_path / "ckpt", policy)
+    with pytest.raises(CheckpointError, match="another configuration"):
+        load_checkpoint(tmp_path / "ckpt", expect=preset("3d_diffuser_actor", **TINY))
+    weights = tmp_path / "ckpt" / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match="unreadable"):
+        load_checkpoint(tmp_path / "ckpt")
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load_checkpoint(tmp_path / "nowhere")
+
+
+def test_overfits_a_tiny_problem():
+    """Two observations, two targets: the loss falls and the sampled keyposes land on them."""
+    policy = policy_for("gravmad", diffusion_steps=50, contrastive_negatives=1)
+    opt = torch.optim.AdamW(policy.parameters(), lr=2e-3)
+    batch = make_batch(b=2, seed=1)
+    first = None
+    for step in range(150):
+        loss, _ = policy.compute_loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        first = first if first is not None else float(loss.detach())
+    assert float(loss) < 0.5 * first
+    policy.eval()
+    out = policy.predict_action(batch, steps=50, generator=torch.Generator().manual_seed(0))
+    error = (out["position"] - batch[K.ACTION_POSITION]).norm(dim=-1)
+    assert float(error.max()) < 0.08, error
+    assert np.array_equal((out["open"] > 0.5).numpy(), batch[K.ACTION_OPEN].view(-1).numpy() > 0.5)

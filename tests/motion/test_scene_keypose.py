@@ -1,0 +1,103 @@
+"""The executor's core without ROS: point cloud -> box obstacles, keypose validation, planning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gravmad_core.motion import HOME_Q, panda
+from gravmad_core.motion.collision import Obstacle
+from gravmad_core.motion.keypose import KeyposePlanner, TargetRefused, check_target, check_trajectory
+from gravmad_core.motion.scene import (RobotShape, SceneConfig, near_segment, scene_from_obstacles, scene_from_points,
+                                       target_region, voxel_boxes)
+from gravmad_core.motion.trajectory import JointTrajectory
+
+DOWN = (1.0, 0.0, 0.0, 0.0)  # grasp target pointing straight down (hand z = -z)
+
+
+def _box_surface(lo, hi, step=0.005) -> np.ndarray:
+    """Points (N, 3) filling an axis-aligned box densely."""
+    axes = [np.arange(a, b + 1e-9, step) for a, b in zip(lo, hi)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+@pytest.fixture(scope="module")
+def robot_shape():
+    shape = RobotShape()
+    yield shape
+    shape.close()
+
+
+def test_voxel_boxes_merge_and_cover() -> None:
+    block = _box_surface((0.40, -0.10, 0.02), (0.50, 0.10, 0.12))
+    boxes = voxel_boxes(block, 0.02)
+    assert 1 <= len(boxes) <= 4  # one solid block -> a few merged boxes, not ~300 cells
+    lo = np.min([np.subtract(b.position, b.size) for b in boxes], axis=0)
+    hi = np.max([np.add(b.position, b.size) for b in boxes], axis=0)
+    assert np.all(lo <= block.min(axis=0) + 1e-9) and np.all(hi >= block.max(axis=0) - 1e-9)
+    assert np.all(hi - lo <= np.ptp(block, axis=0) + 2 * 0.02 + 1e-9)  # at most a cell of padding
+    assert voxel_boxes(np.full((5, 3), np.nan), 0.02) == []
+    assert voxel_boxes(np.array([[5.0, 5.0, 5.0]]), 0.02) == []  # outside the workspace
+
+
+def test_scene_from_points_drops_table_robot_and_target(robot_shape) -> None:
+    robot_boxes = robot_shape.link_aabbs(HOME_Q, panda.FINGER_MAX)
+    table = _box_surface((0.2, -0.4, 0.0), (0.8, 0.4, 0.0), 0.01)
+    block = _box_surface((0.55, 0.15, 0.0), (0.65, 0.25, 0.1))
+    arm = np.array([b.mean(axis=0) for b in robot_boxes])  # the centre of every link
+    target = target_region(np.array([0.3, -0.2, 0.05]), np.array(DOWN))
+    grasped = _box_surface((0.28, -0.22, 0.02), (0.32, -0.18, 0.08))
+    obstacles = scene_from_points(np.vstack([table, block, arm, grasped, [[np.nan] * 3]]), robot_boxes, target)
+    assert obstacles[0].name == "table" and len(obstacles) >= 2
+    boxes = obstacles[1:]
+    centres = np.array([b.position for b in boxes])
+    assert np.all(np.linalg.norm(centres[:, :2] - [0.6, 0.2], axis=1) < 0.1)  # only the block remains
+    assert not near_segment(centres, *target, radius=0.05).any()
+
+
+def test_scene_from_obstacles_keeps_table_and_drops_target(robot_shape) -> None:
+    robot_boxes = robot_shape.link_aabbs(HOME_Q, panda.FINGER_MAX)
+    table = Obstacle("table", "box", (0.75, 0.8, 0.025), (0.45, 0.0, -0.025))
+    handle = Obstacle("handle", "box", (0.01, 0.05, 0.01), (0.45, -0.2, 0.1))
+    wall = Obstacle("wall", "box", (0.01, 0.3, 0.3), (0.7, 0.0, 0.3))
+    target = target_region(np.array([0.45, -0.2, 0.1]), np.array(DOWN))
+    kept = scene_from_obstacles([table, handle, wall], robot_boxes, target, SceneConfig())
+    assert [o.name for o in kept] == ["table", "wall"]
+
+
+@pytest.mark.parametrize("position, orientation, gripper, reason", [
+    ((1.5, 0.0, 0.2), DOWN, 1.0, "outside the workspace"),
+    ((0.4, 0.0, -0.5), DOWN, 1.0, "outside the workspace"),
+    ((np.nan, 0.0, 0.2), DOWN, 1.0, "non-finite"),
+    ((0.4, 0.0, 0.2), (np.inf, 0, 0, 1), 1.0, "non-finite"),
+    ((0.4, 0.0, 0.2), (0.0, 0.0, 0.0, 0.0), 1.0, "not a unit quaternion"),
+    ((0.4, 0.0, 0.2), (2.0, 0.0, 0.0, 0.0), 1.0, "not a unit quaternion"),
+    ((0.4, 0.0, 0.2), DOWN, 1.5, "gripper"),
+    ((0.4, 0.0), DOWN, 1.0, "needs 3 position"),
+])
+def test_check_target_refuses(position, orientation, gripper, reason) -> None:
+    with pytest.raises(TargetRefused, match=reason):
+        check_target(position, orientation, gripper)
+
+
+def test_check_target_normalises_and_trajectory_limits() -> None:
+    target = check_target((0.4, 0.0, 0.2), (1.02, 0.0, 0.0, 0.0), 0.0)
+    assert np.linalg.norm(target.orientation) == pytest.approx(1.0)
+    q = np.tile(HOME_Q, (3, 1))
+    check_trajectory(JointTrajectory(np.arange(3.0), q, np.zeros_like(q)))
+    q[1, 3] = 0.2  # joint 4's upper limit is 0
+    with pytest.raises(TargetRefused, match="joint 3"):
+        check_trajectory(JointTrajectory(np.arange(3.0), q, np.zeros_like(q)))
+
+
+def test_keypose_planner_reaches_around_a_box() -> None:
+    planner = KeyposePlanner()
+    try:
+        wall = Obstacle("wall", "box", (0.1, 0.02, 0.15), (0.45, 0.0, 0.15))
+        target = check_target((0.45, -0.2, 0.1), DOWN, 1.0)
+        trajectory = planner.plan(HOME_Q, panda.FINGER_MAX, target, [wall], seed=1)
+        pos, _ = planner.checker.fk(trajectory.positions[-1])
+        assert np.linalg.norm(pos - target.position) < 1e-3
+        assert all(planner.checker.is_valid(q) for q in trajectory.positions)
+    finally:
+        planner.close()

@@ -1,0 +1,59 @@
+"""Helpers for the ROS tests: a fresh rclpy context per test, spun on a thread, bounded waits."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+
+
+class Graph:
+    """A context with a multi-threaded executor spinning on a thread; nodes added on the way."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        self.nodes: list[rclpy.node.Node] = []
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._started = False
+
+    def add(self, node: rclpy.node.Node) -> rclpy.node.Node:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        if not self._started:
+            self._thread.start()
+            self._started = True
+        return node
+
+    def node(self, name: str) -> rclpy.node.Node:
+        return self.add(rclpy.create_node(name, context=self.context))
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=5.0)
+        if self._started:
+            self._thread.join(timeout=5.0)
+        for node in self.nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def wait_for(condition: Callable[[], object], timeout: float, what: str) -> object:
+    """Poll ``condition`` until truthy; fail the test with ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.02)
+    pytest.fail(f"timed out after {timeout} s waiting for {what}")
+
+
+def wait_future(future, timeout: float, what: str):
+    wait_for(future.done, timeout, what)
+    return future.result()
