@@ -10,7 +10,7 @@ import argparse
 import sys
 
 from .foundation.plan_command import add_plan_parser
-from .model.cli import add_train_parser
+from .model.cli import add_eval_parser, add_train_parser
 from .viz.cli import add_viz_parser
 
 
@@ -20,6 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_viz_parser(subparsers)
     add_plan_parser(subparsers)
     add_train_parser(subparsers)
+    add_eval_parser(subparsers)
     return parser
 
 

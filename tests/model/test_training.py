@@ -48,6 +48,27 @@ def test_train_validate_checkpoint_resume(tmp_path, recordings):
     assert [int(r["step"]) for r in rows] == [1, 2, 3, 4, 5]
 
 
+def test_a_checkpoint_rolls_out_in_the_simulator(tmp_path, recordings):
+    """The evaluation loop: detect, plan, GravMap, policy keypose, motion planner, simulator."""
+    from sim_bridge.evaluation import run_episode
+    from sim_bridge.expert import ExpertRunner
+    from sim_bridge.world.world import World
+
+    from gravmad_core.model.inference import KeyposePredictor
+
+    ckpt = train(load_train_config(write_config(tmp_path / "train.yaml", recordings, tmp_path / "run", steps=1)))
+    predictor = KeyposePredictor.from_checkpoint(ckpt, sampling_steps=2)
+    world, runner = World(("front",), 64), ExpertRunner()
+    try:
+        result = run_episode(predictor, world, runner, "push_button_light", 0, 123)
+    finally:
+        world.close()
+        runner.close()
+    assert 1 <= result.steps <= 3 and len(result.keypose_ms) == result.steps
+    assert result.reason == "success" or result.reason == "step limit" or "unreachable" in result.reason
+    assert result.success == (result.reason == "success")
+
+
 def test_bad_train_config_is_one_clear_error(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("data: [x]\nout: y\nlearning_rat: 3\n")

@@ -208,9 +208,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
             schedule.step()
             step += 1
             bar.update()
-            bar.set_postfix(loss=f"{float(loss):.3f}")
+            bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
             if rank == 0:
-                row = {"step": step, "loss": float(loss), "lr": schedule.get_last_lr()[0],
+                row = {"step": step, "loss": float(loss.detach()), "lr": schedule.get_last_lr()[0],
                        "seconds": round(time.perf_counter() - t0, 2), **terms}
                 if step % cfg.val_every == 0 or step == cfg.steps:
                     row.update(validate(policy, val_loader, cfg.sampling_steps))

@@ -1,0 +1,76 @@
+"""From an observation to the next keypose, with the inputs built exactly as in training
+(`gravmad_core.data.dataset`): one predictor for `gravmad eval` and the policy node."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..data import dataset as K
+from ..data.dataset import gripper_pose, scene_points, subsample
+from ..geometry.rotations import matrix_to_quat_xyzw
+from ..geometry.workspace import WorkspaceBounds
+from ..gravmap import GravMapConfig, GravMapGenerator
+from .checkpoint import load_checkpoint
+from .modeling_gravmad import GravMADPolicy
+
+
+@dataclass(frozen=True)
+class PredictedKeypose:
+    """position (3,) base frame m; quat_xyzw (4,) of the grasp-target link; gripper_open in [0, 1]."""
+
+    position: np.ndarray
+    quat_xyzw: np.ndarray
+    gripper_open: float
+
+
+class KeyposePredictor:
+    """A trained policy with its GravMap generator and input sizes."""
+
+    def __init__(self, policy: GravMADPolicy, num_points: int, gravmap: GravMapConfig,
+                 sampling_steps: int | None = None, seed: int = 0) -> None:
+        self.policy = policy.eval()
+        self.num_points = num_points
+        self.bounds = WorkspaceBounds(tuple(policy.ws_lower.tolist()), tuple(policy.ws_upper.tolist()))
+        self.generator = GravMapGenerator(gravmap, self.bounds)
+        self.sampling_steps = sampling_steps or policy.config.fast_sampling_steps
+        self.rng = np.random.default_rng(seed)
+        self.torch_rng = torch.Generator().manual_seed(seed)
+
+    @classmethod
+    def from_checkpoint(cls, folder: str | os.PathLike, sampling_steps: int | None = None,
+                        seed: int = 0) -> KeyposePredictor:
+        policy, meta = load_checkpoint(folder)
+        return cls(policy, int(meta["train_config"]["num_points"]), GravMapConfig(**meta["gravmap"]),
+                   sampling_steps, seed)
+
+    @property
+    def history(self) -> int:
+        return self.policy.config.proprio_history
+
+    def proprio_row(self, ee_position: np.ndarray, ee_quat_xyzw: np.ndarray, gripper_open: float) -> np.ndarray:
+        """(8,) one proprioception row, as the dataset writes it."""
+        return gripper_pose(np.asarray(ee_position), np.asarray(ee_quat_xyzw), np.asarray(gripper_open))
+
+    def predict(self, rgb: np.ndarray, depth_m: np.ndarray, K_cam: np.ndarray, T_base_cam: np.ndarray,
+                proprio: np.ndarray, instruction: str, subgoal_position: np.ndarray, subgoal_open: float,
+                initial_open: float) -> PredictedKeypose:
+        """The next keypose from the front camera (rgb (H, W, 3) uint8, depth (H, W) m, K, optical
+        pose (4, 4) in the base frame), proprioception (history, 8) and the current sub-goal."""
+        points, colors = scene_points(rgb, depth_m, K_cam, T_base_cam, self.bounds)
+        points, colors = subsample(points, colors, self.num_points, self.rng)
+        gravmap = self.generator.generate(self.generator.prepare(points), subgoal_position, subgoal_open, initial_open)
+        obs = {
+            K.POINTS: torch.as_tensor(points)[None], K.COLORS: torch.as_tensor(colors / 255.0, dtype=torch.float32)[None],
+            K.INSTRUCTION: [instruction], K.PROPRIO: torch.as_tensor(proprio, dtype=torch.float32)[None],
+            K.GRAVMAP: torch.as_tensor(gravmap)[None],
+            K.SUBGOAL_POSITION: torch.as_tensor(subgoal_position, dtype=torch.float32)[None],
+            K.SUBGOAL_OPEN: torch.tensor([[float(subgoal_open)]]),
+        }
+        out = self.policy.predict_action(obs, steps=self.sampling_steps, generator=self.torch_rng)
+        return PredictedKeypose(out["position"][0].numpy().astype(np.float64),
+                                matrix_to_quat_xyzw(out["rotation"][0].numpy().astype(np.float64)),
+                                float(out["open"][0]))
