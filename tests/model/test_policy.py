@@ -17,11 +17,11 @@ from gravmad_core.model.checkpoint import CheckpointError, load_checkpoint, save
 TINY = dict(token_dim=60, num_heads=2, fps_tokens=16, num_layers=1, contrastive_negatives=3)
 
 
-def make_batch(b: int = 2, p: int = 128, seed: int = 0) -> dict:
+def make_batch(b: int = 2, p: int = 128, seed: int = 0, gravmap_points: int = 256) -> dict:
     g = torch.Generator().manual_seed(seed)
     lower, upper = torch.tensor(WORKSPACE.lower), torch.tensor(WORKSPACE.upper)
     rand_xyz = lambda *s: lower + torch.rand(*s, 3, generator=g) * (upper - lower)  # noqa: E731
-    gravmap = torch.cat([rand_xyz(b, 1024), torch.rand(b, 1024, 2, generator=g)], dim=-1)
+    gravmap = torch.cat([rand_xyz(b, gravmap_points), torch.rand(b, gravmap_points, 2, generator=g)], dim=-1)
     return {
         K.POINTS: rand_xyz(b, p), K.COLORS: torch.rand(b, p, 3, generator=g),
         K.INSTRUCTION: [f"push the {c} button" for c in ("red", "blue", "green", "olive")[:b]],
@@ -31,7 +31,8 @@ def make_batch(b: int = 2, p: int = 128, seed: int = 0) -> dict:
         K.SUBGOAL_POSITION: rand_xyz(b), K.SUBGOAL_OPEN: torch.randint(0, 2, (b, 1), generator=g).float(),
         K.ACTION_POSITION: rand_xyz(b), K.ACTION_ROT6D: matrix_to_rot6d(torch.eye(3).expand(b, 3, 3)),
         K.ACTION_OPEN: torch.tensor([[1.0], [0.0], [1.0], [0.0]])[:b],
-        GRAVMAP_NEGATIVES: torch.cat([rand_xyz(b, 3, 1024), torch.rand(b, 3, 1024, 2, generator=g)], dim=-1),
+        GRAVMAP_NEGATIVES: torch.cat([rand_xyz(b, 3, gravmap_points), torch.rand(b, 3, gravmap_points, 2, generator=g)],
+                                     dim=-1),
     }
 
 

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from rclpy.action import get_action_server_names_and_types_by_node
 from ros_helpers import wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -48,6 +49,14 @@ def _sourced(install: Path, command: str, **kwargs) -> subprocess.Popen[str]:
                             env=_ros_env(), text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, **kwargs)
 
 
+def _serves_execute_keypose(probe) -> bool:
+    try:
+        servers = get_action_server_names_and_types_by_node(probe, "colcon_executor", "/")
+    except Exception:  # the node is not in the graph yet
+        return False
+    return any(name == "/execute_keypose" for name, _ in servers)
+
+
 def test_ros2_run_executable_joins_the_graph(install: Path, graph) -> None:
     lookup = _sourced(install, f"{sys.executable} -c \"from ament_index_python.packages import get_package_prefix; "
                                "print(get_package_prefix('gravmad_nodes'))\"")
@@ -64,8 +73,9 @@ def test_ros2_run_executable_joins_the_graph(install: Path, graph) -> None:
     node = _sourced(install, f"{exe} --ros-args -r __node:=colcon_executor -p scene_source:=none")
     try:
         probe = graph.node("probe")
-        wait_for(lambda: node.poll() is None and ("colcon_executor", "/") in probe.get_node_names_and_namespaces(),
-                 60.0, "the executor started through ament_index to join the graph")
+        # Up means its action server is there (it joins the graph before creating it).
+        wait_for(lambda: node.poll() is None and _serves_execute_keypose(probe), 60.0,
+                 "the executor started through ament_index to join the graph")
         node.send_signal(signal.SIGINT)
         output = node.communicate(timeout=30)[0]
         assert node.returncode == 0, output
