@@ -4,16 +4,29 @@ from __future__ import annotations
 
 from ..world.world import World
 from .base import ObjectInfo, Task, TaskKind, Waypoint
+from .blocks import ConditionBlock, StackBlocks
+from .bulb import LightBulbIn
+from .button_shapes import PushButtonsShape
 from .buttons import PushButtonLight, PushButtons
+from .cups import PlaceCups, StackCups, StackCupsBlocks
+from .drawer_item import PutItemInDrawer
 from .drawers import CloseDrawer, OpenDrawer, OpenDrawerSmall
 from .grill import MeatOffGrill, MeatOnGrill
+from .jars import ButtonCloseJar, CloseJar, CloseJarBanana, CloseJarDistractor
+from .peg import InsertOntoSquarePeg
+from .pour import PourFromCupToCup
 from .slide_block import SlideBlockToColorTarget
+from .wine import PlaceWineAtRackLocation
 
 TASKS: dict[str, type[Task]] = {
     t.name: t
     for t in (
         OpenDrawer, SlideBlockToColorTarget, PushButtons, MeatOffGrill,  # base
+        CloseJar, LightBulbIn, PutItemInDrawer, StackBlocks, InsertOntoSquarePeg, StackCups, PlaceCups,
+        PlaceWineAtRackLocation,
         CloseDrawer, OpenDrawerSmall, PushButtonLight, MeatOnGrill,  # novel
+        CloseJarBanana, CloseJarDistractor, ConditionBlock, StackCupsBlocks,
+        PushButtonsShape, ButtonCloseJar, PourFromCupToCup,  # additional novel
     )
 }
 

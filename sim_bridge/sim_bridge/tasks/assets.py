@@ -196,6 +196,11 @@ def add_cylinder(world: World, name: str, radius: float, length: float, position
     return world.register(name, body)
 
 
+# m: where objects grasped among others lie; nearer the robot, straight descents onto them
+# met IK jumps (a few percent of the demos at x < 0.375 m).
+NEAR_GRASP_X = (0.38, 0.58)
+
+
 def scatter(rng: np.random.Generator, n: int, min_gap: float, x: tuple[float, float] = (0.34, 0.58),
             y: tuple[float, float] = (-0.22, 0.22), avoid: Sequence[np.ndarray] = (),
             avoid_gap: float | None = None) -> list[np.ndarray]:
@@ -206,7 +211,7 @@ def scatter(rng: np.random.Generator, n: int, min_gap: float, x: tuple[float, fl
     table is too crowded for the next one.
     """
     avoid_gap = min_gap if avoid_gap is None else avoid_gap
-    while True:
+    while n > 0:
         placed: list[np.ndarray] = []
         for _ in range(200 * n):
             xy = np.array([rng.uniform(*x), rng.uniform(*y)])
@@ -215,6 +220,30 @@ def scatter(rng: np.random.Generator, n: int, min_gap: float, x: tuple[float, fl
                 placed.append(xy)
                 if len(placed) == n:
                     return placed
+    return []
+
+
+# The open hand pointing down, measured (AABB) in the grasp target's frame: the fingers reach
+# 7 cm out along the finger axis and 1.5 cm across it, down to 1.1 cm below the grasp target;
+# the palm 10.5 cm and 3.6 cm, from 3.5 cm above it.
+FINGER_REACH, FINGER_HALF_WIDTH = 0.07, 0.015
+PALM_REACH, PALM_HALF_WIDTH, PALM_ABOVE = 0.105, 0.036, 0.035
+
+
+def hand_clearance(yaw: float, center: np.ndarray, grasp_z: float,
+                   others: Sequence[tuple[np.ndarray, float, float]]) -> float:
+    """Smallest gap (m, negative = overlap) in the table plane between the open hand of a
+    top_down(yaw) grasp at `center` (xy, m) and other objects, each (xy, radius, top z): the
+    fingers count for every object, the palm for those reaching above its bottom."""
+    along = np.array([-np.sin(yaw), np.cos(yaw)])  # top_down's finger axis
+    across = np.array([along[1], -along[0]])
+    gaps = [1.0]
+    for xy, radius, top in others:
+        d = np.asarray(xy) - center
+        gaps.append(max(abs(d @ along) - FINGER_REACH, abs(d @ across) - FINGER_HALF_WIDTH) - radius)
+        if top > grasp_z + PALM_ABOVE:
+            gaps.append(max(abs(d @ along) - PALM_REACH, abs(d @ across) - PALM_HALF_WIDTH) - radius)
+    return min(gaps)
 
 
 def grasped(world: World, body: int) -> bool:
