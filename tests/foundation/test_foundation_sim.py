@@ -134,10 +134,3 @@ def test_core_library_does_not_import_the_simulator():
     code = ("import sys, gravmad_core.foundation.plan_command, gravmad_core.foundation.llm_backend; "
             "assert 'sim_bridge' not in sys.modules and 'rclpy' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_core_colour_vocabulary_is_the_simulators():
-    from gravmad_core.foundation.vocabulary import COLORS
-    from sim_bridge.tasks.assets import COLORS as SIM_COLORS
-
-    assert COLORS == SIM_COLORS

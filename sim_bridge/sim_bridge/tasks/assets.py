@@ -15,33 +15,12 @@ import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from gravmad_core.fileio import cached_text_file
+from gravmad_core.foundation.vocabulary import COLORS
 from gravmad_core.motion.panda import FINGER_JOINTS as PANDA_FINGER_LINKS  # a finger's link = its joint
 
 from ..world.world import World
 
-# The RLBench colour set (name -> rgb), used for colour variations.
-COLORS: dict[str, tuple[float, float, float]] = {
-    "red": (1.0, 0.0, 0.0),
-    "maroon": (0.5, 0.0, 0.0),
-    "lime": (0.0, 1.0, 0.0),
-    "green": (0.0, 0.5, 0.0),
-    "blue": (0.0, 0.0, 1.0),
-    "navy": (0.0, 0.0, 0.5),
-    "yellow": (1.0, 1.0, 0.0),
-    "cyan": (0.0, 1.0, 1.0),
-    "magenta": (1.0, 0.0, 1.0),
-    "silver": (0.75, 0.75, 0.75),
-    "gray": (0.5, 0.5, 0.5),
-    "orange": (1.0, 0.5, 0.0),
-    "olive": (0.5, 0.5, 0.0),
-    "purple": (0.5, 0.0, 0.5),
-    "teal": (0.0, 0.5, 0.5),
-    "azure": (0.0, 0.5, 1.0),
-    "violet": (0.5, 0.0, 1.0),
-    "rose": (1.0, 0.0, 0.5),
-    "black": (0.0, 0.0, 0.0),
-    "white": (1.0, 1.0, 1.0),
-}
+# The RLBench colour set of the core's vocabulary (name -> rgb), used for colour variations.
 COLOR_NAMES: tuple[str, ...] = tuple(COLORS)
 
 
