@@ -15,14 +15,12 @@ import traceback
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -39,6 +37,7 @@ from gravmad_core.motion.keypose import KeyposePlanner, PlanningError, TargetRef
 from gravmad_core.motion.scene import RobotShape, SceneConfig, scene_from_obstacles, scene_from_points, target_region
 from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.msg import Keypose
+from sim_bridge.node_main import run_node
 
 from .conversions import (camera_matrix, depth_to_metres, joint_arrays, markers_to_obstacles, pose_to_arrays,
                           pose_to_matrix, seconds_to_duration, trajectory_to_msg)
@@ -369,22 +368,7 @@ class ExecutorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ExecutorNode()
-        executor = MultiThreadedExecutor(num_threads=3)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (RCLError, ValueError):
-        if rclpy.ok():
-            raise  # a shutdown requested while the node was starting is a clean exit
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(ExecutorNode, args, executor=lambda: MultiThreadedExecutor(num_threads=3))
 
 
 if __name__ == "__main__":

@@ -15,11 +15,8 @@ from typing import Any
 
 import numpy as np
 import pybullet as p
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, qos_profile_sensor_data
@@ -35,6 +32,7 @@ from gravmad_core.motion.trajectory import JointTrajectory
 from gravmad_interfaces.msg import DetectedObject
 from gravmad_interfaces.srv import CheckSuccess, ResetTask
 
+from .node_main import run_node
 from .tasks import Task, make_task
 from .world.world import CONTROL_DT, World
 
@@ -347,20 +345,7 @@ class SimBridgeNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimBridgeNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (RCLError, ValueError):
-        if rclpy.ok():
-            raise  # a shutdown requested while the node was starting is a clean exit
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SimBridgeNode, args)
 
 
 if __name__ == "__main__":
