@@ -164,6 +164,21 @@ def add_rigid(world: World, name: str, parts: Sequence[Part], position: Sequence
     return body
 
 
+def add_cube(world: World, name: str, half: float, position: Sequence[float], color: tuple[float, float, float, float],
+             yaw: float = 0.0, mass: float = 0.05) -> int:
+    """A cube for the gripper to pick up (a block, the drawer item), `half` m half a side."""
+    orientation = Rotation.from_euler("z", yaw).as_quat()
+    body = world.add_box(name, (half,) * 3, position, color, mass=mass, orientation=orientation)
+    # Friction anchors: without them the fingers now and then stuck on a cube as they opened,
+    # held there by contacts whose normals had flipped (2 of 20 put_item_in_drawer demos of
+    # the middle drawer failed so; none of the same 20 with anchors). They do not cure it:
+    # stack_blocks, seeds 0 and 1 of its 60 variations, had 1 such failure in 120 demos with
+    # them (v32 seed 0) and 1 without (v48 seed 1), both after a loosened grip (fingers 1 mm
+    # wider on arrival than when lifted).
+    p.changeDynamics(body, -1, frictionAnchor=1, physicsClientId=world.client)
+    return body
+
+
 def add_cylinder(world: World, name: str, radius: float, length: float, position: Sequence[float],
                  color: tuple[float, float, float, float], mass: float = 0.0, friction: float = 1.0) -> int:
     """An upright cylinder body (one primitive, so that the expert can hold it); mass 0 = static."""
@@ -200,6 +215,19 @@ def scatter(rng: np.random.Generator, n: int, min_gap: float, x: tuple[float, fl
                 if len(placed) == n:
                     return placed
     return []
+
+
+def top_down_near(yaw: float, xy: Sequence[float]) -> tuple[float, float, float, float]:
+    """top_down(yaw) for a grasp at xy (m, base frame), the yaw taken mod 180 deg (the fingers
+    are alike) so that the last wrist joint sits mid-range.
+
+    That joint turns by about 1.2 x the object's azimuth less the yaw (measured with the
+    planner's IK); top_down's fixed yaw range puts it at its limit for objects off to the
+    side, where straight moves then fail with joint jumps.
+    """
+    middle = np.pi / 4 + 1.2 * np.arctan2(xy[1], xy[0])
+    yaw = middle + (yaw - middle + np.pi / 2) % np.pi - np.pi / 2
+    return tuple(Rotation.from_euler("xz", [np.pi, yaw]).as_quat())
 
 
 # The open hand pointing down, measured (AABB) in the grasp target's frame: the fingers reach

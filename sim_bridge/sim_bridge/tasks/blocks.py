@@ -2,8 +2,9 @@
 
 Cubes of several colours lie on the table beside a stacking zone (a marking). The expert
 builds towers one block at a time: above the block, grasp, lift, above the tower, lower and
-release (five keyposes a block, as RLBench's stack_blocks waypoints). Towers are read from
-the simulator: blocks resting on the table with blocks resting squarely on top of them.
+release (RLBench's five stack_blocks waypoints), and straight up again before the next block.
+Towers are read from the simulator: blocks resting on the table with blocks resting squarely
+on top of them.
 """
 
 from __future__ import annotations
@@ -15,8 +16,10 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
-from .assets import COLOR_NAMES, NEAR_GRASP_X, grasped, hand_clearance, rgba, scatter
-from .base import ObjectInfo, Task, TaskKind, Waypoint, top_down
+from .assets import (
+    COLOR_NAMES, NEAR_GRASP_X, add_cube, grasped, hand_clearance, rgba, scatter, top_down_near,
+)
+from .base import ObjectInfo, Task, TaskKind, Waypoint
 
 BLOCK_HALF = 0.022  # m: 4.4 cm cubes
 BLOCK_SIZE = 2 * BLOCK_HALF
@@ -49,9 +52,8 @@ class _BlocksTask(Task):
         spots = scatter(self.rng, len(self.colors), 0.1, x=NEAR_GRASP_X, avoid=[self.zone], avoid_gap=0.14)
         self.blocks: list[int] = []
         for k, (color, xy) in enumerate(zip(self.colors, spots)):
-            orn = Rotation.from_euler("z", self.rng.uniform(-np.pi / 4, np.pi / 4)).as_quat()
-            self.blocks.append(self.world.add_box(f"block_{k}", (BLOCK_HALF,) * 3, (*xy, BLOCK_HALF), rgba(color),
-                                                  mass=0.05, orientation=orn))
+            yaw = float(self.rng.uniform(-np.pi / 4, np.pi / 4))
+            self.blocks.append(add_cube(self.world, f"block_{k}", BLOCK_HALF, (*xy, BLOCK_HALF), rgba(color), yaw))
 
     def block_pose(self, block: int) -> tuple[np.ndarray, float]:
         """Centre (m, base frame) and yaw (rad) of a block."""
@@ -100,7 +102,7 @@ class _BlocksTask(Task):
         planned move away could sweep it off."""
         name = self.world.names[block]
         center, _ = self.block_pose(block)
-        grasp = top_down(self._grasp_yaw(block))
+        grasp = top_down_near(self._grasp_yaw(block), center[:2])
         z = center[2] + GRASP_ABOVE_CENTER
         pick_allowed = (name, "table")
         yield Waypoint((center[0], center[1], z + LIFT), grasp, "open")
@@ -109,7 +111,7 @@ class _BlocksTask(Task):
         place_z = BLOCK_HALF + level * BLOCK_SIZE + DROP + GRASP_ABOVE_CENTER
         below = tuple(self.world.names[b] for b in self.blocks
                       if np.linalg.norm(self.block_pose(b)[0][:2] - xy) < STACK_TOLERANCE and b != block)
-        place = top_down(yaw)
+        place = top_down_near(yaw, xy)
         yield Waypoint((xy[0], xy[1], place_z + LIFT), place, "close")
         yield Waypoint((xy[0], xy[1], place_z), place, "open", "linear", (name, "table") + below)
         if retreat:
@@ -235,7 +237,3 @@ class ConditionBlock(_BlocksTask):
         base, rest = targets[0], targets[1:self.count]
         black = [b for b, c in zip(self.blocks, self.colors) if c == "black"]
         yield from self.build_tower(self.block_pose(base)[0][:2], rest + black, first_level=1)
-
-    def debug(self):
-        return " ".join(f"{k}:{np.round(self.block_pose(b)[0],3)}" for k, b in enumerate(self.blocks)) + f" towers {self.towers()}"
-_BlocksTask.debug = ConditionBlock.debug

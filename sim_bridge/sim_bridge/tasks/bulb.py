@@ -108,6 +108,3 @@ class LightBulbIn(Task):
             *(self.object_info(f"holder_{c}", kind="bulb_holder") for c in self.colors),
             self.object_info("lamp", kind="lamp"),
         ]
-
-    def debug(self):  # DEBUG-REMOVE
-        return f"bulb {np.round(p.getBasePositionAndOrientation(self.bulbs[self.color], physicsClientId=self.world.client)[0], 3)} seated {self.screw.seated()} turned {self.screw.turned:.2f}"

@@ -52,13 +52,20 @@ def is_pressed(world: World, body: int) -> bool:
     return p.getJointState(body, 0, physicsClientId=world.client)[0] > PRESSED_AT
 
 
-def press(cap_top: np.ndarray, name: str, previous: tuple[str, ...] = (), yaw: float = 0.0) -> Iterator[Waypoint]:
+def cap_top(world: World, body: int) -> np.ndarray:
+    """The centre of a button's cap top (m, base frame), now."""
+    lo, hi = world.aabb(body, 0)
+    return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2]])
+
+
+def press(top: np.ndarray, name: str, previous: tuple[str, ...] = (), yaw: float = 0.0) -> Iterator[Waypoint]:
     """Two waypoints: above the cap (m, base frame), then straight down past the press point,
     fingers closed, the hand turned by yaw (rad). `previous`: a body the move away may still
     touch (the last button pressed)."""
     down = top_down(yaw)
-    yield Waypoint(tuple(cap_top + np.array([0, 0, 0.08])), down, "close", "plan", previous)
-    yield Waypoint(tuple(cap_top + np.array([0, 0, FINGERTIP_BELOW_EE - PRESS_DEPTH])), down, "close", "linear", (name,))
+    yield Waypoint(tuple(top + np.array([0, 0, 0.08])), down, "close", "plan", previous)
+    pressed = top + np.array([0, 0, FINGERTIP_BELOW_EE - PRESS_DEPTH])
+    yield Waypoint(tuple(pressed), down, "close", "linear", (name,))
 
 
 class _ButtonsTask(Task):
@@ -103,8 +110,7 @@ class _ButtonsTask(Task):
             self._down[color] = down
 
     def cap_top(self, color: str) -> np.ndarray:
-        lo, hi = self.world.aabb(self.buttons[color], 0)
-        return np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2]])
+        return cap_top(self.world, self.buttons[color])
 
     def press_in_order(self, colors: list[str]) -> Iterator[Waypoint]:
         """For each button: above its cap, then straight down past the press point.

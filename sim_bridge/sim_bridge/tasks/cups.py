@@ -3,7 +3,8 @@
 A cup is one rigid body: a round bottom and eight walls leaning outwards (a tapered
 octagon), so that cups nest when their octagons line up. The expert grips a cup from above
 across two opposite walls, near the rim, and sets cups down with their octagons aligned
-to the cup below. Five keyposes a cup: above, grasp, lift, above the goal, lower and release.
+to the cup below. Five keyposes a cup (above, grasp, lift, above the goal, lower and
+release), and one more between cups: straight up out of the rim.
 """
 
 from __future__ import annotations
@@ -15,8 +16,10 @@ import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from ..world.world import World
-from .assets import COLOR_NAMES, NEAR_GRASP_X, Box, Cylinder, add_rigid, grasped, hand_clearance, rgba, scatter
-from .base import ObjectInfo, Task, TaskKind, Waypoint, top_down
+from .assets import (
+    COLOR_NAMES, NEAR_GRASP_X, Box, Cylinder, add_rigid, grasped, hand_clearance, rgba, scatter, top_down_near,
+)
+from .base import ObjectInfo, Task, TaskKind, Waypoint
 
 CUP_BOTTOM_APOTHEM = 0.016  # m, wall mid-surface at the bottom
 CUP_TOP_APOTHEM = 0.026  # m, at the rim: 5.6 cm across, 8 mm inside each open finger
@@ -32,7 +35,7 @@ TAPER = (CUP_TOP_APOTHEM - CUP_BOTTOM_APOTHEM) / CUP_HEIGHT
 NEST_RISE = CUP_WALL / TAPER
 GRASP_BELOW_RIM = 0.02  # m: the palm stays 1.5 cm above the rim, the fingertips 3 cm below it
 DROP = 0.005  # m above its resting height at which a cup is let go
-# Nested cups touch wall to wall, so a millimetre off centre holds a cup ~1 cm higher: a cup
+# Nested cups touch wall to wall, so a millimetre off centre holds a cup 7 mm higher: a cup
 # goes into another from just above the rim and falls the rest of the way, centring itself.
 NEST_DROP = 0.025
 LIFT = 0.12  # m
@@ -103,7 +106,7 @@ class _CupsTask(Task):
     def pick(self, color: str) -> Iterator[Waypoint]:
         """Above the cup, grasp near the rim, lift."""
         bottom, _ = self.cup_pose(color)
-        grasp = top_down(self._grasp_yaw(color))
+        grasp = top_down_near(self._grasp_yaw(color), bottom[:2])
         z = bottom[2] + CUP_HEIGHT - GRASP_BELOW_RIM
         allowed = (f"cup_{color}", "table")
         yield Waypoint((bottom[0], bottom[1], z + 0.1), grasp, "open")
@@ -118,11 +121,11 @@ class _CupsTask(Task):
         Reads the held cup's offset in the hand."""
         state = self.world.robot.state()
         bottom, cup_yaw = self.cup_pose(color)
-        hand_x = Rotation.from_quat(state.ee_orientation).apply([1.0, 0.0, 0.0])  # top_down(a): (cos a, sin a, 0)
+        hand_x = Rotation.from_quat(state.ee_orientation).apply([1.0, 0.0, 0.0])  # top_down: (cos yaw, sin yaw, 0)
         hand_yaw = float(np.arctan2(hand_x[1], hand_x[0]))
         # The hand yaw that turns the cup by a multiple of SECTOR onto `yaw`, nearest the current one.
         turn = (yaw - cup_yaw + SECTOR / 2) % SECTOR - SECTOR / 2
-        hand = top_down(hand_yaw + turn)
+        hand = top_down_near(hand_yaw + turn, xy)
         offset = Rotation.from_euler("z", turn).apply(state.ee_position - bottom)
         goal = np.array([xy[0], xy[1], bottom_z + drop]) + offset
         yield Waypoint(tuple(goal + [0.0, 0.0, 0.08]), hand, "close")
@@ -155,9 +158,6 @@ class _CupsTask(Task):
     def objects(self) -> list[ObjectInfo]:
         return [self.object_info(f"cup_{c}", color=c, rgba=rgba(c), kind="cup") for c in self.cup_colors]
 
-    def debug(self):  # DEBUG-REMOVE
-        return " ".join(f"{c}:{np.round(self.cup_pose(c)[0],3)},{self.cup_pose(c)[1]:.2f}" for c in self.cup_colors)
-
 
 class StackCups(_CupsTask):
     """Variation v: stack the other two cups on the cup of colour v."""
@@ -170,8 +170,12 @@ class StackCups(_CupsTask):
         return COLOR_NAMES[self.variation]
 
     def build(self) -> None:
-        others = [str(c) for c in self.rng.choice([c for c in COLOR_NAMES if c != self.target], 2, replace=False)]
-        self.add_cups([self.target] + others, scatter(self.rng, 3, 0.14, x=NEAR_GRASP_X))
+        self.add_cups(self.colors(), scatter(self.rng, 3, 0.14, x=NEAR_GRASP_X))
+
+    def colors(self) -> list[str]:
+        """The three cups' colours, the target's first."""
+        others = self.rng.choice([c for c in COLOR_NAMES if c != self.target], 2, replace=False)
+        return [self.target] + [str(c) for c in others]
 
     def instructions(self) -> list[str]:
         c = self.target
@@ -184,7 +188,6 @@ class StackCups(_CupsTask):
 
     def expert(self) -> Iterator[Waypoint]:
         yield from self.stack_on(self.target)
-
 
 
 WELL_INNER_HALF = 0.028  # m: 6 mm around a cup's bottom at its corners
@@ -240,7 +243,7 @@ class PlaceCups(_CupsTask):
     def seated(self, color: str) -> bool:
         """The cup stands upright in one of the wells, on the plate."""
         bottom, _ = self.cup_pose(color)
-        pos, orn = p.getBasePositionAndOrientation(self.cups[color], physicsClientId=self.world.client)
+        orn = p.getBasePositionAndOrientation(self.cups[color], physicsClientId=self.world.client)[1]
         upright = Rotation.from_quat(orn).apply([0.0, 0.0, 1.0])[2] > 0.98
         in_well = min(np.linalg.norm(bottom[:2] - w) for w in self.wells) < 0.008
         return bool(upright and in_well and abs(bottom[2] - 2 * HOLDER_PLATE[2]) < 0.005)
@@ -276,10 +279,10 @@ class StackCupsBlocks(StackCups):
     name = "stack_cups_blocks"
 
     def build(self) -> None:
-        others = [str(c) for c in self.rng.choice([c for c in COLOR_NAMES if c != self.target], 2, replace=False)]
+        colors = self.colors()
         *spots, pile = scatter(self.rng, 4, 0.15, x=NEAR_GRASP_X)
-        self.add_cups([self.target] + others, spots)
-        block_colors = [self.target, self.target] + others
+        self.add_cups(colors, spots)
+        block_colors = [self.target] + colors
         self.rng.shuffle(block_colors)
         self.pile_colors = block_colors
         # A loose 2 x 2 pile, turned at random.
@@ -305,4 +308,3 @@ class StackCupsBlocks(StackCups):
     def objects(self) -> list[ObjectInfo]:
         return super().objects() + [self.object_info(f"block_{k}", color=c, rgba=rgba(c), kind="block")
                                     for k, c in enumerate(self.pile_colors)]
-

@@ -9,18 +9,23 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
-from .assets import grasped
+from .assets import add_cube, grasped
 from .base import ObjectInfo, TaskKind, Waypoint, facing_forward, top_down
 from .drawers import _DrawerTask
 
 ITEM_HALF = 0.02  # m: a 4 cm cube
 ITEM_RGBA = (0.9, 0.45, 0.1, 1.0)
 GRASP_ABOVE_CENTER = 0.005  # m
-DROP = 0.02  # m above the drawer floor at which the item is let go (tilted, its lowest edge is 7 mm lower)
+DROP = 0.02  # m above the drawer floor at which the item is let go (tilted, its lowest edge is 8 mm lower)
 LIFT = 0.1  # m: higher above the cabinet's top leaves the reach
 MAX_REACH = 0.56  # m from the robot's base axis to the item on the cabinet
 PULL = 0.21  # m the drawer is pulled out (of its 0.22 m travel): room for the hand
-PLACE_TILT = 0.45  # rad
+# How the hand holds the item over the drawer: tilted out of the cabinet and shifted along the
+# drawer's width (away from the robot; the palm stays between the tray's walls). Measured over
+# 12 bottom-drawer scenes: 2-12 arm poses reach the drop point upright-ish (0.45 rad, no
+# shift), 8-20 with these.
+PLACE_TILT = 0.6  # rad
+PLACE_SHIFT = 0.04  # m
 
 
 class PutItemInDrawer(_DrawerTask):
@@ -37,9 +42,8 @@ class PutItemInDrawer(_DrawerTask):
         reachable = [xy for xy in spots if np.linalg.norm(xy) < MAX_REACH]
         xy = reachable[0] if reachable else min(spots, key=lambda q: float(np.linalg.norm(q)))
         top = self.size.plinth + self.size.height
-        orn = Rotation.from_euler("z", self.rng.uniform(-np.pi / 4, np.pi / 4)).as_quat()
-        self.item = self.world.add_box("item", (ITEM_HALF,) * 3, (*xy, top + ITEM_HALF), ITEM_RGBA, mass=0.05,
-                                       orientation=orn)
+        yaw = float(self.rng.uniform(-np.pi / 4, np.pi / 4))
+        self.item = add_cube(self.world, "item", ITEM_HALF, (*xy, top + ITEM_HALF), ITEM_RGBA, yaw)
 
     def instructions(self) -> list[str]:
         d = self.drawer
@@ -101,7 +105,7 @@ class PutItemInDrawer(_DrawerTask):
         yield Waypoint((item[0], item[1], z + LIFT), pick, "open")
         yield Waypoint((item[0], item[1], z), pick, "close", "linear", ("item", "cabinet"))
         yield Waypoint((item[0], item[1], z + LIFT), pick, "close", "linear", ("item", "cabinet"))
-        spot = self.drop_point() + np.array([0.0, 0.0, GRASP_ABOVE_CENTER])
+        spot = self.drop_point() - PLACE_SHIFT * width + np.array([0.0, 0.0, GRASP_ABOVE_CENTER])
         yield Waypoint(tuple(spot + [0.0, 0.0, LIFT]), place, "close")
         # Planned, not a straight line: the arm pose that reaches down past the handles is not
         # always the one that continues from above.

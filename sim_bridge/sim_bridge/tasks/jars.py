@@ -16,7 +16,7 @@ import pybullet as p
 
 from .assets import COLOR_NAMES, ScrewMonitor, add_cylinder, rgba, scatter
 from .base import ObjectInfo, Task, TaskKind, Waypoint, top_down
-from .buttons import add_button, is_pressed, press
+from .buttons import add_button, cap_top, is_pressed, press
 
 JAR_RADIUS = 0.028
 JAR_HEIGHT = 0.09
@@ -162,7 +162,9 @@ class CloseJarBanana(_JarTask):
 
     def build(self) -> None:
         super().build()
-        yaw = float(np.arctan2(*(self.banana_xy - self.jar_xy[self.target_color])[::-1])) + np.pi / 2
+        # Lying across the line from the jar, as if dropped beside it.
+        out = self.banana_xy - self.jar_xy[self.target_color]
+        yaw = float(np.arctan2(out[1], out[0])) + np.pi / 2
         orn = (0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2))
         self.world.add_box("banana", BANANA_HALF, (*self.banana_xy, BANANA_HALF[2]), BANANA_RGBA, orientation=orn)
 
@@ -208,14 +210,12 @@ class ButtonCloseJar(_JarTask):
         # Straight up first: a sideways move would sweep the open fingers through the lid.
         up = (turn.position[0], turn.position[1], turn.position[2] + 0.06)
         yield Waypoint(up, turn.orientation, "open", "linear", turn.allowed + ("lid",))
-        lo, hi = self.world.aabb(self.button, 0)
-        top = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2]])
+        top = cap_top(self.world, self.button)
         # The hand's narrow side towards the nearest jar: its palm passes below the jars' tops.
         jar = min(self.jar_xy.values(), key=lambda xy: float(np.linalg.norm(xy - top[:2])))
-        yield from press(top, f"button_{self.button_color}", yaw=float(np.arctan2(*(jar - top[:2])[::-1])))
+        to_jar = jar - top[:2]
+        yield from press(top, f"button_{self.button_color}", yaw=float(np.arctan2(to_jar[1], to_jar[0])))
 
     def objects(self) -> list[ObjectInfo]:
         c = self.button_color
         return super().objects() + [self.object_info(f"button_{c}", color=c, rgba=rgba(c), kind="button")]
-    def debug(self):
-        return f"lid {np.round(p.getBasePositionAndOrientation(self.lid, physicsClientId=self.world.client)[0], 3)} seated {self.screw.seated()} turned {self.screw.turned:.2f} pressed {self.pressed_after_closing}"

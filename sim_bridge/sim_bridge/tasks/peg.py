@@ -48,13 +48,15 @@ def ring() -> tuple[Box, ...]:
     )
 
 
+SPOKE_OFFSETS = (np.arange(SPOKES) - (SPOKES - 1) / 2) * SPOKE_SPACING  # m along the base's local y
+
+
 def spokes(colors: list[str]) -> tuple[Box, ...]:
     """A base plate with a row of spokes along its local y, origin at the plate's bottom centre."""
-    offsets = (np.arange(len(colors)) - (len(colors) - 1) / 2) * SPOKE_SPACING
     plate = Box(BASE_HALF, (0, 0, BASE_HALF[2]), BASE_RGBA)
     return (plate,) + tuple(
         Box((SPOKE_HALF, SPOKE_HALF, SPOKE_HEIGHT / 2), (0, y, 2 * BASE_HALF[2] + SPOKE_HEIGHT / 2), rgba(c))
-        for c, y in zip(colors, offsets)
+        for c, y in zip(colors, SPOKE_OFFSETS)
     )
 
 
@@ -75,20 +77,15 @@ class InsertOntoSquarePeg(Task):
         self.colors = [self.color] + others
         self.rng.shuffle(self.colors)
         base_xy = np.array([self.rng.uniform(0.5, 0.56), self.rng.uniform(-0.04, 0.06)])
-        self.base_yaw = float(self.rng.uniform(-0.3, 0.3))
-        self.add_spokes(base_xy)
-        along = np.array([-np.sin(self.base_yaw), np.cos(self.base_yaw)])
+        yaw = float(self.rng.uniform(-0.3, 0.3))
+        add_rigid(self.world, "spokes", spokes(self.colors), (*base_xy, 0.0), yaw=yaw)
+        along = np.array([-np.sin(yaw), np.cos(yaw)])
+        self.spoke_xy = {c: base_xy + y * along for c, y in zip(self.colors, SPOKE_OFFSETS)}
+        self.spoke_top = 2 * BASE_HALF[2] + SPOKE_HEIGHT
         plate = [base_xy + t * BASE_HALF[1] * along for t in np.linspace(-1, 1, 5)]
         ring_xy = scatter(self.rng, 1, 0.0, x=(0.34, 0.46), y=(-0.22, 0.1), avoid=plate, avoid_gap=0.13)[0]
         self.ring = add_rigid(self.world, "ring", ring(), (*ring_xy, RING_HALF_HEIGHT),
                               yaw=float(self.rng.uniform(-np.pi / 4, np.pi / 4)), mass=0.05, friction=1.0)
-
-    def add_spokes(self, base_xy: np.ndarray) -> None:
-        self.spoke_base = add_rigid(self.world, "spokes", spokes(self.colors), (*base_xy, 0.0), yaw=self.base_yaw)
-        offsets = (np.arange(SPOKES) - (SPOKES - 1) / 2) * SPOKE_SPACING
-        along = np.array([-np.sin(self.base_yaw), np.cos(self.base_yaw)])
-        self.spoke_xy = {c: base_xy + y * along for c, y in zip(self.colors, offsets)}
-        self.spoke_top = 2 * BASE_HALF[2] + SPOKE_HEIGHT
 
     def instructions(self) -> list[str]:
         c = self.color
@@ -134,9 +131,3 @@ class InsertOntoSquarePeg(Task):
             for c, xy in self.spoke_xy.items()
         ]
         return [self.object_info("ring", kind="ring"), self.object_info("spokes", kind="peg_base")] + spokes_info
-
-    def debug(self):
-        c = self.world.client
-        r = self.world.robot.body_id
-        cs = [(l, [(x[2], x[4]) for x in p.getContactPoints(bodyA=r, linkIndexA=l, physicsClientId=c)]) for l in (9, 10)]
-        return f"ring {np.round(self.ring_pose()[0], 3)} spoke {np.round(self.spoke_xy[self.color], 3)} contacts {cs}"

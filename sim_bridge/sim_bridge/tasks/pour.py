@@ -1,8 +1,8 @@
 """pour_from_cup_to_cup (additional novel): pour the liquid from one cup into another.
 
-The liquid is a few dozen small spheres in the source cup (the cups of cups.py). Success
-is physical: enough of them have to end up inside the target cup. The expert grips the
-source cup, holds it beside the target and tips it about the finger axis, so that the cup's
+The liquid is 25 small spheres in the source cup (the cups of cups.py). Success is physical:
+enough of them have to end up inside the target cup. The expert grips the source cup, holds
+it above and just behind the target and tips it about the finger axis, so that the cup's
 mouth turns away from the fingers and over the target.
 """
 
@@ -14,9 +14,9 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
-from .assets import COLOR_NAMES, rgba, scatter
+from .assets import COLOR_NAMES, scatter
 from .base import ObjectInfo, Waypoint, top_down
-from .cups import CUP_BOTTOM_APOTHEM, CUP_HEIGHT, CUP_TOP_APOTHEM, CUP_WALL, GRASP_BELOW_RIM, TAPER, _CupsTask
+from .cups import CUP_BOTTOM_APOTHEM, CUP_HEIGHT, CUP_WALL, TAPER, _CupsTask
 
 PARTICLE_RADIUS = 0.0055  # m
 PARTICLE_MASS = 0.002  # kg
@@ -101,9 +101,7 @@ class PourFromCupToCup(_CupsTask):
         # Hand x along the pour: tipping about the finger axis (hand y) swings the mouth that
         # way, clear of the fingers.
         d = np.array([1.0, 0.0])
-        upright = Rotation.from_quat(top_down(0.0))
-        if upright.apply([1.0, 0.0, 0.0])[:2] @ d < 0:  # top_down wrapped the yaw by 180 deg
-            upright = Rotation.from_euler("z", np.pi) * upright
+        upright = Rotation.from_quat(top_down(0.0))  # hand x = +x
         finger_axis = upright.apply([0.0, 1.0, 0.0])
         tipped = Rotation.from_rotvec(TILT * finger_axis) * upright
         if tipped.apply([0.0, 0.0, -1.0])[:2] @ d < 0:  # the cup's up must turn towards the target
@@ -120,6 +118,3 @@ class PourFromCupToCup(_CupsTask):
         liquid = ObjectInfo("liquid", tuple(((lo + hi) / 2).tolist()), tuple((hi - lo).tolist()),
                             attributes={"kind": "liquid", "particles": str(len(self.particles))})
         return super().objects() + [liquid]
-
-    def debug(self):  # DEBUG-REMOVE
-        return f"in source {self.in_cup(self.source)} in target {self.in_cup(self.target)} of {len(self.particles)}"
