@@ -8,7 +8,9 @@ import pybullet as p
 import pytest
 
 from sim_bridge.expert import ExpertRunner
-from sim_bridge.tasks import TASKS, TaskKind, UnknownTaskError, make_task, task_class
+from sim_bridge.tasks import TASKS, LayoutError, TaskKind, UnknownTaskError, make_task, task_class
+from sim_bridge.tasks.assets import scatter
+from sim_bridge.tasks.slide_block import SlideBlockToColorTarget
 from sim_bridge.world.world import World
 
 PAPER_TASKS = {
@@ -108,3 +110,24 @@ def test_drawer_success_follows_the_joint(world):
     p.resetJointState(task.body, 1, 0.1, physicsClientId=world.client)
     assert not task.success()
     assert np.isclose(task.opening(), 0.1)
+
+
+def test_scatter_gives_up_on_a_table_too_small_with_the_constraints():
+    rng = np.random.default_rng(0)
+    assert len(scatter(rng, 3, 0.1)) == 3
+    with pytest.raises(LayoutError, match=r"4 objects 0\.3 m apart in x \(0\.34, 0\.58\)"):
+        scatter(rng, 4, 0.3)
+    with pytest.raises(LayoutError, match="0.5 m clear of 1 other"):
+        scatter(rng, 1, 0.0, avoid=[np.array([0.46, 0.0])], avoid_gap=0.5)
+
+
+class _CrowdedSlide(SlideBlockToColorTarget):
+    name = "crowded_slide"
+
+    def build(self) -> None:
+        scatter(self.rng, 6, 0.4)
+
+
+def test_a_scene_that_cannot_be_laid_out_names_the_task(world):
+    with pytest.raises(LayoutError, match="crowded_slide variation 1 seed 7: cannot place 6 objects 0.4 m apart"):
+        _CrowdedSlide(world, 1, 7)

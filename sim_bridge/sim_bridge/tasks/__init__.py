@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..world.world import World
-from .base import ObjectInfo, Task, TaskKind, Waypoint
+from .base import LayoutError, ObjectInfo, Task, TaskKind, Waypoint
 from .blocks import ConditionBlock, StackBlocks
 from .bulb import LightBulbIn
 from .button_shapes import PushButtonsShape
@@ -48,4 +48,4 @@ def make_task(name: str, world: World, variation: int, seed: int) -> Task:
     return task_class(name)(world, variation, seed)
 
 
-__all__ = ["TASKS", "ObjectInfo", "Task", "TaskKind", "UnknownTaskError", "Waypoint", "make_task", "task_class"]
+__all__ = ["TASKS", "LayoutError", "ObjectInfo", "Task", "TaskKind", "UnknownTaskError", "Waypoint", "make_task", "task_class"]

@@ -19,6 +19,7 @@ from gravmad_core.foundation.vocabulary import COLORS
 from gravmad_core.motion.panda import FINGER_JOINTS as PANDA_FINGER_LINKS  # a finger's link = its joint
 
 from ..world.world import World
+from .base import LayoutError
 
 # The RLBench colour set of the core's vocabulary (name -> rgb), used for colour variations.
 COLOR_NAMES: tuple[str, ...] = tuple(COLORS)
@@ -195,17 +196,23 @@ def add_cylinder(world: World, name: str, radius: float, length: float, position
 NEAR_GRASP_X = (0.38, 0.58)
 
 
+SCATTER_RESTARTS = 100  # fresh layouts tried before the constraints count as unsatisfiable
+
+
 def scatter(rng: np.random.Generator, n: int, min_gap: float, x: tuple[float, float] = (0.34, 0.58),
             y: tuple[float, float] = (-0.22, 0.22), avoid: Sequence[np.ndarray] = (),
             avoid_gap: float | None = None) -> list[np.ndarray]:
     """n table positions (m, base frame) at least min_gap apart and avoid_gap (default
     min_gap) from the positions in `avoid`, seeded.
 
-    Placed one at a time (resampling a placement that does not fit), restarting when the
-    table is too crowded for the next one.
+    Placed one at a time (resampling a placement that does not fit, 200 n tries), starting
+    again when the table is too crowded for the next one; LayoutError, naming the
+    constraints, after SCATTER_RESTARTS such starts (Task adds the task, variation and seed).
     """
     avoid_gap = min_gap if avoid_gap is None else avoid_gap
-    while n > 0:
+    if n <= 0:
+        return []
+    for _ in range(SCATTER_RESTARTS):
         placed: list[np.ndarray] = []
         for _ in range(200 * n):
             xy = np.array([rng.uniform(*x), rng.uniform(*y)])
@@ -214,7 +221,10 @@ def scatter(rng: np.random.Generator, n: int, min_gap: float, x: tuple[float, fl
                 placed.append(xy)
                 if len(placed) == n:
                     return placed
-    return []
+    raise LayoutError(
+        f"cannot place {n} objects {min_gap} m apart in x {x} m, y {y} m, {avoid_gap} m clear of "
+        f"{len(avoid)} other positions ({SCATTER_RESTARTS} layouts of {200 * n} tries)"
+    )
 
 
 def top_down_near(yaw: float, xy: Sequence[float]) -> tuple[float, float, float, float]:

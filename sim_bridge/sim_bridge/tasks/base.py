@@ -74,6 +74,10 @@ def facing_forward(yaw: float = 0.0) -> tuple[float, float, float, float]:
     return tuple(hand.as_quat())
 
 
+class LayoutError(RuntimeError):
+    """A scene's objects do not fit on the table under its layout constraints."""
+
+
 class Task(abc.ABC):
     """A task builds its scene for (variation, seed) in a World with its own seeded RNG."""
 
@@ -92,7 +96,10 @@ class Task(abc.ABC):
         self.seed = seed
         self.rng = np.random.default_rng([seed, variation])
         world.reset()
-        self.build()
+        try:
+            self.build()
+        except LayoutError as e:
+            raise LayoutError(f"{self.name} variation {variation} seed {seed}: {e}") from e
         self._instruction = str(self.rng.choice(self.instructions()))
         self.settle()
 
