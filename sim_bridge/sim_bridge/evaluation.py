@@ -3,27 +3,39 @@ the task's step limit: the GravMap of the current sub-goal, the policy's next ke
 motion planner, the simulator; success from the task.
 
 The detector, planner, progress tracker, predictor and motion planner are the core's, the
-same code the ROS nodes call.
+same code the ROS nodes call. `evaluate` compares several checkpoints on the same episodes
+and `write_report` writes the paper-style table, the JSON and a bar chart.
 """
 
 from __future__ import annotations
 
+import json
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
+from scipy.stats import rankdata
 
-from gravmad_core.foundation.detector import ManualDetector
-from gravmad_core.foundation.planner import OfflinePlanner
+from gravmad_core.fileio import atomic_write_bytes
+from gravmad_core.foundation.detector import DetectionError, Detector, ManualDetector
+from gravmad_core.foundation.llm import LlmError
+from gravmad_core.foundation.pipeline import FoundationSettings, build_foundation
+from gravmad_core.foundation.planner import OfflinePlanner, Planner
 from gravmad_core.foundation.progress import ProgressTracker
+from gravmad_core.model.checkpoint import read_checkpoint_meta
 from gravmad_core.model.inference import KeyposePredictor
 
 from . import foundation_glue as glue
 from .expert import ExpertFailed, ExpertRunner
-from .tasks import make_task
+from .tasks import UnknownTaskError, make_task, task_class
 from .tasks.base import Waypoint
 from .world.world import World
+
+GIF_EVERY = 8  # control ticks between GIF frames (about 12 frames per simulated second)
+FIRST_SEED = 10_000  # the first episode of each task (seed set 0, episode 0)
 
 
 @dataclass
@@ -35,19 +47,31 @@ class EpisodeResult:
     steps: int
     reason: str  # why it ended: "success", "step limit", a planning failure, a refused plan
     keypose_ms: list[float] = field(default_factory=list)  # policy inference per keypose
+    context_ms: float = 0.0  # detect + plan
     episode_s: float = 0.0
 
 
 def run_episode(predictor: KeyposePredictor, world: World, runner: ExpertRunner, task_name: str,
-                variation: int, seed: int) -> EpisodeResult:
-    """One episode of `task_name` (variation, seed) driven by the policy."""
+                variation: int, seed: int, detector: Detector | None = None, planner: Planner | None = None,
+                on_tick: Callable[[], None] = lambda: None) -> EpisodeResult:
+    """One episode of `task_name` (variation, seed) driven by the policy (manual context and
+    the offline planner unless given); `on_tick` runs after each control period."""
     start = time.perf_counter()
+    detector = detector or ManualDetector()
+    planner = planner or OfflinePlanner()
     task = make_task(task_name, world, variation, seed)
-    observation, _ = glue.observe(task)
-    plan = OfflinePlanner().plan(task.instruction, ManualDetector().detect(task.instruction, observation))
     result = EpisodeResult(task_name, variation, seed, False, 0, "")
-    if not plan.ok:
+    observation, _ = glue.observe(task)
+    try:
+        plan = planner.plan(task.instruction, detector.detect(task.instruction, observation))
+    except (DetectionError, LlmError) as e:
+        plan = None
+        result.reason = f"detection failed: {e}"
+    result.context_ms = 1000 * (time.perf_counter() - start)
+    if plan is not None and not plan.ok:
         result.reason = f"plan refused: {plan.error}"
+    if plan is None or not plan.ok:
+        result.episode_s = time.perf_counter() - start
         return result
     tracker = ProgressTracker(plan)
     # Anything but the table may be touched: the policy's keyposes grasp and push objects.
@@ -69,7 +93,7 @@ def run_episode(predictor: KeyposePredictor, world: World, runner: ExpertRunner,
         waypoint = Waypoint(tuple(keypose.position), tuple(keypose.quat_xyzw),
                             "open" if keypose.gripper_open > 0.5 else "close", "plan", allowed)
         try:
-            runner.run_waypoints(task, [waypoint])
+            runner.run_waypoints(task, [waypoint], on_tick)
         except ExpertFailed as e:
             result.reason = f"keypose {step} unreachable: {e}"
             break
@@ -83,50 +107,179 @@ def run_episode(predictor: KeyposePredictor, world: World, runner: ExpertRunner,
     return result
 
 
-_rig: tuple[KeyposePredictor, World, ExpertRunner] | None = None
+@dataclass(frozen=True)
+class EvalSettings:
+    """The protocol: `episodes` per seed set and task, `seeds` sets; seed set s uses episode
+    seeds 10_000 * (s + 1) + i (apart from the recording seeds), the variations in turn."""
+
+    tasks: tuple[str, ...]
+    episodes: int = 25
+    seeds: int = 3
+    workers: int = 1
+    sampling_steps: int | None = None  # None: the policy's fast sampler; >= diffusion steps: DDPM
+    foundation: FoundationSettings = FoundationSettings()
+    gif_dir: str | None = None  # a GIF of the first episode of each task, when set
+
+    def __post_init__(self) -> None:
+        if not self.tasks:
+            raise ValueError("name at least one task")
+        for t in self.tasks:
+            try:
+                task_class(t)
+            except UnknownTaskError as e:
+                raise ValueError(str(e)) from None
+        if self.episodes < 1 or self.seeds < 1 or self.workers < 1:
+            raise ValueError("episodes, seeds and workers must be positive")
+
+    def jobs(self) -> list[tuple[str, int, int]]:
+        return [(t, i % task_class(t).variation_count, 10_000 * (s + 1) + i)
+                for t in self.tasks for s in range(self.seeds) for i in range(self.episodes)]
 
 
-def _init(checkpoint: str, sampling_steps: int | None) -> None:
+class _Rig:
+    """What one evaluation process holds: the predictor, a world, the motion planner and the
+    foundation backends."""
+
+    def __init__(self, checkpoint: str, settings: EvalSettings, label: str) -> None:
+        self.predictor = KeyposePredictor.from_checkpoint(checkpoint, settings.sampling_steps)
+        cameras = glue.ALL_CAMERAS if settings.foundation.detector == "som" else ("front",)
+        self.world, self.runner = World(cameras), ExpertRunner()
+        self.detector, self.planner = build_foundation(settings.foundation)
+        self.label = label
+        self.gif_dir = Path(settings.gif_dir) if settings.gif_dir else None
+
+    def episode(self, job: tuple[str, int, int]) -> EpisodeResult:
+        task, variation, seed = job
+        frames: list[np.ndarray] = []
+        ticks = [0]
+        record = self.gif_dir is not None and seed == FIRST_SEED
+
+        def grab() -> None:
+            ticks[0] += 1
+            if record and ticks[0] % GIF_EVERY == 0:
+                frames.append(self.world.render(["front"])["front"].rgb)
+
+        result = run_episode(self.predictor, self.world, self.runner, task, variation, seed, self.detector,
+                             self.planner, grab)
+        if record and frames:
+            import imageio.v3 as iio
+
+            out = self.gif_dir / f"{self.label}_{task}_v{variation}_s{seed}.gif"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_bytes(out, iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=80, loop=0))
+        return result
+
+
+_rig: _Rig | None = None
+
+
+def _init(checkpoint: str, settings: EvalSettings, label: str) -> None:
     global _rig
-    _rig = (KeyposePredictor.from_checkpoint(checkpoint, sampling_steps), World(("front",)), ExpertRunner())
+    _rig = _Rig(checkpoint, settings, label)
 
 
 def _episode(job: tuple[str, int, int]) -> EpisodeResult:
-    predictor, world, runner = _rig
-    return run_episode(predictor, world, runner, *job)
+    return _rig.episode(job)
 
 
-def evaluate(checkpoint: str, tasks: list[str], episodes: int, seeds: int, workers: int = 1,
-             sampling_steps: int | None = None) -> dict:
-    """Success per task (mean and std over `seeds` sets of `episodes` episodes) and timings.
-
-    Seed set s uses episode seeds 10_000 * (s + 1) + i, apart from the recording seeds; the
-    variations are taken in turn."""
+def _roll_out(checkpoint: str, settings: EvalSettings, label: str) -> list[EpisodeResult]:
     import multiprocessing as mp
 
     from tqdm import tqdm
 
-    from .tasks import task_class
+    jobs = settings.jobs()
+    if settings.workers > 1:
+        with mp.get_context("forkserver").Pool(settings.workers, _init, (checkpoint, settings, label)) as pool:
+            return list(tqdm(pool.imap(_episode, jobs), total=len(jobs), desc=f"eval {label}", unit="episode"))
+    _init(checkpoint, settings, label)
+    try:
+        return [_episode(j) for j in tqdm(jobs, desc=f"eval {label}", unit="episode")]
+    finally:
+        _rig.world.close()
+        _rig.runner.close()
 
-    jobs = [(t, i % task_class(t).variation_count, 10_000 * (s + 1) + i)
-            for t in tasks for s in range(seeds) for i in range(episodes)]
-    if workers > 1:
-        with mp.get_context("forkserver").Pool(workers, _init, (checkpoint, sampling_steps)) as pool:
-            results = list(tqdm(pool.imap(_episode, jobs), total=len(jobs), desc="eval", unit="episode"))
-    else:
-        _init(checkpoint, sampling_steps)
-        results = [_episode(j) for j in tqdm(jobs, desc="eval", unit="episode")]
+
+def _summary(results: list[EpisodeResult], settings: EvalSettings) -> dict:
     per_task = {}
-    for t in tasks:
-        rates = [np.mean([r.success for r in results if r.task == t and r.seed // 10_000 == s + 1])
-                 for s in range(seeds)]
+    for t in settings.tasks:
         mine = [r for r in results if r.task == t]
+        rates = [float(np.mean([r.success for r in mine if r.seed // 10_000 == s + 1])) for s in range(settings.seeds)]
+        reasons = [r.reason.split(":")[0] for r in mine]
         per_task[t] = {
-            "success_mean": float(np.mean(rates)), "success_std": float(np.std(rates)),
+            "success_mean": float(np.mean(rates)), "success_std": float(np.std(rates)), "success_per_seed": rates,
             "keypose_ms_median": float(np.median([m for r in mine for m in r.keypose_ms] or [0.0])),
+            "context_ms_median": float(np.median([r.context_ms for r in mine])),
             "episode_s_median": float(np.median([r.episode_s for r in mine])),
-            "reasons": {k: sum(r.reason.split(":")[0] == k for r in mine)
-                        for k in sorted({r.reason.split(":")[0] for r in mine})},
+            "steps_mean": float(np.mean([r.steps for r in mine])),
+            "reasons": {k: reasons.count(k) for k in sorted(set(reasons))},
         }
-    return {"checkpoint": str(checkpoint), "episodes_per_seed": episodes, "seeds": seeds,
-            "average_success": float(np.mean([v["success_mean"] for v in per_task.values()])), "tasks": per_task}
+    return {"tasks": per_task, "average_success": float(np.mean([v["success_mean"] for v in per_task.values()])),
+            "episodes": [asdict(r) for r in results]}
+
+
+def model_name(checkpoint: str, taken: set[str]) -> str:
+    """A checkpoint's label in the tables: its policy configuration's name (numbered when
+    several checkpoints share one)."""
+    name = read_checkpoint_meta(checkpoint)["policy"]["name"]
+    return name if name not in taken else f"{name}-{len(taken) + 1}"
+
+
+def evaluate(checkpoints: list[str], settings: EvalSettings) -> dict:
+    """Every checkpoint on the same episodes: per-task success (mean and std over the seed
+    sets), the average success, the average rank across the models (1 = best, ties share),
+    timings, and every episode's outcome."""
+    models: dict[str, dict] = {}
+    for ckpt in checkpoints:
+        name = model_name(ckpt, set(models))
+        models[name] = {"checkpoint": str(ckpt), **_summary(_roll_out(ckpt, settings, name), settings)}
+    success = np.array([[m["tasks"][t]["success_mean"] for t in settings.tasks] for m in models.values()])
+    ranks = np.stack([rankdata(-success[:, j]) for j in range(success.shape[1])], axis=1)
+    for m, row in zip(models.values(), ranks):
+        m["average_rank"] = float(row.mean())
+    protocol = {**asdict(settings), "tasks": list(settings.tasks)}
+    return {"protocol": protocol, "models": models}
+
+
+def report_table(report: dict) -> str:
+    """The paper-style Markdown table: success % (mean +- std over seeds) per task."""
+    tasks = report["protocol"]["tasks"]
+    lines = ["| model | " + " | ".join(tasks) + " | average | avg. rank |",
+             "|---" * (len(tasks) + 3) + "|"]
+    for name, m in report["models"].items():
+        cells = [f"{100 * m['tasks'][t]['success_mean']:.1f} ± {100 * m['tasks'][t]['success_std']:.1f}" for t in tasks]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {100 * m['average_success']:.1f} | "
+                     f"{m['average_rank']:.2f} |")
+    return "\n".join(lines)
+
+
+def write_report(report: dict, out_dir: str | Path) -> list[Path]:
+    """report.json, report.md (the table and timings) and success.png (a bar chart) in out_dir."""
+    from gravmad_core.viz.figures import new_figure, save_png
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = report["protocol"]["tasks"]
+    atomic_write_bytes(out / "report.json", json.dumps(report, indent=1).encode())
+    timing = ["| model | task | keypose ms (median) | detect + plan ms | episode s (median) | steps | outcomes |",
+              "|---|---|---|---|---|---|---|"]
+    for name, m in report["models"].items():
+        for t in tasks:
+            v = m["tasks"][t]
+            outcomes = ", ".join(f"{k} {n}" for k, n in v["reasons"].items())
+            timing.append(f"| {name} | {t} | {v['keypose_ms_median']:.1f} | {v['context_ms_median']:.1f} | "
+                          f"{v['episode_s_median']:.1f} | {v['steps_mean']:.1f} | {outcomes} |")
+    atomic_write_bytes(out / "report.md", (report_table(report) + "\n\n" + "\n".join(timing) + "\n").encode())
+    fig, ax = new_figure(1, 1, figsize=(max(6.0, 1.1 * len(tasks) + 2), 3.6))
+    width = 0.8 / len(report["models"])
+    x = np.arange(len(tasks) + 1)
+    for k, (name, m) in enumerate(report["models"].items()):
+        means = [m["tasks"][t]["success_mean"] for t in tasks] + [m["average_success"]]
+        stds = [m["tasks"][t]["success_std"] for t in tasks] + [0.0]
+        ax.bar(x + (k - (len(report["models"]) - 1) / 2) * width, 100 * np.array(means), width,
+               yerr=100 * np.array(stds), capsize=2, label=name)
+    ax.set_xticks(x, [t.replace("_", "\n") for t in tasks] + ["average"], fontsize=7)
+    ax.set_ylabel("success %")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=8)
+    save_png(fig, out / "success.png")
+    return [out / "report.json", out / "report.md", out / "success.png"]

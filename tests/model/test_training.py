@@ -48,25 +48,33 @@ def test_train_validate_checkpoint_resume(tmp_path, recordings):
     assert [int(r["step"]) for r in rows] == [1, 2, 3, 4, 5]
 
 
-def test_a_checkpoint_rolls_out_in_the_simulator(tmp_path, recordings):
-    """The evaluation loop: detect, plan, GravMap, policy keypose, motion planner, simulator."""
-    from sim_bridge.evaluation import run_episode
-    from sim_bridge.expert import ExpertRunner
-    from sim_bridge.world.world import World
-
-    from gravmad_core.model.inference import KeyposePredictor
+def test_checkpoints_roll_out_and_compare(tmp_path, recordings):
+    """The evaluation loop (detect, plan, GravMap, policy keypose, motion planner, simulator)
+    for two checkpoints on the same episodes, and the report: table, ranks, chart, GIF."""
+    from sim_bridge.evaluation import EvalSettings, evaluate, report_table, write_report
 
     ckpt = train(load_train_config(write_config(tmp_path / "train.yaml", recordings, tmp_path / "run", steps=1)))
-    predictor = KeyposePredictor.from_checkpoint(ckpt, sampling_steps=2)
-    world, runner = World(("front",), 64), ExpertRunner()
-    try:
-        result = run_episode(predictor, world, runner, "push_button_light", 0, 123)
-    finally:
-        world.close()
-        runner.close()
-    assert 1 <= result.steps <= 3 and len(result.keypose_ms) == result.steps
-    assert result.reason == "success" or result.reason == "step limit" or "unreachable" in result.reason
-    assert result.success == (result.reason == "success")
+    settings = EvalSettings(("push_button_light",), episodes=1, seeds=1, sampling_steps=2, gif_dir=str(tmp_path / "gifs"))
+    report = evaluate([str(ckpt), str(ckpt)], settings)
+    assert list(report["models"]) == ["gravmad", "gravmad-2"]
+    first, second = report["models"].values()
+    (episode,) = first["episodes"]
+    assert 1 <= episode["steps"] <= 3 and len(episode["keypose_ms"]) == episode["steps"]
+    assert episode["reason"] in ("success", "step limit") or "unreachable" in episode["reason"]
+    assert episode["success"] == (episode["reason"] == "success")
+    # The same checkpoint on the same seeds: the same outcome, the same (shared) rank.
+    assert second["episodes"][0]["success"] == episode["success"] and first["average_rank"] == second["average_rank"] == 1.5
+    assert "| gravmad-2 |" in report_table(report)
+    assert all(p.stat().st_size > 0 for p in write_report(report, tmp_path / "report"))
+    assert len(list((tmp_path / "gifs").glob("gravmad_push_button_light_v0_s10000.gif"))) == 1
+
+
+def test_bad_eval_arguments_are_one_clear_error(tmp_path):
+    for args, message in ((["--checkpoint", str(tmp_path), "--tasks", "no_such_task"], "no_such_task"),
+                          (["--checkpoint", str(tmp_path / "none"), "--tasks", "push_buttons"], "no checkpoint here")):
+        proc = subprocess.run([sys.executable, "-m", "gravmad_core.cli", "eval", *args],
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2 and message in proc.stderr, proc.stderr
 
 
 def test_bad_train_config_is_one_clear_error(tmp_path):

@@ -7,7 +7,7 @@ progress tracker that walks them.
   fused RGB-D; selector.py: the offline mark selector);
 - planner.py + grammar.py + composer.py: the offline planner and composer;
 - llm.py + llm_backend.py + prompts.py: the same over any OpenAI-compatible endpoint;
-- progress.py, viz.py, plan_command.py (`gravmad plan`).
+- pipeline.py: the backends chosen by name; progress.py, viz.py, plan_command.py (`gravmad plan`).
 """
 
 from .composer import ComposeError, TargetSpec, realize
@@ -15,12 +15,14 @@ from .context import CameraView, GroundTruthObject, Observation, Plan, SceneCont
 from .detector import DetectionError, ManualDetector, SomDetector
 from .llm import LlmClient, LlmConfig, LlmError
 from .llm_backend import LlmPlanner, VlmSelector
+from .pipeline import FoundationSettings, build_foundation
 from .planner import OfflinePlanner
 from .progress import ProgressTracker
 from .selector import OfflineSelector
 
 __all__ = [
-    "CameraView", "ComposeError", "DetectionError", "GroundTruthObject", "LlmClient", "LlmConfig", "LlmError",
-    "LlmPlanner", "ManualDetector", "Observation", "OfflinePlanner", "OfflineSelector", "Plan", "ProgressTracker",
-    "SceneContext", "SceneObject", "SomDetector", "SubGoal", "SubTask", "TargetSpec", "VlmSelector", "realize",
+    "CameraView", "ComposeError", "DetectionError", "FoundationSettings", "GroundTruthObject", "LlmClient",
+    "LlmConfig", "LlmError", "LlmPlanner", "ManualDetector", "Observation", "OfflinePlanner", "OfflineSelector",
+    "Plan", "ProgressTracker", "SceneContext", "SceneObject", "SomDetector", "SubGoal", "SubTask", "TargetSpec",
+    "VlmSelector", "build_foundation", "realize",
 ]

@@ -20,11 +20,9 @@ import numpy as np
 
 from gravmad_core.fileio import atomic_write_bytes
 
-from .detector import DetectionError, ManualDetector, SomDetector
-from .llm import LlmClient, LlmConfig, LlmError
-from .llm_backend import LlmPlanner, VlmSelector
-from .planner import OfflinePlanner
-from .selector import OfflineSelector
+from .detector import DetectionError, SomDetector
+from .llm import LlmError
+from .pipeline import FoundationSettings, build_foundation
 from .som import mosaic
 from .viz import draw_context, draw_subgoals
 
@@ -73,20 +71,14 @@ def run_plan(args: argparse.Namespace) -> int:
     from sim_bridge import foundation_glue as glue
     from sim_bridge.tasks import UnknownTaskError, make_task, task_class
 
-    if args.selector == "vlm" and args.detector != "som":
-        raise ValueError("--selector vlm picks Set-of-Mark marks: use it with --detector som")
     if not 32 <= args.image_size <= 1024:
         raise ValueError(f"--image-size must be in 32..1024, got {args.image_size}")
     try:
         task_class(args.task)
     except UnknownTaskError as e:
         raise ValueError(str(e)) from None
-    client = None
-    if args.planner == "llm" or args.selector == "vlm":
-        try:
-            client = LlmClient(LlmConfig.load(args.llm_config))
-        except (ValueError, OSError) as e:
-            raise ValueError(f"LLM settings: {e}") from None
+    detector, planner = build_foundation(FoundationSettings(args.detector, args.selector, args.planner,
+                                                            args.llm_config, not args.no_fallback))
     out = Path(args.viz) if args.viz else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -94,18 +86,14 @@ def run_plan(args: argparse.Namespace) -> int:
     try:
         task = make_task(args.task, world, args.variation, args.seed)
         observation, _ = glue.observe(task)
-        fallback = None if args.no_fallback else OfflinePlanner()
-        planner = LlmPlanner(client, fallback) if args.planner == "llm" else OfflinePlanner()
         som_image = None
         try:
-            if args.detector == "som":
-                selector = (VlmSelector(client, None if args.no_fallback else OfflineSelector())
-                            if args.selector == "vlm" else OfflineSelector())
-                result = SomDetector(selector).run(args.instruction, observation)
+            if isinstance(detector, SomDetector):
+                result = detector.run(args.instruction, observation)
                 context = result.context
                 som_image = mosaic(list(result.images.values()))
             else:
-                context = ManualDetector().detect(args.instruction, observation)
+                context = detector.detect(args.instruction, observation)
         except (DetectionError, LlmError) as e:
             print(f"detection failed: {e}")
             return 1

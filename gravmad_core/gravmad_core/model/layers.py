@@ -44,17 +44,31 @@ class Attention(nn.Module):
         self.heads = heads
         self.q, self.k, self.v, self.out = (nn.Linear(dim, dim) for _ in range(4))
 
-    def forward(self, x: torch.Tensor, context: torch.Tensor,
+    def context_kv(self, context: torch.Tensor,
+                   context_rot: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Keys (rotated) and values of a context (B, Nk, D): computed once when the same
+        context serves many queries (every denoising step reads the same scene)."""
+        b, n, _ = context.shape
+        k = self.k(context).view(b, n, self.heads, -1).transpose(1, 2)
+        v = self.v(context).view(b, n, self.heads, -1).transpose(1, 2)
+        if context_rot is not None:
+            k = _rotate(k, *context_rot)
+        return k, v
+
+    def forward(self, x: torch.Tensor, context: torch.Tensor | None,
                 x_rot: tuple[torch.Tensor, torch.Tensor] | None = None,
                 context_rot: tuple[torch.Tensor, torch.Tensor] | None = None,
-                context_mask: torch.Tensor | None = None) -> torch.Tensor:
-        """x (B, Nq, D) attends to context (B, Nk, D); context_mask (B, Nk) True = keep."""
+                context_mask: torch.Tensor | None = None,
+                kv: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """x (B, Nq, D) attends to context (B, Nk, D), or to its precomputed `kv`
+        (context_kv); context_mask (B, Nk) True = keep. Rotary positions apply when given
+        for both sides."""
         b, nq, d = x.shape
         q = self.q(x).view(b, nq, self.heads, -1).transpose(1, 2)
-        k = self.k(context).view(b, context.shape[1], self.heads, -1).transpose(1, 2)
-        v = self.v(context).view(b, context.shape[1], self.heads, -1).transpose(1, 2)
-        if x_rot is not None and context_rot is not None:
-            q, k = _rotate(q, *x_rot), _rotate(k, *context_rot)
+        rotary = x_rot is not None and (context_rot is not None or kv is not None)
+        k, v = kv if kv is not None else self.context_kv(context, context_rot if rotary else None)
+        if rotary:
+            q = _rotate(q, *x_rot)
         mask = None if context_mask is None else context_mask[:, None, None, :]
         y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
         return self.out(y.transpose(1, 2).reshape(b, nq, d))
@@ -86,7 +100,9 @@ class Block(nn.Module):
 
     def forward(self, x: torch.Tensor, context: torch.Tensor | None, cond: torch.Tensor, **attn_kwargs) -> torch.Tensor:
         h = self.film1(self.norm1(x), cond)
-        x = x + self.attn(h, h if context is None else context, **attn_kwargs)
+        if context is None and "kv" not in attn_kwargs:
+            context = h  # self-attention
+        x = x + self.attn(h, context, **attn_kwargs)
         return x + self.ff(self.film2(self.norm2(x), cond))
 
 

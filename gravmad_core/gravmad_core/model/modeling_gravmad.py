@@ -103,7 +103,10 @@ class GravMADPolicy(nn.Module):
         rows = torch.arange(xyz.shape[0], device=xyz.device)[:, None]
         fps_xyz = xyz[rows, fps]
         # Rotary angles of the context are computed once per observation, not per denoising step.
-        out = {"scene": scene, "scene_rot": self.rotary(xyz), "fps": scene[rows, fps], "fps_rot": self.rotary(fps_xyz),
+        scene_rot = self.rotary(xyz)
+        # The scene's keys and values in each cross-attention layer, once for all denoising steps.
+        scene_kv = [cross.attn.context_kv(scene, scene_rot) for cross in self.cross]
+        out = {"scene_kv": scene_kv, "fps": scene[rows, fps], "fps_rot": self.rotary(fps_xyz),
                "language": language, "language_mask": mask, "proprio": cond0}
         if c.guidance == "gravmap":
             out["guidance"] = self.encode_gravmap(obs[K.GRAVMAP])[:, None]  # (B, 1, D)
@@ -130,9 +133,9 @@ class GravMADPolicy(nn.Module):
         cond = self.time_mlp(sinusoidal_embedding(t, c.token_dim)) + ctx["proprio"]
         q = self.action_in(torch.cat([noisy_pos, noisy_rot], dim=-1))[:, None]  # (B, 1, D)
         q_rot = self.rotary(noisy_pos[:, None].clamp(-1.5, 1.5))
-        scene_rot, fps_rot = ctx["scene_rot"], ctx["fps_rot"]
-        for cross, self_block in zip(self.cross, self.self_attn):
-            q = cross(q, ctx["scene"], cond, x_rot=q_rot, context_rot=scene_rot)
+        fps_rot = ctx["fps_rot"]
+        for cross, self_block, scene_kv in zip(self.cross, self.self_attn, ctx["scene_kv"]):
+            q = cross(q, None, cond, x_rot=q_rot, kv=scene_kv)
             joint = torch.cat([q, ctx["fps"]], dim=1)
             joint_rot = tuple(torch.cat([a, b], dim=1) for a, b in zip(q_rot, fps_rot))
             joint = self_block(joint, None, cond, x_rot=joint_rot, context_rot=joint_rot)
@@ -204,8 +207,7 @@ class GravMADPolicy(nn.Module):
         """
         c = self.config
         ctx = self.encode_context(obs)
-        b = ctx["scene"].shape[0]
-        device = ctx["scene"].device
+        b, device = ctx["fps"].shape[0], ctx["fps"].device
         if steps is None or steps >= c.diffusion_steps:
             schedulers = (self.position_scheduler, self.rotation_scheduler)
             steps = c.diffusion_steps
