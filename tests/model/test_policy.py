@@ -1,5 +1,5 @@
 """The policy: every configuration trains a step, checkpoints round-trip exactly, a tiny
-problem is overfit, bad checkpoints are refused."""
+problem is overfit, bad checkpoints and observations are refused with clear errors."""
 
 from __future__ import annotations
 
@@ -91,6 +91,31 @@ def test_bad_checkpoints_are_refused(tmp_path):
         load_checkpoint(tmp_path / "ckpt")
     with pytest.raises(CheckpointError, match="no checkpoint"):
         load_checkpoint(tmp_path / "nowhere")
+
+
+def test_bad_observations_are_clear_errors():
+    from gravmad_core.gravmap import GravMapConfig
+    from gravmad_core.model.inference import KeyposePredictor
+
+    predictor = KeyposePredictor(policy_for("gravmad"), 128, GravMapConfig())
+    K_cam = np.array([[100.0, 0, 32], [0, 100, 32], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = np.diag([1.0, -1, -1]), [0.3, 0, 1.0]  # looking down at the table
+    rgb, depth = np.zeros((64, 64, 3), np.uint8), np.full((64, 64), 0.9)
+    proprio = predictor.proprio_row(np.array([0.4, 0, 0.3]), np.array([1.0, 0, 0, 0]), 1.0)[None]
+    goal = np.array([0.5, 0.0, 0.1])
+    assert np.isfinite(predictor.predict(rgb, depth, K_cam, T, proprio, "push the red button", goal, 0, 1).position).all()
+    for bad, match in (
+        (dict(depth=np.full((64, 64), np.nan)), "no point"), (dict(depth=np.zeros((64, 64))), "no point"),
+        (dict(goal=np.array([np.nan, 0, 0])), "not finite"), (dict(proprio=proprio * np.nan), "proprioception"),
+    ):
+        args = {"depth": depth, "proprio": proprio, "goal": goal, **bad}
+        with pytest.raises(ValueError, match=match):
+            predictor.predict(rgb, args["depth"], K_cam, T, args["proprio"], "push the red button", args["goal"], 0, 1)
+    batch = make_batch()
+    batch[K.POINTS][0, 0, 0] = float("nan")
+    with pytest.raises(ValueError, match="not finite"):
+        policy_for("gravmad").predict_action(batch, steps=2)
 
 
 def test_overfits_a_tiny_problem():

@@ -59,7 +59,11 @@ class KeyposePredictor:
                 proprio: np.ndarray, instruction: str, subgoal_position: np.ndarray, subgoal_open: float,
                 initial_open: float) -> PredictedKeypose:
         """The next keypose from the front camera (rgb (H, W, 3) uint8, depth (H, W) m, K, optical
-        pose (4, 4) in the base frame), proprioception (history, 8) and the current sub-goal."""
+        pose (4, 4) in the base frame), proprioception (history, 8) and the current sub-goal.
+        ValueError (DatasetError, GravMapError) with the reason on unusable input."""
+        proprio = np.asarray(proprio, dtype=np.float64)
+        if proprio.shape != (self.history, 8) or not np.isfinite(proprio).all():
+            raise ValueError(f"proprioception must be finite, shape ({self.history}, 8); got {proprio.shape}")
         points, colors = scene_points(rgb, depth_m, K_cam, T_base_cam, self.bounds)
         points, colors = subsample(points, colors, self.num_points, self.rng)
         gravmap = self.generator.generate(self.generator.prepare(points), subgoal_position, subgoal_open, initial_open)
