@@ -232,12 +232,39 @@ def evaluate(checkpoints: list[str], settings: EvalSettings) -> dict:
     for ckpt in checkpoints:
         name = model_name(ckpt, set(models))
         models[name] = {"checkpoint": str(ckpt), **_summary(_roll_out(ckpt, settings, name), settings)}
-    success = np.array([[m["tasks"][t]["success_mean"] for t in settings.tasks] for m in models.values()])
-    ranks = np.stack([rankdata(-success[:, j]) for j in range(success.shape[1])], axis=1)
-    for m, row in zip(models.values(), ranks):
+    return _ranked({"protocol": {**asdict(settings), "tasks": list(settings.tasks)}, "models": models})
+
+
+SAME_PROTOCOL = ("tasks", "episodes", "seeds", "foundation")  # what makes evaluations comparable
+
+
+def combine_reports(reports: list[dict], labels: list[str] | None = None) -> dict:
+    """One report of the models of several, evaluated separately on the same episodes (the
+    same tasks, episodes, seeds and foundation backends), ranks recomputed. labels: a name
+    for each report's (single) model, e.g. to tell samplers apart."""
+    protocol = {k: reports[0]["protocol"][k] for k in SAME_PROTOCOL}
+    models: dict[str, dict] = {}
+    for k, r in enumerate(reports):
+        theirs = {key: r["protocol"][key] for key in SAME_PROTOCOL}
+        if theirs != protocol:
+            raise ValueError(f"report {k} was made on other episodes: {theirs} vs {protocol}")
+        if labels is not None and len(r["models"]) != 1:
+            raise ValueError("labels name one model per report")
+        for name, m in r["models"].items():
+            name = labels[k] if labels is not None else name
+            models[name if name not in models else f"{name}-{len(models) + 1}"] = {
+                **m, "sampling_steps": r["protocol"]["sampling_steps"]}
+    return _ranked({"protocol": protocol, "models": models})
+
+
+def _ranked(report: dict) -> dict:
+    tasks = report["protocol"]["tasks"]
+    models = report["models"].values()
+    success = np.array([[m["tasks"][t]["success_mean"] for t in tasks] for m in models])
+    ranks = np.stack([rankdata(-success[:, j]) for j in range(len(tasks))], axis=1)
+    for m, row in zip(models, ranks):
         m["average_rank"] = float(row.mean())
-    protocol = {**asdict(settings), "tasks": list(settings.tasks)}
-    return {"protocol": protocol, "models": models}
+    return report
 
 
 def report_table(report: dict) -> str:
@@ -252,8 +279,19 @@ def report_table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def write_report(report: dict, out_dir: str | Path) -> list[Path]:
-    """report.json, report.md (the table and timings) and success.png (a bar chart) in out_dir."""
+def eval_command(report: dict, name: str) -> str:
+    """The `gravmad eval` command line that reproduces one model's rows of a report."""
+    p, m = report["protocol"], report["models"][name]
+    steps = m.get("sampling_steps", p.get("sampling_steps"))
+    f = p["foundation"]
+    return (f"gravmad eval --checkpoint {m['checkpoint']} --tasks {' '.join(p['tasks'])} --episodes {p['episodes']} "
+            f"--seeds {p['seeds']}" + (f" --sampling-steps {steps}" if steps else "")
+            + f" --detector {f['detector']} --planner {f['planner']}")
+
+
+def write_report(report: dict, out_dir: str | Path, preamble: str = "") -> list[Path]:
+    """report.json, report.md (`preamble`, the table, the commands and the timings) and
+    success.png (a bar chart) in out_dir."""
     from gravmad_core.viz.figures import new_figure, save_png
 
     out = Path(out_dir)
@@ -268,7 +306,9 @@ def write_report(report: dict, out_dir: str | Path) -> list[Path]:
             outcomes = ", ".join(f"{k} {n}" for k, n in v["reasons"].items())
             timing.append(f"| {name} | {t} | {v['keypose_ms_median']:.1f} | {v['context_ms_median']:.1f} | "
                           f"{v['episode_s_median']:.1f} | {v['steps_mean']:.1f} | {outcomes} |")
-    atomic_write_bytes(out / "report.md", (report_table(report) + "\n\n" + "\n".join(timing) + "\n").encode())
+    commands = "\n".join(f"- {name}: `{eval_command(report, name)}`" for name in report["models"])
+    text = "\n\n".join(part for part in (preamble, report_table(report), commands, "\n".join(timing)) if part)
+    atomic_write_bytes(out / "report.md", (text + "\n").encode())
     fig, ax = new_figure(1, 1, figsize=(max(6.0, 1.1 * len(tasks) + 2), 3.6))
     width = 0.8 / len(report["models"])
     x = np.arange(len(tasks) + 1)

@@ -95,3 +95,18 @@ def test_two_processes_with_torchrun(tmp_path, recordings):
     assert proc.returncode == 0, proc.stderr[-2000:]
     _, meta = load_checkpoint(tmp_path / "ddp" / "checkpoint")
     assert meta["step"] == 2
+
+
+def test_separate_evaluations_combine_with_ranks():
+    from sim_bridge.evaluation import combine_reports
+
+    def report(success: list[float], episodes: int = 5) -> dict:
+        tasks = {t: {"success_mean": s} for t, s in zip(("a", "b"), success)}
+        protocol = {"tasks": ["a", "b"], "episodes": episodes, "seeds": 1, "sampling_steps": None,
+                    "foundation": {"detector": "manual"}}
+        return {"protocol": protocol, "models": {"gravmad": {"tasks": tasks}}}
+
+    combined = combine_reports([report([1.0, 0.2]), report([0.5, 0.2]), report([0.0, 0.8])], ["x", "y", "z"])
+    assert {k: m["average_rank"] for k, m in combined["models"].items()} == {"x": 1.75, "y": 2.25, "z": 2.0}
+    with pytest.raises(ValueError, match="other episodes"):
+        combine_reports([report([1.0, 0.2]), report([1.0, 0.2], episodes=6)])

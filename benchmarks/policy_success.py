@@ -1,0 +1,42 @@
+"""Success of trained policies in the simulated tasks, side by side as the paper's tables:
+combines `gravmad eval --out DIR` reports made separately on the same episodes.
+
+    .venv/bin/gravmad eval --checkpoint models/gravmad_base4 --tasks ... --out runs/eval/gravmad
+    .venv/bin/gravmad eval --checkpoint runs/3dda_base4/checkpoint --tasks ... --out runs/eval/3dda
+    .venv/bin/python benchmarks/policy_success.py --reports runs/eval/gravmad runs/eval/3dda \
+        --labels GravMAD "3D Diffuser Actor" --note "..."
+
+Writes benchmarks/results/policy_success/{report.json,report.md,success.png}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from sim_bridge.evaluation import combine_reports, write_report
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reports", nargs="+", required=True, help="folders written by gravmad eval --out")
+    parser.add_argument("--labels", nargs="+", help="a name for each report's model")
+    parser.add_argument("--note", default="", help="what the reader must know: machine, load, departures")
+    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "policy_success"))
+    args = parser.parse_args()
+    if args.labels and len(args.labels) != len(args.reports):
+        parser.error("give one label per report")
+    reports = [json.loads((Path(r) / "report.json").read_text()) for r in args.reports]
+    combined = combine_reports(reports, args.labels)
+    p = combined["protocol"]
+    preamble = (f"# Policy success in simulation\n\n{p['episodes']} episodes x {p['seeds']} seed sets per task, "
+                f"detector {p['foundation']['detector']}, planner {p['foundation']['planner']}. {args.note}")
+    for path in write_report(combined, args.out, preamble):
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
