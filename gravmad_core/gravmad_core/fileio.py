@@ -35,3 +35,12 @@ def cached_text_file(text: str, prefix: str, suffix: str) -> str:
     if not os.path.exists(path):
         atomic_write_bytes(path, text.encode())
     return path
+
+
+def write_gif(path: str | os.PathLike, frames: list, frame_ms: int = 100) -> None:
+    """An endlessly looping GIF of (H, W, 3) uint8 frames, written atomically."""
+    import imageio.v3 as iio
+    import numpy as np
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=frame_ms, loop=0))

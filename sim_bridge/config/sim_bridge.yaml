@@ -15,3 +15,4 @@
     joint_state_rate_hz: 20.0 # <= 20
     depth_encoding: 16UC1     # 16UC1 millimetres (RealSense) or 32FC1 metres
     publish_obstacles: true   # ground truth on ~/obstacles (MarkerArray) at the camera rate
+    publish_ground_truth: true  # the task objects on ~/ground_truth (SceneContext) at the camera rate

@@ -3,7 +3,8 @@
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
   <ns>/color/camera_info, <ns>/aligned_depth_to_color/camera_info, <ns>/pose (optical frame in the base frame) for each camera
-  (ns "camera" for the first by default), /joint_states, and ~/obstacles (ground truth).
+  (ns "camera" for the first by default), /joint_states, ~/obstacles (ground truth: collision
+  shapes) and ~/ground_truth (the task's objects: the "Manual" scene context).
 Executes trajectory_msgs/JointTrajectory on the arm and gripper controller topics like a
 ros2_control trajectory controller. Services ~/reset_task and ~/check_success.
 Errors go to ~/status (latched) and the node keeps running.
@@ -22,6 +23,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, qos_profile_sensor_data
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from diagnostic_msgs.msg import KeyValue
 from std_msgs.msg import Header, String
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from visualization_msgs.msg import Marker, MarkerArray
@@ -29,9 +31,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 from gravmad_core.motion import panda
 from gravmad_core.motion.collision import Obstacle
 from gravmad_core.motion.trajectory import JointTrajectory
-from gravmad_interfaces.msg import DetectedObject
+from gravmad_interfaces.msg import DetectedObject, SceneContext
 from gravmad_interfaces.srv import CheckSuccess, ResetTask
 
+from .foundation_glue import TABLE_HEIGHT
 from .node_main import run_node
 from .tasks import Task, make_task
 from .world.world import CONTROL_DT, World
@@ -155,6 +158,7 @@ class SimBridgeNode(Node):
         self.declare_parameter("joint_state_rate_hz", CONTROL_RATE_HZ)
         self.declare_parameter("depth_encoding", "16UC1")
         self.declare_parameter("publish_obstacles", True)
+        self.declare_parameter("publish_ground_truth", True)
         self.add_on_set_parameters_callback(self._validate_parameters)
         result = self._validate_parameters([self.get_parameter(n) for n in
                                             ("camera_rate_hz", "joint_state_rate_hz", "depth_encoding")])
@@ -174,6 +178,7 @@ class SimBridgeNode(Node):
         self._status_pub = self.create_publisher(String, "~/status", LATCHED)
         self._joint_pub = self.create_publisher(JointState, "/joint_states", 10)
         self._obstacle_pub = self.create_publisher(MarkerArray, "~/obstacles", LATCHED)
+        self._ground_truth_pub = self.create_publisher(SceneContext, "~/ground_truth", LATCHED)
         self._camera_pubs = {
             name: (
                 self.create_publisher(Image, f"/{ns}/color/image_raw", qos_profile_sensor_data),
@@ -227,6 +232,8 @@ class SimBridgeNode(Node):
             self._publish_cameras(header)
             if self.get_parameter("publish_obstacles").value:
                 self._publish_obstacles(header)
+            if self.get_parameter("publish_ground_truth").value:
+                self._ground_truth_pub.publish(self._ground_truth(header))
 
     def on_arm_command(self, msg: JointTrajectoryMsg) -> None:
         q_now = self.world.robot.state().joint_positions
@@ -263,11 +270,7 @@ class SimBridgeNode(Node):
             response.instruction = task.instruction
             response.variation_count = task.variation_count
             response.max_steps = task.max_steps
-            for o in task.objects():
-                d = DetectedObject(name=o.name, mark_id=-1, color=o.color or "", score=1.0)
-                d.position.x, d.position.y, d.position.z = o.position
-                d.extent.x, d.extent.y, d.extent.z = o.extent
-                response.objects.append(d)
+            response.objects = self._ground_truth(Header()).objects
         self._status(response.message)
         return response
 
@@ -292,7 +295,21 @@ class SimBridgeNode(Node):
             self.world.reset()
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self._base_frame)
         self._publish_obstacles(header)
+        self._ground_truth_pub.publish(self._ground_truth(header))
         return self.task
+
+    def _ground_truth(self, header: Header) -> SceneContext:
+        """The task's objects (none without a task), base frame; kind and attributes as the task lists them."""
+        msg = SceneContext(header=header, instruction=self.task.instruction if self.task else "",
+                           table_height=TABLE_HEIGHT)
+        for o in self.task.objects() if self.task else ():
+            attributes = dict(o.attributes)
+            d = DetectedObject(name=o.name, mark_id=-1, color=o.color or "", score=1.0, kind=attributes.pop("kind", ""),
+                               attributes=[KeyValue(key=k, value=v) for k, v in sorted(attributes.items())])
+            d.position.x, d.position.y, d.position.z = o.position
+            d.extent.x, d.extent.y, d.extent.z = o.extent
+            msg.objects.append(d)
+        return msg
 
     def _publish_joint_state(self, header: Header) -> None:
         joints = self.world.robot.state()

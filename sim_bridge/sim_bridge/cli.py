@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from gravmad_core.data.episodes import FolderBusyError
+from gravmad_core.fileio import write_gif
 
 from .collect import CollectConfig, CollectionError, collect
 from .expert import ExpertFailed, ExpertRunner
@@ -53,8 +54,6 @@ def cmd_collect(args: argparse.Namespace) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> None:
     """Run one expert demo headless and save the front camera as a GIF."""
-    import imageio.v3 as iio
-
     task_class(args.task)
     world = World(("front",), args.image_size)
     runner = ExpertRunner()
@@ -72,8 +71,7 @@ def cmd_demo(args: argparse.Namespace) -> None:
         raise CollectionError(str(e)) from None
     elapsed = time.perf_counter() - start
     out = Path(args.gif)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    iio.imwrite(out, np.stack(frames[::2]), duration=100, loop=0)
+    write_gif(out, frames[::2])
     print(f"success: {task.success()}  sim time {world.time:.1f} s  wall {elapsed:.1f} s  gif: {out}")
     if not task.success():
         sys.exit(1)

@@ -8,6 +8,7 @@ find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
 find_package(action_msgs REQUIRED)
+find_package(diagnostic_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DetectedObject.msg"
@@ -22,7 +23,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/CheckSuccess.srv"
   "action/ExecuteKeypose.action"
   "action/RunEpisode.action"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs action_msgs
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs action_msgs diagnostic_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

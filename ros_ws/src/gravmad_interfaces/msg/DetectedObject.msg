@@ -7,3 +7,6 @@ geometry_msgs/Point position      # centre, base frame, m
 geometry_msgs/Vector3 extent      # axis-aligned size, base frame, m
 string color                      # colour name; empty when unknown
 float32 score                     # detection confidence 0..1; 1 for ground truth
+string kind                       # vocabulary noun ("button", "handle", ...); empty when unknown
+diagnostic_msgs/KeyValue[] attributes  # what reasoning needs, e.g. placement=bottom, category=meat
+geometry_msgs/Vector3 axis        # unit horizontal long axis when the detector measured one; zero when not

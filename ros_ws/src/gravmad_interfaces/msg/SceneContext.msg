@@ -4,3 +4,4 @@
 std_msgs/Header header
 string instruction
 DetectedObject[] objects
+float64 table_height              # m, z of the table top in the base frame
