@@ -23,6 +23,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "detector_node = gravmad_nodes.detector_node:main",
+            "planner_node = gravmad_nodes.planner_node:main",
+            "gravmap_node = gravmad_nodes.gravmap_node:main",
+            "policy_node = gravmad_nodes.policy_node:main",
             "executor_node = gravmad_nodes.executor_node:main",
             "camera_pose_node = gravmad_nodes.camera_pose_node:main",
             "gravmad-bringup = gravmad_nodes.bringup:main",

@@ -4,6 +4,11 @@ One process per node, each started as `python -m <module> --ros-args --params-fi
 its output prefixed with the node's name; Ctrl-C (or SIGTERM) is forwarded as SIGINT to every
 node, which then has `--shutdown-timeout` seconds before SIGTERM and SIGKILL. Exits 0 when
 every node exited cleanly. The launch files in launch/ start the same graph on a ROS install.
+
+With --task (and/or --instruction) it runs one episode through the graph and stops it:
+    gravmad-bringup --graph sim --checkpoint models/gravmad_base4 --task open_drawer --seed 0
+resets the task on the sim bridge, publishes its instruction on /task_instruction, prints the
+policy's success and per-stage timings, saves the front camera as a GIF, and exits 0 on success.
 """
 
 from __future__ import annotations
@@ -28,12 +33,18 @@ class NodeSpec:
 
 NODES: dict[str, NodeSpec] = {
     "sim_bridge": NodeSpec("sim_bridge", "sim_bridge.bridge_node", "sim_bridge.yaml"),
-    "executor": NodeSpec("gravmad_nodes", "gravmad_nodes.executor_node", "executor.yaml"),
     "camera_pose": NodeSpec("gravmad_nodes", "gravmad_nodes.camera_pose_node", "camera_pose.yaml"),
+    "detector": NodeSpec("gravmad_nodes", "gravmad_nodes.detector_node", "detector.yaml"),
+    "planner": NodeSpec("gravmad_nodes", "gravmad_nodes.planner_node", "planner.yaml"),
+    "gravmap": NodeSpec("gravmad_nodes", "gravmad_nodes.gravmap_node", "gravmap.yaml"),
+    "policy": NodeSpec("gravmad_nodes", "gravmad_nodes.policy_node", "policy.yaml"),
+    "executor": NodeSpec("gravmad_nodes", "gravmad_nodes.executor_node", "executor.yaml"),
 }
+_PIPELINE = ["detector", "planner", "gravmap", "policy", "executor"]
 GRAPHS: dict[str, list[str]] = {
-    "sim": ["sim_bridge", "executor"],
-    "real": ["camera_pose", "executor"],
+    "sim": ["sim_bridge", *_PIPELINE],
+    "real": ["camera_pose", *_PIPELINE],
+    "arm": ["sim_bridge", "executor"],  # the bridge and the executor only: no policy, no checkpoint
 }
 
 
@@ -79,7 +90,7 @@ class Bringup:
         self._print_lock = threading.Lock()
         self._stop = threading.Event()
 
-    def _print(self, line: str) -> None:
+    def say(self, line: str) -> None:
         with self._print_lock:
             self.out.write(line + "\n")
             self.out.flush()
@@ -87,7 +98,7 @@ class Bringup:
     def _pump(self, name: str, stream) -> None:
         width = max(map(len, self.commands))
         for raw in iter(stream.readline, b""):
-            self._print(f"[{name:<{width}}] {raw.decode(errors='replace').rstrip()}")
+            self.say(f"[{name:<{width}}] {raw.decode(errors='replace').rstrip()}")
 
     def start(self) -> None:
         for name, cmd in self.commands.items():
@@ -95,10 +106,14 @@ class Bringup:
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
             self.procs[name] = proc
             threading.Thread(target=self._pump, args=(name, proc.stdout), daemon=True).start()
-            self._print(f"[bringup] started {name} (pid {proc.pid})")
+            self.say(f"[bringup] started {name} (pid {proc.pid})")
 
     def request_stop(self, *_: object) -> None:
         self._stop.set()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
 
     def wait(self) -> int:
         """Until a stop request or every node has exited; then stop the rest. Exit code 0 if clean."""
@@ -107,7 +122,7 @@ class Bringup:
             for name, proc in self.procs.items():
                 if proc.poll() is not None and name not in reported:
                     reported.add(name)
-                    self._print(f"[bringup] {name} exited with code {proc.returncode}")
+                    self.say(f"[bringup] {name} exited with code {proc.returncode}")
             if len(reported) == len(self.procs):
                 break
             self._stop.wait(0.2)
@@ -122,7 +137,7 @@ class Bringup:
             try:
                 proc.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                self._print(f"[bringup] {name} ignored SIGINT for {self.shutdown_timeout} s: SIGTERM")
+                self.say(f"[bringup] {name} ignored SIGINT for {self.shutdown_timeout} s: SIGTERM")
                 proc.terminate()
                 try:
                     proc.wait(2.0)
@@ -130,9 +145,16 @@ class Bringup:
                     proc.kill()
                     proc.wait()
         codes = {name: proc.returncode for name, proc in self.procs.items()}
-        self._print(f"[bringup] stopped: {codes}")
+        self.say(f"[bringup] stopped: {codes}")
         # A node stopped by our SIGINT may report -2 (killed by the signal): that is clean too.
         return 0 if all(c in (0, -signal.SIGINT) for c in codes.values()) else 1
+
+
+# Per-graph parameters beyond the YAML defaults: a real robot has no simulator ground truth
+# and no success service.
+GRAPH_PARAMS: dict[str, dict[str, list[str]]] = {
+    "real": {"detector": ["backend:=som"], "policy": ["check_success_service:=''"]},
+}
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -144,6 +166,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NODE:NAME:=VALUE",
                         help="override one parameter of one node, e.g. sim_bridge:task:=open_drawer")
     parser.add_argument("--shutdown-timeout", type=float, default=10.0, help="seconds between SIGINT and SIGTERM")
+    parser.add_argument("--checkpoint", help="policy checkpoint folder for the policy and GravMap nodes "
+                                             "(default: their YAML's, models/gravmad_base4)")
+    episode = parser.add_argument_group("one episode, then stop the graph")
+    episode.add_argument("--task", help="reset this simulated task first (gravmad-sim list names them)")
+    episode.add_argument("--variation", type=int, default=0)
+    episode.add_argument("--seed", type=int, default=0)
+    episode.add_argument("--instruction", help="publish this on /task_instruction (default: the task's own)")
+    episode.add_argument("--gif", default="runs/graph/front.gif", help="where to save the front camera's GIF")
+    episode.add_argument("--episode-timeout", type=float, default=1800.0, help="seconds to wait for the result")
     args = parser.parse_args(argv)
     args.node_list = args.nodes.split(",") if args.nodes else GRAPHS[args.graph]
     unknown = [n for n in args.node_list if n not in NODES]
@@ -155,7 +186,21 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         if not sep or node not in args.node_list or not Path(path).is_file():
             parser.error(f"--params-file {item!r}: expected NODE=YAML with a started node and an existing file")
         args.files[node] = Path(path)
-    args.params = {n: [] for n in args.node_list}
+    args.params = {n: list(GRAPH_PARAMS.get(args.graph, {}).get(n, [])) if not args.nodes else []
+                   for n in args.node_list}
+    if args.checkpoint:
+        for node in {"policy", "gravmap"} & set(args.node_list):
+            args.params[node].append(f"checkpoint:={Path(args.checkpoint).resolve()}")
+    args.episode = bool(args.task or args.instruction)
+    if args.episode and "policy" not in args.node_list:
+        parser.error("--task/--instruction run an episode: the graph needs the policy node")
+    if args.task:
+        from sim_bridge.tasks import UnknownTaskError, task_class
+
+        try:
+            args.params["policy"].append(f"max_steps:={task_class(args.task).max_steps}")
+        except UnknownTaskError as e:
+            parser.error(str(e))
     for item in args.param:
         node, sep, rest = item.partition(":")
         if not sep or node not in args.node_list or ":=" not in rest:
@@ -175,7 +220,14 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, bringup.request_stop)
     signal.signal(signal.SIGTERM, bringup.request_stop)
     bringup.start()
-    return bringup.wait()
+    if not args.episode:
+        return bringup.wait()
+    from .episode_client import run_one_episode
+
+    alive = lambda: not bringup.stopping and all(p.poll() is None for p in bringup.procs.values())  # noqa: E731
+    code = run_one_episode(args.instruction, args.task, args.variation, args.seed, Path(args.gif),
+                           args.episode_timeout, alive, bringup.say)
+    return bringup.stop() or code
 
 
 if __name__ == "__main__":

@@ -10,15 +10,20 @@ from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import Pose
 from scipy.spatial.transform import Rotation
-from sensor_msgs.msg import CameraInfo, Image, JointState
+from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2, PointField
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from gravmad_core.foundation import context as core
+from gravmad_core.gravmap import COLUMNS
 from gravmad_core.motion.collision import Obstacle
 from gravmad_core.motion.trajectory import JointTrajectory
+from gravmad_interfaces import msg as gm
 
 _IMAGE_DTYPES = {
     "rgb8": (np.uint8, 3), "bgr8": (np.uint8, 3), "mono8": (np.uint8, 1),
@@ -126,4 +131,120 @@ def markers_to_obstacles(msg: MarkerArray) -> list[Obstacle]:
         else:
             continue
         out.append(Obstacle(m.ns or f"marker{m.id}", shape, size, (pos.x, pos.y, pos.z), (quat.x, quat.y, quat.z, quat.w)))
+    return out
+
+
+def _finite(values: Sequence[float], what: str) -> np.ndarray:
+    out = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"{what} has non-finite values {out.tolist()}")
+    return out
+
+
+def _xyz(v) -> tuple[float, float, float]:
+    return v.x, v.y, v.z
+
+
+def detected_object_msg(name: str, position: Sequence[float], extent: Sequence[float], color: str | None,
+                        kind: str = "", attributes: dict[str, str] | None = None, mark: int = -1,
+                        axis: Sequence[float] | None = None, score: float = 1.0) -> gm.DetectedObject:
+    """A DetectedObject (base frame, m); ``axis`` None is sent as zero (unknown)."""
+    o = gm.DetectedObject(name=name, mark_id=int(mark), kind=kind, color=color or "", score=float(score),
+                          attributes=[KeyValue(key=k, value=v) for k, v in sorted((attributes or {}).items())])
+    o.position.x, o.position.y, o.position.z = (float(v) for v in position)
+    o.extent.x, o.extent.y, o.extent.z = (float(v) for v in extent)
+    if axis is not None:
+        o.axis.x, o.axis.y, o.axis.z = (float(v) for v in axis)
+    return o
+
+
+def ground_truth_from_msg(msg: gm.SceneContext) -> tuple[core.GroundTruthObject, ...]:
+    """The simulator's ground truth (the sim bridge's ~/ground_truth) as core data; ValueError
+    on non-finite or negative values."""
+    out = []
+    for o in msg.objects:
+        position = _finite(_xyz(o.position), f"ground truth {o.name!r} position")
+        extent = _finite(_xyz(o.extent), f"ground truth {o.name!r} extent")
+        if np.any(extent < 0):
+            raise ValueError(f"ground truth {o.name!r} has a negative extent {extent.tolist()}")
+        attributes = {kv.key: kv.value for kv in o.attributes}
+        if o.kind:
+            attributes["kind"] = o.kind
+        out.append(core.GroundTruthObject(o.name, tuple(position), tuple(extent), o.color or None,
+                                          attributes=attributes))
+    return tuple(out)
+
+
+def context_to_msg(context: core.SceneContext, instruction: str, header: Header) -> gm.SceneContext:
+    return gm.SceneContext(header=header, instruction=instruction, table_height=float(context.table_height), objects=[
+        detected_object_msg(o.name, o.position, o.extent, o.color, o.kind, dict(o.attributes), o.mark, o.axis)
+        for o in context.objects])
+
+
+def context_from_msg(msg: gm.SceneContext) -> core.SceneContext:
+    """The core scene context of a message; ValueError on non-finite values or repeated names."""
+    objects = []
+    for o in msg.objects:
+        axis = _finite(_xyz(o.axis), f"object {o.name!r} axis")
+        objects.append(core.SceneObject(
+            name=o.name, mark=o.mark_id, kind=o.kind or o.name, position=_finite(_xyz(o.position), f"object {o.name!r}"),
+            extent=_finite(_xyz(o.extent), f"object {o.name!r} extent"), color=o.color or None,
+            attributes={kv.key: kv.value for kv in o.attributes}, axis=axis if np.any(axis) else None))
+    return core.SceneContext(tuple(objects), table_height=float(_finite([msg.table_height], "table_height")[0]),
+                             source="message")
+
+
+def sub_goal_to_msg(goal: core.SubGoal) -> gm.SubGoal:
+    out = gm.SubGoal(gripper_open_initial=float(goal.gripper_before), gripper_open_target=float(goal.gripper_at),
+                     text=goal.text, action=goal.action, object=goal.object, reference=goal.reference or "",
+                     holding_after=bool(goal.holding_after))
+    out.position.x, out.position.y, out.position.z = (float(v) for v in goal.position)
+    return out
+
+
+def sub_goal_from_msg(msg: gm.SubGoal) -> core.SubGoal:
+    """ValueError on a non-finite position or an openness outside 0..1."""
+    opens = _finite([msg.gripper_open_initial, msg.gripper_open_target], "sub-goal gripper openness")
+    if np.any(opens < 0) or np.any(opens > 1):
+        raise ValueError(f"sub-goal gripper openness {opens.tolist()} outside 0..1")
+    return core.SubGoal(_finite(_xyz(msg.position), "sub-goal position"), float(opens[0]), float(opens[1]), msg.text,
+                        msg.object, msg.reference or None, msg.action, bool(msg.holding_after))
+
+
+def gravmap_to_cloud(gravmap: np.ndarray, header: Header) -> PointCloud2:
+    """A PointCloud2 with float32 fields x, y, z (base frame, m), cost, gripper of an (N, 5) GravMap."""
+    data = np.ascontiguousarray(gravmap, dtype="<f4")
+    fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(COLUMNS)]
+    return PointCloud2(header=header, height=1, width=len(data), fields=fields, is_bigendian=False,
+                       point_step=4 * len(COLUMNS), row_step=4 * len(COLUMNS) * len(data), is_dense=True,
+                       data=data.tobytes())
+
+
+def cloud_to_gravmap(msg: PointCloud2) -> np.ndarray:
+    """(N, 5) float32 of a PointCloud2 written by gravmap_to_cloud."""
+    names = [f.name for f in msg.fields]
+    if names != list(COLUMNS) or msg.point_step != 4 * len(COLUMNS) or msg.is_bigendian:
+        raise ValueError(f"expected little-endian float32 fields {list(COLUMNS)}, got {names}")
+    if len(msg.data) != msg.point_step * msg.width * msg.height:
+        raise ValueError(f"cloud data has {len(msg.data)} bytes, expected {msg.point_step * msg.width * msg.height}")
+    return np.frombuffer(bytes(msg.data), dtype="<f4").reshape(-1, len(COLUMNS)).astype(np.float32)
+
+
+def context_markers(msg: gm.SceneContext) -> MarkerArray:
+    """A box and a text label per context object, for RViz (ns "context")."""
+    out = MarkerArray(markers=[Marker(header=msg.header, action=Marker.DELETEALL)])
+    for i, o in enumerate(msg.objects):
+        box = Marker(header=msg.header, ns="context", id=2 * i, type=Marker.CUBE, action=Marker.ADD)
+        box.pose.position.x, box.pose.position.y, box.pose.position.z = _xyz(o.position)
+        box.pose.orientation.w = 1.0
+        box.scale.x, box.scale.y, box.scale.z = (max(v, 0.005) for v in _xyz(o.extent))
+        box.color.r, box.color.g, box.color.b, box.color.a = 0.1, 0.8, 0.2, 0.5
+        label = Marker(header=msg.header, ns="context_labels", id=2 * i + 1, type=Marker.TEXT_VIEW_FACING,
+                       action=Marker.ADD, text=f"[{o.mark_id}] {o.name}")
+        label.pose.position.x, label.pose.position.y = o.position.x, o.position.y
+        label.pose.position.z = o.position.z + o.extent.z / 2 + 0.03
+        label.pose.orientation.w = 1.0
+        label.scale.z = 0.03
+        label.color.r, label.color.g, label.color.b, label.color.a = 1.0, 1.0, 1.0, 1.0
+        out.markers += [box, label]
     return out

@@ -31,6 +31,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("gripper_command_topic", default_value="/panda_gripper_controller/joint_trajectory"),
         DeclareLaunchArgument("calibration", default_value=PathJoinSubstitution([share, "config", "camera_pose.yaml"]),
                               description="YAML with the camera_pose node's position and orientation"),
+        DeclareLaunchArgument("checkpoint", default_value="models/gravmad_base4"),
         DeclareLaunchArgument("rviz", default_value="false"),
         Node(package="gravmad_nodes", executable="camera_pose_node", name="camera_pose", output="screen",
              parameters=[LaunchConfiguration("calibration"), {"camera_namespace": camera}]),
@@ -40,6 +41,18 @@ def generate_launch_description() -> LaunchDescription:
                           "scene_source": "pointcloud",  # no ground truth on a real robot
                           "arm_command_topic": LaunchConfiguration("arm_command_topic"),
                           "gripper_command_topic": LaunchConfiguration("gripper_command_topic")}]),
+        Node(package="gravmad_nodes", executable="detector_node", name="detector", output="screen",
+             parameters=[PathJoinSubstitution([share, "config", "detector.yaml"]),
+                         {"backend": "som", "camera_namespace": camera}]),  # no ground truth on a real robot
+        Node(package="gravmad_nodes", executable="planner_node", name="planner", output="screen",
+             parameters=[PathJoinSubstitution([share, "config", "planner.yaml"])]),
+        Node(package="gravmad_nodes", executable="gravmap_node", name="gravmap", output="screen",
+             parameters=[PathJoinSubstitution([share, "config", "gravmap.yaml"]),
+                         {"checkpoint": LaunchConfiguration("checkpoint"), "camera_namespace": camera}]),
+        Node(package="gravmad_nodes", executable="policy_node", name="policy", output="screen",
+             parameters=[PathJoinSubstitution([share, "config", "policy.yaml"]),
+                         {"checkpoint": LaunchConfiguration("checkpoint"), "camera_namespace": camera,
+                          "check_success_service": ""}]),  # done when the plan's last sub-goal is reached
         Node(package="rviz2", executable="rviz2", name="rviz", condition=IfCondition(LaunchConfiguration("rviz")),
              arguments=["-d", PathJoinSubstitution([share, "rviz", "gravmad.rviz"])]),
     ])

@@ -1,6 +1,7 @@
 """The GravMAD graph in simulation: the PyBullet sim bridge stands in for the camera and the arm.
 
-    ros2 launch gravmad_nodes sim.launch.py task:=open_drawer variation:=0 seed:=0 rviz:=true
+    ros2 launch gravmad_nodes sim.launch.py task:=open_drawer variation:=0 seed:=0 checkpoint:=models/gravmad_base4
+    ros2 topic pub --once /task_instruction std_msgs/String "data: 'open the bottom drawer'"  (latched QoS)
 
 Without a ROS install, `gravmad-bringup --graph sim` starts the same nodes.
 """
@@ -23,6 +24,9 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("seed", default_value="0"),
         DeclareLaunchArgument("scene_source", default_value="pointcloud",
                               description="executor collision scene: pointcloud, ground_truth or none"),
+        DeclareLaunchArgument("checkpoint", default_value="models/gravmad_base4",
+                              description="the GravMAD policy checkpoint folder"),
+        DeclareLaunchArgument("detector", default_value="manual", description="manual (ground truth) or som"),
         DeclareLaunchArgument("rviz", default_value="false"),
         Node(package="sim_bridge", executable="bridge_node", name="sim_bridge", output="screen",
              parameters=[config("sim_bridge", "sim_bridge.yaml"),
@@ -32,6 +36,14 @@ def generate_launch_description() -> LaunchDescription:
         Node(package="gravmad_nodes", executable="executor_node", name="executor", output="screen",
              parameters=[config("gravmad_nodes", "executor.yaml"),
                          {"scene_source": LaunchConfiguration("scene_source")}]),
+        Node(package="gravmad_nodes", executable="detector_node", name="detector", output="screen",
+             parameters=[config("gravmad_nodes", "detector.yaml"), {"backend": LaunchConfiguration("detector")}]),
+        Node(package="gravmad_nodes", executable="planner_node", name="planner", output="screen",
+             parameters=[config("gravmad_nodes", "planner.yaml")]),
+        Node(package="gravmad_nodes", executable="gravmap_node", name="gravmap", output="screen",
+             parameters=[config("gravmad_nodes", "gravmap.yaml"), {"checkpoint": LaunchConfiguration("checkpoint")}]),
+        Node(package="gravmad_nodes", executable="policy_node", name="policy", output="screen",
+             parameters=[config("gravmad_nodes", "policy.yaml"), {"checkpoint": LaunchConfiguration("checkpoint")}]),
         Node(package="rviz2", executable="rviz2", name="rviz", condition=IfCondition(LaunchConfiguration("rviz")),
              arguments=["-d", PathJoinSubstitution([FindPackageShare("gravmad_nodes"), "rviz", "gravmad.rviz"])]),
     ])

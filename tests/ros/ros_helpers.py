@@ -57,3 +57,22 @@ def wait_for(condition: Callable[[], object], timeout: float, what: str) -> obje
 def wait_future(future, timeout: float, what: str):
     wait_for(future.done, timeout, what)
     return future.result()
+
+
+def make_tiny_checkpoint(folder) -> str:
+    """An untrained GravMAD policy small enough for CPU tests, saved as a checkpoint folder:
+    it tests the plumbing, not success (the model tests train real ones)."""
+    import dataclasses
+
+    import torch
+
+    from gravmad_core.geometry.workspace import WORKSPACE
+    from gravmad_core.gravmap import GravMapConfig
+    from gravmad_core.model import GravMADPolicy, preset
+    from gravmad_core.model.checkpoint import save_checkpoint
+
+    torch.manual_seed(0)
+    policy = GravMADPolicy(preset("gravmad", token_dim=60, num_heads=2, fps_tokens=8, num_layers=1,
+                                  contrastive_negatives=2), WORKSPACE.lower, WORKSPACE.upper)
+    extra = {"train_config": {"num_points": 128}, "gravmap": dataclasses.asdict(GravMapConfig())}
+    return str(save_checkpoint(folder, policy, extra=extra))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from rclpy.action import get_action_server_names_and_types_by_node
-from ros_helpers import wait_for
+from ros_helpers import make_tiny_checkpoint, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 VENV = Path(sys.prefix)
@@ -49,33 +49,51 @@ def _sourced(install: Path, command: str, **kwargs) -> subprocess.Popen[str]:
                             env=_ros_env(), text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, **kwargs)
 
 
-def _serves_execute_keypose(probe) -> bool:
+def _serves(probe, node: str, action: str) -> bool:
     try:
-        servers = get_action_server_names_and_types_by_node(probe, "colcon_executor", "/")
+        servers = get_action_server_names_and_types_by_node(probe, node, "/")
     except Exception:  # the node is not in the graph yet
         return False
-    return any(name == "/execute_keypose" for name, _ in servers)
+    return any(name == action for name, _ in servers)
 
 
-def test_ros2_run_executable_joins_the_graph(install: Path, graph) -> None:
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory) -> str:
+    return make_tiny_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny")
+
+
+def _lookup_prefix(install: Path) -> Path:
     lookup = _sourced(install, f"{sys.executable} -c \"from ament_index_python.packages import get_package_prefix; "
                                "print(get_package_prefix('gravmad_nodes'))\"")
-    prefix = Path(lookup.communicate(timeout=60)[0].strip().splitlines()[-1])
+    return Path(lookup.communicate(timeout=60)[0].strip().splitlines()[-1])
+
+
+def test_ros2_run_finds_the_packages(install: Path) -> None:
+    prefix = _lookup_prefix(install)
     assert prefix == install / "gravmad_nodes"
-    exe = prefix / "lib" / "gravmad_nodes" / "executor_node"
-    assert os.access(exe, os.X_OK)
+    for exe in ("executor_node", "policy_node", "detector_node", "planner_node", "gravmap_node", "camera_pose_node"):
+        assert os.access(prefix / "lib" / "gravmad_nodes" / exe, os.X_OK), exe
     assert (prefix / "share" / "gravmad_nodes" / "launch" / "sim.launch.py").is_file()
+    assert (prefix / "share" / "gravmad_nodes" / "config" / "policy.yaml").is_file()
     assert (install / "sim_bridge" / "lib" / "sim_bridge" / "bridge_node").is_file()
     if FULL:
         check = _sourced(install, f"{sys.executable} -c \"import gravmad_interfaces; print(gravmad_interfaces.__file__)\"")
         assert str(install / "gravmad_interfaces") in check.communicate(timeout=60)[0]
 
-    node = _sourced(install, f"{exe} --ros-args -r __node:=colcon_executor -p scene_source:=none")
+
+@pytest.mark.parametrize("exe, action, params", [
+    ("executor_node", "/execute_keypose", "-p scene_source:=none"),
+    ("policy_node", "/run_episode", "-p checkpoint:={checkpoint}"),
+])
+def test_ros2_run_executable_joins_the_graph(install: Path, graph, tiny_checkpoint, exe, action, params) -> None:
+    path = _lookup_prefix(install) / "lib" / "gravmad_nodes" / exe
+    name = f"colcon_{exe}"
+    node = _sourced(install, f"{path} --ros-args -r __node:={name} {params.format(checkpoint=tiny_checkpoint)}")
     try:
         probe = graph.node("probe")
         # Up means its action server is there (it joins the graph before creating it).
-        wait_for(lambda: node.poll() is None and _serves_execute_keypose(probe), 60.0,
-                 "the executor started through ament_index to join the graph")
+        wait_for(lambda: node.poll() is None and _serves(probe, name, action), 90.0,
+                 f"{exe} started through ament_index to join the graph")
         node.send_signal(signal.SIGINT)
         output = node.communicate(timeout=30)[0]
         assert node.returncode == 0, output

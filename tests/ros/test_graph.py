@@ -29,7 +29,7 @@ def bringup(tmp_path):
     log = tmp_path / "bringup.log"
     with open(log, "wb") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "gravmad_nodes.bringup", "--graph", "sim", "--shutdown-timeout", "10",
+            [sys.executable, "-m", "gravmad_nodes.bringup", "--graph", "arm", "--shutdown-timeout", "10",
              "-p", "sim_bridge:task:=open_drawer"], stdout=out, stderr=subprocess.STDOUT)
     try:
         yield proc, log

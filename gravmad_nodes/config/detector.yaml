@@ -1,0 +1,8 @@
+# Detector node (gravmad_nodes.detector_node): the detect service.
+/**:
+  ros__parameters:
+    backend: manual                   # manual (simulator ground truth, the paper's Manual) | som (Set-of-Mark on RGB-D)
+    camera_namespace: camera          # colour, aligned depth, camera_info and pose under /<ns>/...
+    ground_truth_topic: /sim_bridge/ground_truth   # manual only
+    base_frame: panda_link0
+    input_timeout_s: 2.0              # waiting for a camera frame / ground truth newer than the request

@@ -1,0 +1,14 @@
+# Policy node (gravmad_nodes.policy_node): the orchestrator; /task_instruction and run_episode.
+/**:
+  ros__parameters:
+    checkpoint: models/gravmad_base4  # the GravMAD policy (safetensors + config.json)
+    sampling_steps: 0                 # diffusion sampling steps; 0 = the checkpoint's fast setting
+    seed: 0                           # policy sampling seed; an episode uses seed + its own seed
+    max_steps: 25                     # keypose limit of an instruction without a task (a goal's task brings its own)
+    camera_namespace: camera          # the front camera: /<ns>/color/image_raw, aligned depth, camera_info, pose
+    base_frame: panda_link0
+    reset_service: /sim_bridge/reset_task
+    check_success_service: /sim_bridge/check_success   # "" = done when the plan's last sub-goal is reached
+    service_timeout_s: 30.0           # detect, plan, GravMap and reset answers
+    execute_timeout_s: 120.0          # one keypose's execution
+    input_timeout_s: 2.0              # waiting for a fresh camera frame / joint state

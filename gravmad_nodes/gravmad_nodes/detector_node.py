@@ -1,0 +1,151 @@
+"""The detector node: the `detect` service, instruction -> scene context on the scene as it is now.
+
+Backends (parameter `backend`, gravmad_core.foundation.detector): `manual` = the simulator's
+ground truth from the sim bridge's ~/ground_truth (the paper's Manual setting); `som` =
+Set-of-Mark on the RGB-D camera topics with the offline selector. Each answer also goes out
+as ~/context (SceneContext), ~/context_markers (MarkerArray) and ~/som_image (the marks, or the
+context drawn on the colour image). Errors go to the response and to ~/status.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
+
+from gravmad_core.foundation import (CameraView, DetectionError, GroundTruthObject, ManualDetector, Observation,
+                                    SomDetector)
+from gravmad_core.foundation.viz import draw_context
+from gravmad_core.motion import panda
+from gravmad_interfaces.msg import SceneContext
+from gravmad_interfaces.srv import Detect
+from sim_bridge.bridge_node import numpy_to_image
+from sim_bridge.node_main import run_node
+
+from .conversions import context_markers, context_to_msg, ground_truth_from_msg
+from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput
+from .status import LATCHED, StatusReporter
+
+BACKENDS = ("manual", "som")
+
+
+class DetectorNode(Node):
+    """Answers `detect` from the first camera frame (and ground truth) received after the request."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to rclpy's Node (context, parameter_overrides: tests use them)."""
+        super().__init__("detector", **node_kwargs)
+        read_only = ParameterDescriptor(read_only=True)
+        self.declare_parameter("backend", "manual", ParameterDescriptor(
+            read_only=True, description="manual (simulator ground truth) | som (Set-of-Mark on RGB-D)"))
+        self.declare_parameter("camera_namespace", "camera", read_only)
+        self.declare_parameter("ground_truth_topic", "/sim_bridge/ground_truth", read_only)
+        self.declare_parameter("base_frame", "panda_link0", read_only)
+        self.declare_parameter("input_timeout_s", 2.0, ParameterDescriptor(
+            description="s to wait for a camera frame / ground truth newer than the request"))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        check = self._validate_parameters([self.get_parameter(n) for n in ("backend", "input_timeout_s")])
+        if not check.successful:
+            raise ValueError(check.reason)
+        backend = self.get_parameter("backend").value
+        self._detector = ManualDetector() if backend == "manual" else SomDetector()
+
+        self._report = StatusReporter(self)
+        inputs = MutuallyExclusiveCallbackGroup()
+        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report, inputs)
+        self._joints = JointInput(self, self._report, inputs)
+        self._ground_truth: tuple[float, tuple[GroundTruthObject, ...], float] | None = None  # receipt, objects, table z
+        self._gt_cond = threading.Condition()
+        self.create_subscription(SceneContext, self.get_parameter("ground_truth_topic").value, self.on_ground_truth,
+                                 LATCHED, callback_group=inputs)
+        self._context_pub = self.create_publisher(SceneContext, "~/context", LATCHED)
+        self._marker_pub = self.create_publisher(MarkerArray, "~/context_markers", LATCHED)
+        self._image_pub = self.create_publisher(Image, "~/som_image", LATCHED)
+        # Reentrant: requests are served while the inputs keep arriving in their own group.
+        self.create_service(Detect, "detect", self.on_detect, callback_group=ReentrantCallbackGroup())
+        self._report(f"ready: backend {backend}")
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            if param.name == "backend" and param.value not in BACKENDS:
+                return SetParametersResult(successful=False, reason=f"backend must be one of {BACKENDS}")
+            if param.name == "input_timeout_s" and not param.value > 0.0:
+                return SetParametersResult(successful=False, reason=f"input_timeout_s must be > 0, got {param.value}")
+        return SetParametersResult(successful=True)
+
+    def on_ground_truth(self, msg: SceneContext) -> None:
+        try:
+            objects = ground_truth_from_msg(msg)
+        except ValueError as e:
+            self._report(f"error: ignored the ground truth: {e}", throttle=True)
+            return
+        with self._gt_cond:
+            self._ground_truth = (time.monotonic(), objects, msg.table_height)
+            self._gt_cond.notify_all()
+
+    def on_detect(self, request: Detect.Request, response: Detect.Response) -> Detect.Response:
+        asked = time.monotonic()
+        try:
+            response.context = self._detect(request.instruction, asked)
+            response.success = True
+            response.message = f"{len(response.context.objects)} objects ({self.get_parameter('backend').value})"
+            self._report(f"detected: {response.message}")
+        except (DetectionError, InputTimeout, ValueError) as e:
+            response.success, response.message = False, f"detection failed: {e}"
+            self._report(f"error: {response.message}")
+        return response
+
+    def _detect(self, instruction: str, asked: float) -> SceneContext:
+        timeout = self.get_parameter("input_timeout_s").value
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self.get_parameter("base_frame").value)
+        joints = self._joints.latest()
+        q = joints.positions[:panda.ARM_DOF] if joints is not None else None
+        if isinstance(self._detector, SomDetector):
+            frame = self._camera.wait(after=asked, timeout=timeout)
+            result = self._detector.run(instruction, Observation(views=(self._view(frame),), joint_positions=q))
+            context, image = result.context, next(iter(result.images.values()))
+        else:
+            objects, table_height = self._wait_ground_truth(asked, timeout)
+            observation = Observation(ground_truth=objects, joint_positions=q, table_height=table_height)
+            context = self._detector.detect(instruction, observation)
+            frame = self._camera.latest()  # only drawn on: the ground truth is the scene
+            image = None if frame is None else draw_context(self._view(frame), context)
+        msg = context_to_msg(context, instruction, header)
+        self._context_pub.publish(msg)
+        self._marker_pub.publish(context_markers(msg))
+        if image is not None:
+            self._image_pub.publish(numpy_to_image(np.ascontiguousarray(image), "rgb8", header))
+        return msg
+
+    def _view(self, frame: CameraFrame) -> CameraView:
+        return CameraView(self.get_parameter("camera_namespace").value, frame.rgb, frame.depth, frame.K,
+                          frame.T_base_cam)
+
+    def _wait_ground_truth(self, after: float, timeout: float) -> tuple[tuple[GroundTruthObject, ...], float]:
+        deadline = time.monotonic() + timeout
+        with self._gt_cond:
+            while self._ground_truth is None or self._ground_truth[0] < after:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise InputTimeout(f"no ground truth on {self.get_parameter('ground_truth_topic').value} within "
+                                       f"{timeout} s: the manual backend needs the sim bridge")
+                self._gt_cond.wait(left)
+            return self._ground_truth[1:]
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(DetectorNode, args, executor=lambda: MultiThreadedExecutor(num_threads=3))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,173 @@
+"""The sensor inputs of the detector, GravMap and policy nodes: the latest checked camera frame
+(colour, aligned depth, camera_info and pose matched by stamp) and the latest joint state.
+
+A malformed message is reported on the node's status topic (throttled) and ignored: consumers
+only ever see decoded, checked arrays. ``wait(after=...)`` gives the first input received after
+a moment (a request's arrival): the scene as it is now, not as it was before the arm moved.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rclpy.callback_groups import CallbackGroup
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image, JointState
+
+from gravmad_core.motion import panda
+
+from .conversions import camera_matrix, depth_to_metres, image_to_numpy, joint_arrays, pose_to_matrix
+
+JOINT_NAMES = (*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES)
+_KEEP_STAMPS = 4  # incomplete frames of older stamps are dropped
+
+
+class InputTimeout(Exception):
+    """No fresh input within the timeout; the message names the topics."""
+
+
+@dataclass(frozen=True, eq=False)
+class CameraFrame:
+    """One matched frame. rgb (H, W, 3) uint8 or None when not subscribed; depth (H, W) float32 m
+    (0 = no return); K (3, 3); T_base_cam (4, 4) optical frame in the base frame."""
+
+    received: float  # time.monotonic() when the frame was complete
+    rgb: np.ndarray | None
+    depth: np.ndarray
+    K: np.ndarray
+    T_base_cam: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class JointSample:
+    """positions and velocities (9,) of panda_joint1..7 and the two fingers (rad, m)."""
+
+    received: float
+    positions: np.ndarray
+    velocities: np.ndarray
+
+
+class _Latest:
+    """The latest value with its receipt time, and a bounded wait for a fresh one."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._value = None
+
+    def set(self, value) -> None:
+        with self._cond:
+            self._value = value
+            self._cond.notify_all()
+
+    def get(self):
+        with self._cond:
+            return self._value
+
+    def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None):
+        """The first value received at or after ``after`` (monotonic s); None on timeout or stop."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self._value is None or self._value.received < after:
+                left = deadline - time.monotonic()
+                if left <= 0 or (stop is not None and stop()):
+                    return None
+                self._cond.wait(min(left, 0.05))
+            return self._value
+
+
+class CameraInput:
+    """Subscribes to /<ns>/color/image_raw (if ``rgb``), /<ns>/aligned_depth_to_color/{image_raw,
+    camera_info} and /<ns>/pose; keeps the latest complete, checked frame."""
+
+    def __init__(self, node: Node, namespace: str, report: Callable[..., None],
+                 callback_group: CallbackGroup, rgb: bool = True) -> None:
+        self.namespace = namespace
+        self._report = report
+        self._parts = {"depth": Image, "info": CameraInfo, "pose": PoseStamped} | ({"rgb": Image} if rgb else {})
+        self._pending: dict[tuple[int, int], dict[str, object]] = {}
+        self._lock = threading.Lock()
+        self._latest = _Latest()
+        topics = {"rgb": "color/image_raw", "depth": "aligned_depth_to_color/image_raw",
+                  "info": "aligned_depth_to_color/camera_info", "pose": "pose"}
+        for part, msg_type in self._parts.items():
+            node.create_subscription(msg_type, f"/{namespace}/{topics[part]}",
+                                     lambda msg, part=part: self._on_part(part, msg), qos_profile_sensor_data,
+                                     callback_group=callback_group)
+
+    def _on_part(self, part: str, msg: Image | CameraInfo | PoseStamped) -> None:
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        with self._lock:
+            parts = self._pending.setdefault(stamp, {})
+            parts[part] = msg
+            for old in sorted(self._pending)[:-_KEEP_STAMPS]:
+                del self._pending[old]
+            if len(parts) < len(self._parts):
+                return
+            del self._pending[stamp]
+        try:
+            frame = self._decode(parts)
+        except ValueError as e:
+            self._report(f"error: ignored a camera frame on /{self.namespace}: {e}", throttle=True)
+            return
+        self._latest.set(frame)
+
+    @staticmethod
+    def _decode(parts: dict[str, object]) -> CameraFrame:
+        depth = depth_to_metres(parts["depth"])
+        if not np.all(np.isfinite(depth)) or np.any(depth < 0):
+            raise ValueError("depth has negative or non-finite values")
+        rgb = None
+        if "rgb" in parts:
+            msg = parts["rgb"]
+            if msg.encoding not in ("rgb8", "bgr8"):
+                raise ValueError(f"colour encoding {msg.encoding!r}; expected rgb8 or bgr8")
+            rgb = image_to_numpy(msg)
+            rgb = rgb[..., ::-1].copy() if msg.encoding == "bgr8" else rgb
+            if rgb.shape[:2] != depth.shape:
+                raise ValueError(f"colour {rgb.shape[1]}x{rgb.shape[0]} and depth {depth.shape[1]}x{depth.shape[0]} "
+                                 "differ: depth must be aligned to colour")
+        return CameraFrame(time.monotonic(), rgb, depth, camera_matrix(parts["info"], depth.shape),
+                           pose_to_matrix(parts["pose"].pose))
+
+    def latest(self) -> CameraFrame | None:
+        return self._latest.get()
+
+    def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None) -> CameraFrame:
+        frame = self._latest.wait(after, timeout, stop)
+        if frame is None:
+            raise InputTimeout(f"no complete camera frame on /{self.namespace}/... within {timeout} s")
+        return frame
+
+
+class JointInput:
+    """Subscribes to /joint_states; keeps the latest checked state of the arm and fingers."""
+
+    def __init__(self, node: Node, report: Callable[..., None], callback_group: CallbackGroup) -> None:
+        self._report = report
+        self._latest = _Latest()
+        node.create_subscription(JointState, "/joint_states", self._on_joint_state, qos_profile_sensor_data,
+                                 callback_group=callback_group)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            q, v = joint_arrays(msg, JOINT_NAMES)
+        except ValueError as e:
+            self._report(f"error: ignored a joint state: {e}", throttle=True)
+            return
+        self._latest.set(JointSample(time.monotonic(), q, v))
+
+    def latest(self) -> JointSample | None:
+        return self._latest.get()
+
+    def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None) -> JointSample:
+        sample = self._latest.wait(after, timeout, stop)
+        if sample is None:
+            raise InputTimeout(f"no joint states on /joint_states within {timeout} s: is the arm (or the sim "
+                               "bridge) running?")
+        return sample

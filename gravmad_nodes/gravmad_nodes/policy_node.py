@@ -1,0 +1,433 @@
+"""The policy node: the orchestrator of an episode (`ros2 run gravmad_nodes policy_node`).
+
+An instruction on /task_instruction (std_msgs/String, reliable, transient local) or a
+`run_episode` action goal starts an episode, the same steps as `gravmad eval`
+(sim_bridge.evaluation.run_episode) over DDS:
+
+    [reset the simulated task] -> detect -> plan -> until done or the step limit:
+        GravMap of the current sub-goal -> the policy's next keypose (KeyposePredictor on the
+        latest front-camera frame and joint state) -> execute_keypose -> progress tracking
+        -> check success (the sim bridge's service; without it: the plan's last sub-goal reached)
+
+A new instruction (or goal) in the middle of an episode preempts it: the running episode
+stops at once (an executing keypose is cancelled, the arm holds where it is) and ends with
+"preempted by a new instruction"; then the new one starts. Instructions that fail the text
+checks (empty, oversized, control characters) are refused on ~/status and preempt nothing.
+Every episode's result (RunEpisode.Result: success, reason, steps, per-stage timings) goes to
+~/episode_result and ~/status; each predicted keypose to ~/keypose.
+
+The episodes run on a worker thread of their own, never on the executor's threads: inference is
+heavy, and the service and action calls it makes are answered through the executor meanwhile.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.action import ActionClient, ActionServer, CancelResponse
+from rclpy.action.server import ServerGoalHandle
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.client import Client
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from std_msgs.msg import Header, String
+
+from gravmad_core.foundation import Plan, ProgressTracker
+from gravmad_core.foundation.instruction import InstructionError, check_instruction
+from gravmad_core.model.checkpoint import CheckpointError
+from gravmad_core.model.inference import KeyposePredictor, PredictedKeypose
+from gravmad_core.motion import panda
+from gravmad_core.motion.collision import CollisionChecker
+from gravmad_interfaces.action import ExecuteKeypose, RunEpisode
+from gravmad_interfaces.msg import Keypose, StageTiming
+from gravmad_interfaces.srv import CheckSuccess, Detect, MakeGravMap, ResetTask
+from gravmad_interfaces.srv import Plan as PlanSrv
+from sim_bridge.node_main import run_node
+
+from .conversions import joint_arrays, sub_goal_from_msg, sub_goal_to_msg
+from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
+from .status import LATCHED, StatusReporter
+
+# Fingers at least this wide (m each) after a close command hold something: the joint-state
+# form of sim_bridge.foundation_glue.is_holding, which `gravmad eval` asks the simulator.
+HOLD_GAP = 0.002
+OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
+_POSITIVE = ("service_timeout_s", "execute_timeout_s", "input_timeout_s")
+
+
+class EpisodeEnded(Exception):
+    """Ends an episode before its loop is done; the message is the reason."""
+
+
+@dataclass(eq=False)
+class Episode:
+    """One request: an instruction (topic) or a run_episode goal."""
+
+    instruction: str
+    task: str = ""
+    variation: int = 0
+    seed: int = 0
+    max_steps: int = 0
+    goal_handle: ServerGoalHandle | None = None
+    stop_reason: str | None = None  # set by a preemption, a cancel or the shutdown
+    done: threading.Event = field(default_factory=threading.Event)
+    result: RunEpisode.Result | None = None
+
+
+class PolicyNode(Node):
+    """Runs one episode at a time on its worker thread; a new request preempts the running one."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to rclpy's Node (context, parameter_overrides: tests use them)."""
+        super().__init__("policy", **node_kwargs)
+        read_only = ParameterDescriptor(read_only=True)
+
+        def described(text: str, ro: bool = False) -> ParameterDescriptor:
+            return ParameterDescriptor(description=text, read_only=ro)
+
+        self.declare_parameter("checkpoint", "models/gravmad_base4", described("policy checkpoint folder", True))
+        self.declare_parameter("sampling_steps", 0, described("diffusion steps; 0 = the checkpoint's fast setting", True))
+        self.declare_parameter("seed", 0, described("policy sampling seed; each episode uses seed + its own seed"))
+        self.declare_parameter("max_steps", 25, described("keypose limit of an episode without a task (topic)"))
+        self.declare_parameter("camera_namespace", "camera", read_only)
+        self.declare_parameter("base_frame", "panda_link0", read_only)
+        self.declare_parameter("reset_service", "/sim_bridge/reset_task", read_only)
+        self.declare_parameter("check_success_service", "/sim_bridge/check_success", described(
+            "'' = no success service: an episode is done when the plan's last sub-goal is reached", True))
+        self.declare_parameter("service_timeout_s", 30.0, described("detect, plan, GravMap, reset: answer deadline"))
+        self.declare_parameter("execute_timeout_s", 120.0, described("one keypose's execution deadline"))
+        self.declare_parameter("input_timeout_s", 2.0, described("s to wait for a fresh camera frame / joint state"))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        check = self._validate_parameters([self.get_parameter(n) for n in ("seed", "max_steps", *_POSITIVE)])
+        if not check.successful:
+            raise ValueError(check.reason)
+        checkpoint = self.get_parameter("checkpoint").value
+        try:
+            self._predictor = KeyposePredictor.from_checkpoint(checkpoint, self.get_parameter("sampling_steps").value or None)
+        except (CheckpointError, KeyError) as e:
+            raise ValueError(f"checkpoint {checkpoint!r}: {e}") from None
+        self._kinematics = CollisionChecker()  # forward kinematics of the measured joints only
+
+        self._report = StatusReporter(self)
+        inputs = MutuallyExclusiveCallbackGroup()
+        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report, inputs)
+        self._joints = JointInput(self, self._report, inputs)
+        self.create_subscription(String, "/task_instruction", self.on_instruction, LATCHED, callback_group=inputs)
+        calls = ReentrantCallbackGroup()  # answers arrive while the worker waits for them
+        self._detect = self.create_client(Detect, "detect", callback_group=calls)
+        self._plan = self.create_client(PlanSrv, "plan", callback_group=calls)
+        self._gravmap = self.create_client(MakeGravMap, "make_gravmap", callback_group=calls)
+        self._reset = self.create_client(ResetTask, self.get_parameter("reset_service").value, callback_group=calls)
+        check_name = self.get_parameter("check_success_service").value
+        self._check = self.create_client(CheckSuccess, check_name, callback_group=calls) if check_name else None
+        self._executor_client = ActionClient(self, ExecuteKeypose, "execute_keypose", callback_group=calls)
+        self._keypose_pub = self.create_publisher(PoseStamped, "~/keypose", 10)
+        self._result_pub = self.create_publisher(RunEpisode.Result, "~/episode_result", LATCHED)
+        self._server = ActionServer(self, RunEpisode, "run_episode", execute_callback=self.execute_goal,
+                                    cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=calls)
+
+        self._queue: deque[Episode] = deque()
+        self._current: Episode | None = None
+        self._cond = threading.Condition()
+        self._closing = False
+        self._worker = threading.Thread(target=self._work, name="episodes", daemon=True)
+        self._worker.start()
+        self._report(f"ready: checkpoint {checkpoint}")
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for param in params:
+            if param.name in ("seed", "max_steps") and param.value < (0 if param.name == "seed" else 1):
+                return SetParametersResult(successful=False, reason=f"{param.name} out of range: {param.value}")
+            if param.name in _POSITIVE and not param.value > 0.0:
+                return SetParametersResult(successful=False, reason=f"{param.name} must be > 0, got {param.value}")
+        return SetParametersResult(successful=True)
+
+    # -- requests ---------------------------------------------------------------------------
+    def on_instruction(self, msg: String) -> None:
+        try:
+            check_instruction(msg.data)
+        except InstructionError as e:
+            self._report(f"error: instruction refused, nothing started or stopped: {e}")
+            return
+        self._submit(Episode(msg.data))
+
+    def execute_goal(self, goal_handle: ServerGoalHandle) -> RunEpisode.Result:
+        g = goal_handle.request
+        episode = Episode(g.instruction, g.task, g.variation, g.seed, g.max_steps, goal_handle)
+        self._submit(episode)
+        while not episode.done.wait(0.05):
+            if goal_handle.is_cancel_requested and episode.stop_reason is None:
+                episode.stop_reason = "canceled"
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif episode.result.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return episode.result
+
+    def _submit(self, episode: Episode) -> None:
+        with self._cond:
+            for earlier in (self._current, *self._queue):
+                if earlier is not None and earlier.stop_reason is None:
+                    earlier.stop_reason = "preempted by a new instruction"
+            self._queue.append(episode)
+            self._cond.notify_all()
+
+    def _work(self) -> None:
+        while True:
+            with self._cond:
+                while not self._queue and not self._closing:
+                    self._cond.wait()
+                if self._closing:
+                    for episode in self._queue:
+                        episode.result = RunEpisode.Result(message="the policy node shut down")
+                        episode.done.set()
+                    return
+                self._current = episode = self._queue.popleft()
+            episode.result = self._run(episode)
+            with self._cond:
+                self._current = None
+            self._result_pub.publish(episode.result)
+            r = episode.result
+            self._report(("done: " if r.success else "error: episode failed: ") + f"{r.message} ({r.steps} steps, "
+                         f"{r.duration_s:.1f} s; " + ", ".join(f"{t.stage} {t.seconds:.2f} s" for t in r.timings) + ")")
+            episode.done.set()
+
+    # -- one episode ------------------------------------------------------------------------
+    def _run(self, episode: Episode) -> RunEpisode.Result:
+        result = RunEpisode.Result()
+        timings: dict[str, list[float]] = {}
+        start = time.monotonic()
+        try:
+            if episode.stop_reason is not None:
+                raise EpisodeEnded(f"{episode.stop_reason} before it started")
+            self._episode(episode, result, timings)
+        except EpisodeEnded as e:
+            result.success, result.message = False, str(e)
+        except Exception as e:  # a bug must end the episode with a reason, not kill the worker
+            self.get_logger().error(f"internal error: {e!r}\n{traceback.format_exc()}")
+            result.success, result.message = False, f"internal error: {e!r}"
+        result.duration_s = time.monotonic() - start
+        result.timings = [StageTiming(stage=s, seconds=v[0], count=int(v[1])) for s, v in timings.items()]
+        return result
+
+    def _episode(self, episode: Episode, result: RunEpisode.Result, timings: dict[str, list[float]]) -> None:
+        instruction, max_steps = episode.instruction, episode.max_steps or self.get_parameter("max_steps").value
+        if episode.task:
+            if instruction:  # refused before anything moves
+                _checked(instruction)
+            self._feedback(episode, "reset")
+            with _timed(timings, "reset"):
+                reset = self._call(self._reset, ResetTask.Request(task=episode.task, variation=episode.variation,
+                                                                  seed=episode.seed), episode)
+            if not reset.success:
+                raise EpisodeEnded(f"reset refused: {reset.message}")
+            instruction, max_steps = instruction or reset.instruction, episode.max_steps or reset.max_steps
+        instruction = _checked(instruction)
+        self._report(f"episode: {instruction!r}" + (f" on {episode.task} variation {episode.variation} seed "
+                                                      f"{episode.seed}" if episode.task else ""))
+        since = time.monotonic()  # inputs from before this moment show an older scene
+        seed = self.get_parameter("seed").value + episode.seed
+        self._predictor.rng = np.random.default_rng(seed)
+        self._predictor.torch_rng.manual_seed(seed)
+
+        self._feedback(episode, "detect")
+        with _timed(timings, "detect"):
+            detected = self._call(self._detect, Detect.Request(instruction=instruction), episode)
+        if not detected.success:
+            raise EpisodeEnded(detected.message)
+        self._feedback(episode, "plan")
+        with _timed(timings, "plan"):
+            planned = self._call(self._plan, PlanSrv.Request(instruction=instruction, context=detected.context),
+                                 episode)
+        if not planned.success:
+            raise EpisodeEnded(planned.message)
+        try:
+            goals = tuple(sub_goal_from_msg(g) for g in planned.sub_goals)
+        except ValueError as e:
+            raise EpisodeEnded(f"the plan is unusable: {e}") from None
+        if not goals:
+            raise EpisodeEnded("the plan has no sub-goals: nothing to do")
+        tracker = ProgressTracker(Plan(instruction=instruction, subgoals=goals))
+        check = self._check is not None and self._check.wait_for_service(timeout_sec=1.0)
+
+        history: deque[np.ndarray] = deque(maxlen=self._predictor.history)
+        timeout = self.get_parameter("input_timeout_s").value
+        stop = lambda: episode.stop_reason is not None  # noqa: E731
+        joints = self._inputs_or_end(lambda: self._joints.wait(since, timeout, stop), episode)
+        gripper_open = 1.0 if np.mean(joints.positions[panda.ARM_DOF:]) >= OPEN_WIDTH else 0.0
+        for step in range(max_steps):
+            frame = self._inputs_or_end(lambda: self._camera.wait(since, timeout, stop), episode)
+            joints = self._inputs_or_end(lambda: self._joints.wait(since, timeout, stop), episode)
+            position, orientation = self._kinematics.fk(joints.positions[:panda.ARM_DOF])
+            row = self._predictor.proprio_row(position, orientation, gripper_open)
+            while len(history) < self._predictor.history - 1:
+                history.append(row)  # the dataset repeats the first pose at the start of a demo
+            history.append(row)
+            goal = tracker.current or goals[-1]
+
+            self._feedback(episode, "gravmap", step, tracker.index)
+            with _timed(timings, "gravmap"):
+                gravmap = self._call(self._gravmap, MakeGravMap.Request(sub_goal=sub_goal_to_msg(goal),
+                                                                        context=detected.context), episode)
+            if not gravmap.success:
+                raise EpisodeEnded(gravmap.message)
+            self._feedback(episode, "policy", step, tracker.index)
+            with _timed(timings, "policy"):
+                predicted = self._predictor.predict(frame.rgb, frame.depth, frame.K, frame.T_base_cam,
+                                                    np.stack(history), instruction, goal.position, goal.gripper_at,
+                                                    goal.gripper_before)
+            result.steps = step + 1
+            target = self._keypose(predicted)
+            self._keypose_pub.publish(PoseStamped(header=target.header, pose=target.pose))
+            self._feedback(episode, "execute", step, tracker.index, target)
+            executed = self._execute(target, episode)
+            _add(timings, "motion_planning", executed.planning_time_s)
+            _add(timings, "execution", executed.execution_time_s)
+            if not executed.success:
+                result.message = f"keypose {step} unreachable: {executed.message}"
+                break
+            gripper_open = target.gripper_open
+            since = time.monotonic()
+            q, _ = joint_arrays(executed.final_state, JOINT_NAMES)
+            position, _ = self._kinematics.fk(q[:panda.ARM_DOF])
+            holding = gripper_open < 0.5 and float(np.min(q[panda.ARM_DOF:])) >= HOLD_GAP
+            tracker.update(position, gripper_open, holding)
+            if check:
+                self._feedback(episode, "check", step, tracker.index)
+                with _timed(timings, "check"):
+                    if self._succeeded(episode):
+                        break
+            elif tracker.done:
+                break
+        result.success = self._succeeded(episode) if check else tracker.done
+        result.message = "success" if result.success else (result.message or "step limit")
+
+    def _keypose(self, predicted: PredictedKeypose) -> Keypose:
+        target = Keypose(header=Header(stamp=self.get_clock().now().to_msg(),
+                                       frame_id=self.get_parameter("base_frame").value),
+                         gripper_open=1.0 if predicted.gripper_open > 0.5 else 0.0, motion=Keypose.MOTION_PLAN)
+        p, q = target.pose.position, target.pose.orientation
+        p.x, p.y, p.z = (float(v) for v in predicted.position)
+        q.x, q.y, q.z, q.w = (float(v) for v in predicted.quat_xyzw)
+        return target
+
+    def _succeeded(self, episode: Episode) -> bool:
+        answer = self._call(self._check, CheckSuccess.Request(), episode)
+        if not answer.task_loaded:
+            raise EpisodeEnded(f"success check: {answer.message}")
+        return answer.success
+
+    def _feedback(self, episode: Episode, stage: str, step: int = 0, sub_goal: int = 0,
+                  keypose: Keypose | None = None) -> None:
+        if episode.goal_handle is not None:
+            episode.goal_handle.publish_feedback(RunEpisode.Feedback(
+                stage=stage, step=step, sub_goal_index=sub_goal, keypose=keypose or Keypose()))
+
+    @staticmethod
+    def _inputs_or_end(wait, episode: Episode):
+        try:
+            return wait()
+        except InputTimeout as e:
+            raise EpisodeEnded(episode.stop_reason or str(e)) from None
+
+    # -- calls ------------------------------------------------------------------------------
+    def _wait(self, future: Future, timeout: float, episode: Episode, what: str) -> Any:
+        """The future's result; EpisodeEnded on timeout or when the episode is stopped."""
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        deadline = time.monotonic() + timeout
+        while not done.wait(0.05):
+            if episode.stop_reason is not None:
+                raise EpisodeEnded(episode.stop_reason)
+            if time.monotonic() > deadline:
+                raise EpisodeEnded(f"{what}: no answer within {timeout:.0f} s")
+        return future.result()
+
+    def _call(self, client: Client, request: Any, episode: Episode) -> Any:
+        """A service call from the worker thread, answered through the executor (never spun here)."""
+        timeout = self.get_parameter("service_timeout_s").value
+        if not client.wait_for_service(timeout_sec=min(timeout, 5.0)):
+            raise EpisodeEnded(f"the service {client.srv_name} is not available: is its node running?")
+        future = client.call_async(request)
+        try:
+            return self._wait(future, timeout, episode, client.srv_name)
+        finally:
+            if not future.done():
+                client.remove_pending_request(future)
+
+    def _execute(self, target: Keypose, episode: Episode) -> ExecuteKeypose.Result:
+        timeout = self.get_parameter("execute_timeout_s").value
+        if not self._executor_client.wait_for_server(timeout_sec=min(timeout, 5.0)):
+            raise EpisodeEnded("the execute_keypose action server is not available: is the executor running?")
+        deadline = time.monotonic() + timeout
+        while True:  # the executor takes one goal at a time: one of a previous episode may still run
+            handle = self._wait(self._executor_client.send_goal_async(ExecuteKeypose.Goal(target=target)),
+                                timeout, episode, "execute_keypose (goal)")
+            if handle.accepted:
+                break
+            if time.monotonic() > deadline:
+                raise EpisodeEnded("the executor kept rejecting the keypose (busy)")
+            self._report("the executor is busy: retrying the keypose", throttle=True)
+            time.sleep(0.5)
+        try:
+            return self._wait(handle.get_result_async(), max(0.0, deadline - time.monotonic()), episode,
+                              "execute_keypose").result
+        except EpisodeEnded:
+            handle.cancel_goal_async()  # the executor stops the arm where it is
+            raise
+
+    def destroy_node(self) -> None:
+        with self._cond:
+            self._closing = True
+            if self._current is not None and self._current.stop_reason is None:
+                self._current.stop_reason = "the policy node shut down"
+            self._cond.notify_all()
+        self._worker.join(timeout=10.0)
+        self._server.destroy()
+        self._executor_client.destroy()
+        self._kinematics.close()
+        super().destroy_node()
+
+
+def _checked(instruction: str) -> str:
+    try:
+        return check_instruction(instruction)
+    except InstructionError as e:
+        raise EpisodeEnded(f"instruction refused: {e}") from None
+
+
+@contextmanager
+def _timed(timings: dict[str, list[float]], stage: str) -> Iterator[None]:
+    t0 = time.perf_counter()
+    try:
+        yield
+    finally:
+        _add(timings, stage, time.perf_counter() - t0)
+
+
+def _add(timings: dict[str, list[float]], stage: str, seconds: float) -> None:
+    entry = timings.setdefault(stage, [0.0, 0])
+    entry[0] += seconds
+    entry[1] += 1
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(PolicyNode, args, executor=lambda: MultiThreadedExecutor(num_threads=4))
+
+
+if __name__ == "__main__":
+    main()
