@@ -1,0 +1,222 @@
+"""Episodes through the ROS 2 graph against the same episodes in-process: per-stage latency and
+success, with the same checkpoint, tasks, variations and seeds.
+
+    .venv/bin/python benchmarks/graph_latency.py --checkpoint models/gravmad_base4 --episodes 10
+
+In-process is `gravmad eval`'s loop (sim_bridge.evaluation.run_episode), its stages timed by
+wrapping the core calls it makes; the graph is `gravmad-bringup --graph sim` (one process per
+node) driven by run_episode goals. Both re-seed the policy per episode the same way (the
+policy node's rule: seed = the episode's seed), so both sample from the same generator state.
+Episode seeds follow `gravmad eval`: 10_000 + i, variation i mod the task's count.
+
+Stages: detect, plan, policy (inference; it builds its own GravMap, as in training), gravmap
+(in-process: the GravMap inside the policy stage; graph: the GravMap node's call, made in
+addition to publish the map), execute (in-process: the expert runner's planning and motion;
+graph: the executor's planning + execution), check. Writes benchmarks/results/graph_latency.{json,md}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import random
+import statistics
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "benchmarks" / "results"
+TASKS8 = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill", "close_drawer",
+          "open_drawer_small", "push_button_light", "meat_on_grill")
+STAGES = ("detect", "plan", "gravmap", "policy", "execute", "check")
+
+
+def jobs(tasks: list[str], episodes: int) -> list[tuple[str, int, int]]:
+    from sim_bridge.tasks import task_class
+
+    return [(t, i % task_class(t).variation_count, 10_000 + i) for t in tasks for i in range(episodes)]
+
+
+@contextmanager
+def timed_calls(targets: dict[str, list[tuple[object, str]]], clock: dict[str, float]) -> Iterator[None]:
+    """Wrap each (owner, attribute) so that its wall time adds to clock[stage]; restored on exit."""
+    saved = []
+    for stage, pairs in targets.items():
+        for owner, name in pairs:
+            original = getattr(owner, name)
+
+            def wrapper(*args, _original=original, _stage=stage, **kwargs):
+                t0 = time.perf_counter()
+                try:
+                    return _original(*args, **kwargs)
+                finally:
+                    clock[_stage] += time.perf_counter() - t0
+
+            saved.append((owner, name, original, name in vars(owner)))
+            setattr(owner, name, wrapper)
+    try:
+        yield
+    finally:
+        for owner, name, original, own in reversed(saved):
+            if own:
+                setattr(owner, name, original)
+            else:  # inherited: drop the wrapper, the base class's method shows through again
+                delattr(owner, name)
+
+
+def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_steps: int | None) -> list[dict]:
+    from gravmad_core.foundation.detector import ManualDetector
+    from gravmad_core.foundation.planner import OfflinePlanner
+    from gravmad_core.gravmap import GravMapGenerator
+    from gravmad_core.model.inference import KeyposePredictor
+    from sim_bridge import evaluation
+    from sim_bridge import foundation_glue as glue
+    from sim_bridge.expert import ExpertRunner
+    from sim_bridge.tasks import task_class
+    from sim_bridge.world.world import World
+
+    predictor = KeyposePredictor.from_checkpoint(checkpoint, sampling_steps)
+    world, runner = World(("front",)), ExpertRunner()
+    rows = []
+    try:
+        for task, variation, seed in job_list:
+            clock: dict[str, float] = defaultdict(float)
+            predictor.rng = np.random.default_rng(seed)  # as the policy node re-seeds an episode
+            predictor.torch_rng.manual_seed(seed)
+            targets = {"detect": [(glue, "observe"), (ManualDetector, "detect")], "plan": [(OfflinePlanner, "plan")],
+                       "gravmap": [(GravMapGenerator, "prepare"), (GravMapGenerator, "generate")],
+                       "execute": [(ExpertRunner, "run_waypoints")], "check": [(task_class(task), "success")]}
+            with timed_calls(targets, clock):
+                r = evaluation.run_episode(predictor, world, runner, task, variation, seed)
+            clock["policy"] = sum(r.keypose_ms) / 1000.0
+            rows.append({"task": task, "variation": variation, "seed": seed, "success": r.success, "steps": r.steps,
+                         "reason": r.reason, "episode_s": r.episode_s, "stages": dict(clock)})
+            print(f"in-process {task} v{variation} s{seed}: {r.reason} ({r.steps} steps, {r.episode_s:.1f} s)")
+    finally:
+        world.close()
+        runner.close()
+    return rows
+
+
+def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_steps: int | None,
+                  real_time_factor: float, log: Path) -> list[dict]:
+    import rclpy
+    from rclpy.action import ActionClient
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from gravmad_interfaces.action import RunEpisode
+    from gravmad_interfaces.srv import Detect, MakeGravMap, Plan, ResetTask
+    from gravmad_nodes.bringup import GRAPHS, Bringup, node_command
+
+    params = {"policy": [f"checkpoint:={checkpoint}", "seed:=0"], "gravmap": [f"checkpoint:={checkpoint}"]}
+    if sampling_steps:
+        params["policy"].append(f"sampling_steps:={sampling_steps}")
+    # 32FC1: the policy sees the depth the in-process loop renders, not millimetres.
+    params["sim_bridge"] = ["depth_encoding:=32FC1", f"real_time_factor:={real_time_factor}"]
+    commands = {n: node_command(n, None, params.get(n, [])) for n in GRAPHS["sim"]}
+    rows = []
+    with open(log, "w") as out:
+        graph = Bringup(commands, shutdown_timeout=20.0, out=out)
+        graph.start()
+        context = Context()
+        rclpy.init(context=context)
+        node = rclpy.create_node("graph_latency", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        client = ActionClient(node, RunEpisode, "run_episode")
+        try:
+            for srv_type, name in ((Detect, "detect"), (Plan, "plan"), (MakeGravMap, "make_gravmap"),
+                                   (ResetTask, "/sim_bridge/reset_task")):
+                if not node.create_client(srv_type, name).wait_for_service(timeout_sec=300):
+                    raise RuntimeError(f"the graph did not come up: no {name} (log: {log})")
+            if not client.wait_for_server(timeout_sec=300):
+                raise RuntimeError(f"the graph did not come up: no run_episode (log: {log})")
+            for task, variation, seed in job_list:
+                t0 = time.perf_counter()
+                future = client.send_goal_async(RunEpisode.Goal(task=task, variation=variation, seed=seed))
+                executor.spin_until_future_complete(future, timeout_sec=60)
+                result_future = future.result().get_result_async()
+                executor.spin_until_future_complete(result_future, timeout_sec=1800)
+                r = result_future.result().result
+                stages = {t.stage: t.seconds for t in r.timings}
+                stages["execute"] = stages.pop("motion_planning", 0.0) + stages.pop("execution", 0.0)
+                rows.append({"task": task, "variation": variation, "seed": seed, "success": r.success, "steps": r.steps,
+                             "reason": r.message, "episode_s": r.duration_s, "client_s": time.perf_counter() - t0,
+                             "stages": stages})
+                print(f"graph      {task} v{variation} s{seed}: {r.message} ({r.steps} steps, {r.duration_s:.1f} s)")
+        finally:
+            client.destroy()
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+            graph.stop()
+    return rows
+
+
+def summary(rows: list[dict]) -> dict:
+    out = {"success": float(np.mean([r["success"] for r in rows])),
+           "episode_s_median": statistics.median(r["episode_s"] for r in rows),
+           "episode_s_total": sum(r["episode_s"] for r in rows)}
+    for stage in STAGES:
+        out[f"{stage}_s_median"] = statistics.median(r["stages"].get(stage, 0.0) for r in rows)
+    return out
+
+
+def write(result: dict, out: Path) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(result, indent=1))
+    a, b = result["in_process"]["summary"], result["graph"]["summary"]
+    lines = [f"# Graph vs in-process ({result['episodes']} episodes, checkpoint `{result['checkpoint']}`)", "",
+             f"Machine: {result['machine']}. Sim bridge at {result['real_time_factor']}x real time (in-process "
+             "physics is not paced). Median seconds per episode; success over all episodes.", "",
+             "| | in-process | graph | graph / in-process |", "|---|---|---|---|"]
+    for key in ("success", "episode_s_median", *[f"{s}_s_median" for s in STAGES]):
+        ratio = f"{b[key] / a[key]:.2f}" if a[key] and key != "success" else ""
+        lines.append(f"| {key} | {a[key]:.3f} | {b[key]:.3f} | {ratio} |")
+    lines += ["", f"Graph overhead on the total episode time: {result['graph_overhead']:+.1%} (target <= +20%).", "",
+              "| task | variation | seed | in-process | graph |", "|---|---|---|---|---|"]
+    for x, y in zip(result["in_process"]["episodes"], result["graph"]["episodes"]):
+        lines.append(f"| {x['task']} | {x['variation']} | {x['seed']} | {x['reason']} ({x['episode_s']:.1f} s) | "
+                     f"{y['reason']} ({y['episode_s']:.1f} s) |")
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--checkpoint", default=str(ROOT / "models" / "gravmad_base4"))
+    parser.add_argument("--tasks", default=",".join(TASKS8))
+    parser.add_argument("--episodes", type=int, default=10, help="per task")
+    parser.add_argument("--sampling-steps", type=int, default=0, help="0 = the checkpoint's")
+    parser.add_argument("--real-time-factor", type=float, default=1.0,
+                        help="the sim bridge's speed: in-process physics is not paced by the wall clock, the "
+                             "bridge's is (1.0 = as a real arm moves)")
+    parser.add_argument("--out", default=str(RESULTS / "graph_latency"))
+    args = parser.parse_args(argv)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
+    checkpoint = str(Path(args.checkpoint).resolve())
+    job_list = jobs(args.tasks.split(","), args.episodes)
+    steps = args.sampling_steps or None
+    local = in_process(checkpoint, job_list, steps)
+    graph = through_graph(checkpoint, job_list, steps, args.real_time_factor, Path(args.out).with_suffix(".log"))
+    result = {"checkpoint": args.checkpoint, "episodes": len(job_list), "real_time_factor": args.real_time_factor,
+              "machine": f"{platform.node()}, "
+              f"{os.cpu_count()} CPUs, {platform.python_version()}", "argv": sys.argv[1:],
+              "in_process": {"summary": summary(local), "episodes": local},
+              "graph": {"summary": summary(graph), "episodes": graph}}
+    result["graph_overhead"] = result["graph"]["summary"]["episode_s_total"] / \
+        result["in_process"]["summary"]["episode_s_total"] - 1.0
+    write(result, Path(args.out))
+    print(Path(args.out).with_suffix(".md").read_text())
+
+
+if __name__ == "__main__":
+    main()
