@@ -15,7 +15,6 @@ import traceback
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
@@ -23,10 +22,9 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from scipy.spatial.transform import Rotation
-from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import String
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from trajectory_msgs.msg import JointTrajectoryPoint
 from visualization_msgs.msg import MarkerArray
@@ -39,15 +37,14 @@ from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.msg import Keypose
 from sim_bridge.node_main import run_node
 
-from .conversions import (camera_matrix, depth_to_metres, joint_arrays, markers_to_obstacles, pose_to_arrays,
-                          pose_to_matrix, seconds_to_duration, trajectory_to_msg)
+from .conversions import markers_to_obstacles, pose_to_arrays, seconds_to_duration, trajectory_to_msg
+from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
+from .status import LATCHED, StatusReporter
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
 POLL_S = 0.02  # arrival polling period
 GRIPPER_SETTLE_S = 0.15  # the fingers must have stopped this long
 GRIPPER_OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
-STATUS_REPEAT_S = 5.0  # the same input error goes to ~/status at most this often
 _POSITIVE = ("goal_tolerance_rad", "arrival_timeout_s", "gripper_timeout_s", "input_timeout_s", "planning_time_s",
              "velocity_scale", "collision_margin", "voxel_size", "target_clearance", "robot_padding")
 
@@ -90,28 +87,17 @@ class ExecutorNode(Node):
         self._scene_config = SceneConfig(voxel_size=self.get_parameter("voxel_size").value,
                                          target_clearance=self.get_parameter("target_clearance").value,
                                          robot_padding=self.get_parameter("robot_padding").value)
-        self._lock = threading.Lock()  # guards the latest inputs below
-        self._joints: tuple[float, np.ndarray, np.ndarray, JointState] | None = None  # (receipt, q (9,), v (9,), msg)
-        self._frames: dict[tuple[int, int], dict[str, object]] = {}  # stamp -> depth / info / pose
-        self._depth: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # (receipt, depth m, K, T)
+        self._lock = threading.Lock()  # guards the obstacles and the busy flag
         self._obstacles: MarkerArray | None = None
         self._busy = False
         self._goals = 0
-        self._last_input_error = ("", 0.0)
 
         inputs = MutuallyExclusiveCallbackGroup()
-        ns = self.get_parameter("camera_namespace").value
-        self._status_pub = self.create_publisher(String, "~/status", LATCHED)
+        self._status = StatusReporter(self)
         self._arm_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("arm_command_topic").value, 10)
         self._gripper_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("gripper_command_topic").value, 10)
-        self.create_subscription(JointState, "/joint_states", self.on_joint_state, qos_profile_sensor_data,
-                                 callback_group=inputs)
-        self.create_subscription(Image, f"/{ns}/aligned_depth_to_color/image_raw",
-                                 lambda m: self._on_frame_part("depth", m), qos_profile_sensor_data, callback_group=inputs)
-        self.create_subscription(CameraInfo, f"/{ns}/aligned_depth_to_color/camera_info",
-                                 lambda m: self._on_frame_part("info", m), qos_profile_sensor_data, callback_group=inputs)
-        self.create_subscription(PoseStamped, f"/{ns}/pose",
-                                 lambda m: self._on_frame_part("pose", m), qos_profile_sensor_data, callback_group=inputs)
+        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._status, inputs, rgb=False)
+        self._joints = JointInput(self, self._status, inputs)
         self.create_subscription(MarkerArray, self.get_parameter("obstacles_topic").value, self.on_obstacles, LATCHED,
                                  callback_group=inputs)
         self._server = ActionServer(
@@ -134,36 +120,6 @@ class ExecutorNode(Node):
         return SetParametersResult(successful=True)
 
     # -- inputs -----------------------------------------------------------------------------
-    def on_joint_state(self, msg: JointState) -> None:
-        try:
-            q, v = joint_arrays(msg, (*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES))
-        except ValueError as e:
-            self._status(f"error: ignored a joint state: {e}", throttle=True)
-            return
-        with self._lock:
-            self._joints = (time.monotonic(), q, v, msg)
-
-    def _on_frame_part(self, part: str, msg: Image | CameraInfo | PoseStamped) -> None:
-        """Collect depth, camera_info and pose of one stamp; check and keep the latest complete one."""
-        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
-        with self._lock:
-            parts = self._frames.setdefault(stamp, {})
-            parts[part] = msg
-            for old in sorted(self._frames)[:-4]:  # keep the last few stamps only
-                del self._frames[old]
-            if len(parts) < 3:
-                return
-            del self._frames[stamp]
-        try:
-            depth = depth_to_metres(parts["depth"])
-            K = camera_matrix(parts["info"], depth.shape)
-            T = pose_to_matrix(parts["pose"].pose)
-        except ValueError as e:
-            self._status(f"error: ignored a camera frame: {e}", throttle=True)
-            return
-        with self._lock:
-            self._depth = (time.monotonic(), depth, K, T)
-
     def on_obstacles(self, msg: MarkerArray) -> None:
         with self._lock:
             self._obstacles = msg
@@ -286,9 +242,9 @@ class ExecutorNode(Node):
             self._move_gripper(want_open)
         result.execution_time_s = time.monotonic() - t0
 
-        with self._lock:
-            _, q, _, msg = self._joints
-        result.final_state = msg
+        q, v = self._latest_joints()
+        result.final_state = JointState(header=Header(stamp=self.get_clock().now().to_msg()), name=list(JOINT_NAMES),
+                                        position=q.tolist(), velocity=v.tolist())
         pos, quat = self._planner.checker.fk(q[:panda.ARM_DOF])
         result.position_error = float(np.linalg.norm(pos - target.position))
         result.orientation_error = float((Rotation.from_quat(quat) * Rotation.from_quat(target.orientation).inv()).magnitude())
@@ -314,51 +270,28 @@ class ExecutorNode(Node):
 
     # -- helpers ----------------------------------------------------------------------------
     def _wait_joints(self, after: float) -> tuple[np.ndarray, np.ndarray]:
-        deadline = time.monotonic() + self.get_parameter("input_timeout_s").value
-        while time.monotonic() < deadline:
-            with self._lock:
-                if self._joints is not None and self._joints[0] >= after:
-                    return self._joints[1].copy(), self._joints[2].copy()
-            time.sleep(POLL_S)
-        raise GoalFailed("no joint states on /joint_states: is the arm (or the sim bridge) running?")
+        try:
+            sample = self._joints.wait(after, self.get_parameter("input_timeout_s").value)
+        except InputTimeout as e:
+            raise GoalFailed(str(e)) from None
+        return sample.positions.copy(), sample.velocities.copy()
 
     def _latest_joints(self) -> tuple[np.ndarray, np.ndarray]:
         """The latest joint state; GoalFailed when the stream stopped (the arm is unobserved)."""
-        with self._lock:
-            received, q, v, _ = self._joints
-        if time.monotonic() - received > self.get_parameter("input_timeout_s").value:
+        sample = self._joints.latest()
+        if time.monotonic() - sample.received > self.get_parameter("input_timeout_s").value:
             self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))
             raise GoalFailed("joint states stopped arriving on /joint_states")
-        return q.copy(), v.copy()
+        return sample.positions.copy(), sample.velocities.copy()
 
     def _wait_cloud(self, after: float) -> np.ndarray:
         """Points (H, W, 3), base frame, of the first depth frame received after the goal: the
         scene now. Back-projected here, not per frame: only goals need it."""
-        deadline = time.monotonic() + self.get_parameter("input_timeout_s").value
-        while time.monotonic() < deadline:
-            with self._lock:
-                frame = self._depth
-            if frame is not None and frame[0] >= after:
-                return depth_to_points(*frame[1:])
-            time.sleep(POLL_S)
-        ns = self.get_parameter("camera_namespace").value
-        raise GoalFailed(f"no matching depth, camera_info and pose on /{ns}/... within "
-                         f"{self.get_parameter('input_timeout_s').value} s")
-
-    def _status(self, text: str, throttle: bool = False) -> None:
-        """Log and publish; a repeated input error (a bad stream at camera rate) is throttled."""
-        if throttle:
-            now = time.monotonic()
-            last_text, last_time = self._last_input_error
-            if text == last_text and now - last_time < STATUS_REPEAT_S:
-                return
-            self._last_input_error = (text, now)
-        # rclpy's logger fixes one severity per call site: two calls, not one chosen call.
-        if text.startswith("error"):
-            self.get_logger().error(text)
-        else:
-            self.get_logger().info(text)
-        self._status_pub.publish(String(data=text))
+        try:
+            frame = self._camera.wait(after, self.get_parameter("input_timeout_s").value)
+        except InputTimeout as e:
+            raise GoalFailed(str(e)) from None
+        return depth_to_points(frame.depth, frame.K, frame.T_base_cam)
 
     def destroy_node(self) -> None:
         self._server.destroy()

@@ -3,8 +3,9 @@
 
 The scene is the first depth frame (with camera_info and pose) received after the request,
 back-projected into the base frame. The map's parameters and workspace come from the policy's
-checkpoint (`checkpoint`), so the published map is built as the policy's own; without one, the
-paper's values over the default workspace. The GravMap goes out in the response and on
+checkpoint (`checkpoint`); without one, the paper's values over the default workspace. The
+policy builds its own GravMap of the same sub-goal from its point subsample, as in training;
+this one is the map to inspect (RViz) and the GravMap stage of the graph. The GravMap goes out in the response and on
 ~/gravmap as sensor_msgs/PointCloud2 with float32 fields x, y, z (base frame, m), cost, gripper.
 """
 

@@ -36,6 +36,7 @@ from gravmad_interfaces.msg import DetectedObject, SceneContext
 from gravmad_interfaces.srv import ResetTask
 from gravmad_nodes.bringup import GRAPHS, node_command
 from gravmad_nodes.conversions import joint_arrays
+from gravmad_nodes.episode_client import run_one_episode
 
 TASK, VARIATION, SEED = "push_button_light", 0, 3
 INSTRUCTION = "press the button whose color matches the light"  # plans in every scene of the task
@@ -344,6 +345,18 @@ def test_sim_bridge_restarted(procs, client) -> None:
     wait_for(lambda: len(client.joints) > n + 10, 120.0, "joint states from the restarted bridge")
     outcome = wait_future(client.goal(max_steps=1).get_result_async(), 180.0, "an episode after the restart")
     assert outcome.result.steps == 1, outcome.result.message
+    procs.assert_alive()
+
+
+def test_bringup_episode_client_runs_the_task_to_the_end(procs, client, tmp_path) -> None:
+    """What `gravmad-bringup --task` does once its graph is up: reset, instruction, result, GIF."""
+    lines: list[str] = []
+    gif = tmp_path / "front.gif"
+    code = run_one_episode(None, TASK, VARIATION, SEED, gif, 180.0, lambda: True, lines.append)
+    text = "\n".join(lines)
+    assert code in (0, 1), text
+    assert "[episode] instruction: '" in text, text
+    assert "success: " in text and "policy" in text and gif.stat().st_size > 0, text
     procs.assert_alive()
 
 
