@@ -2,7 +2,7 @@
 /**:
   ros__parameters:
     backend: manual                   # manual (simulator ground truth, the paper's Manual) | som (Set-of-Mark on RGB-D)
-    camera_namespace: camera          # colour, aligned depth, camera_info and pose under /<ns>/...
+    camera_namespaces: [camera]       # colour, aligned depth, camera_info and pose under /<ns>/...; som fuses them all
     ground_truth_topic: /sim_bridge/ground_truth   # manual only
     base_frame: panda_link0
     input_timeout_s: 2.0              # waiting for a camera frame / ground truth newer than the request

@@ -2,9 +2,9 @@
 
 Backends (parameter `backend`, gravmad_core.foundation.detector): `manual` = the simulator's
 ground truth from the sim bridge's ~/ground_truth (the paper's Manual setting); `som` =
-Set-of-Mark on the RGB-D camera topics with the offline selector. Each answer also goes out
-as ~/context (SceneContext), ~/context_markers (MarkerArray) and ~/som_image (the marks, or the
-context drawn on the colour image). Errors go to the response and to ~/status.
+Set-of-Mark fused over the RGB-D cameras (`camera_namespaces`) with the offline selector. Each
+answer also goes out as ~/context (SceneContext), ~/context_markers (MarkerArray) and
+~/som_image (the marks of every view in a mosaic, or the context drawn on the first camera). Errors go to the response and to ~/status.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from visualization_msgs.msg import MarkerArray
 
 from gravmad_core.foundation import (CameraView, DetectionError, GroundTruthObject, ManualDetector, Observation,
                                     SomDetector)
+from gravmad_core.foundation.som import mosaic
 from gravmad_core.foundation.viz import draw_context
 from gravmad_core.motion import panda
 from gravmad_interfaces.msg import SceneContext
@@ -48,7 +49,8 @@ class DetectorNode(Node):
         read_only = ParameterDescriptor(read_only=True)
         self.declare_parameter("backend", "manual", ParameterDescriptor(
             read_only=True, description="manual (simulator ground truth) | som (Set-of-Mark on RGB-D)"))
-        self.declare_parameter("camera_namespace", "camera", read_only)
+        self.declare_parameter("camera_namespaces", ["camera"], ParameterDescriptor(
+            read_only=True, description="RGB-D cameras (som fuses them all; manual draws on the first)"))
         self.declare_parameter("ground_truth_topic", "/sim_bridge/ground_truth", read_only)
         self.declare_parameter("base_frame", "panda_link0", read_only)
         self.declare_parameter("input_timeout_s", 2.0, ParameterDescriptor(
@@ -62,7 +64,8 @@ class DetectorNode(Node):
 
         self._report = StatusReporter(self)
         inputs = MutuallyExclusiveCallbackGroup()
-        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report, inputs)
+        self._cameras = [CameraInput(self, ns, self._report, inputs)
+                         for ns in self.get_parameter("camera_namespaces").value]
         self._joints = JointInput(self, self._report, inputs)
         self._ground_truth: tuple[float, tuple[GroundTruthObject, ...], float] | None = None  # receipt, objects, table z
         self._gt_cond = threading.Condition()
@@ -111,25 +114,21 @@ class DetectorNode(Node):
         joints = self._joints.latest()
         q = joints.positions[:panda.ARM_DOF] if joints is not None else None
         if isinstance(self._detector, SomDetector):
-            frame = self._camera.wait(after=asked, timeout=timeout)
-            result = self._detector.run(instruction, Observation(views=(self._view(frame),), joint_positions=q))
-            context, image = result.context, next(iter(result.images.values()))
+            views = tuple(_view(c.namespace, c.wait(after=asked, timeout=timeout)) for c in self._cameras)
+            result = self._detector.run(instruction, Observation(views=views, joint_positions=q))
+            context, image = result.context, mosaic(list(result.images.values()))
         else:
             objects, table_height = self._wait_ground_truth(asked, timeout)
             observation = Observation(ground_truth=objects, joint_positions=q, table_height=table_height)
             context = self._detector.detect(instruction, observation)
-            frame = self._camera.latest()  # only drawn on: the ground truth is the scene
-            image = None if frame is None else draw_context(self._view(frame), context)
+            frame = self._cameras[0].latest()  # only drawn on: the ground truth is the scene
+            image = None if frame is None else draw_context(_view(self._cameras[0].namespace, frame), context)
         msg = context_to_msg(context, instruction, header)
         self._context_pub.publish(msg)
         self._marker_pub.publish(context_markers(msg))
         if image is not None:
             self._image_pub.publish(numpy_to_image(np.ascontiguousarray(image), "rgb8", header))
         return msg
-
-    def _view(self, frame: CameraFrame) -> CameraView:
-        return CameraView(self.get_parameter("camera_namespace").value, frame.rgb, frame.depth, frame.K,
-                          frame.T_base_cam)
 
     def _wait_ground_truth(self, after: float, timeout: float) -> tuple[tuple[GroundTruthObject, ...], float]:
         deadline = time.monotonic() + timeout
@@ -141,6 +140,10 @@ class DetectorNode(Node):
                                        f"{timeout} s: the manual backend needs the sim bridge")
                 self._gt_cond.wait(left)
             return self._ground_truth[1:]
+
+
+def _view(name: str, frame: CameraFrame) -> CameraView:
+    return CameraView(name, frame.rgb, frame.depth, frame.K, frame.T_base_cam)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -287,9 +287,12 @@ class PolicyNode(Node):
                 raise EpisodeEnded(gravmap.message)
             self._feedback(episode, "policy", step, tracker.index)
             with _timed(timings, "policy"):
-                predicted = self._predictor.predict(frame.rgb, frame.depth, frame.K, frame.T_base_cam,
-                                                    np.stack(history), instruction, goal.position, goal.gripper_at,
-                                                    goal.gripper_before)
+                try:
+                    predicted = self._predictor.predict(frame.rgb, frame.depth, frame.K, frame.T_base_cam,
+                                                        np.stack(history), instruction, goal.position,
+                                                        goal.gripper_at, goal.gripper_before)
+                except ValueError as e:  # the core's input errors (no point in the workspace, a bad sub-goal)
+                    raise EpisodeEnded(f"no keypose: {e}") from None
             result.steps = step + 1
             target = self._keypose(predicted)
             self._keypose_pub.publish(PoseStamped(header=target.header, pose=target.pose))

@@ -43,7 +43,7 @@ def generate_launch_description() -> LaunchDescription:
                           "gripper_command_topic": LaunchConfiguration("gripper_command_topic")}]),
         Node(package="gravmad_nodes", executable="detector_node", name="detector", output="screen",
              parameters=[PathJoinSubstitution([share, "config", "detector.yaml"]),
-                         {"backend": "som", "camera_namespace": camera}]),  # no ground truth on a real robot
+                         {"backend": "som", "camera_namespaces": [camera]}]),  # no ground truth on a real robot
         Node(package="gravmad_nodes", executable="planner_node", name="planner", output="screen",
              parameters=[PathJoinSubstitution([share, "config", "planner.yaml"])]),
         Node(package="gravmad_nodes", executable="gravmap_node", name="gravmap", output="screen",

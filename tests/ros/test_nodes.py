@@ -1,0 +1,116 @@
+"""The detector, planner and GravMap nodes in-process with the sim bridge: the som detector on the
+camera topics, the planner's refusals, the GravMap's refusals; and the message conversions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_helpers import wait_for, wait_future
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header, String
+
+from gravmad_core.foundation import OfflinePlanner
+from gravmad_core.foundation import context as core
+from gravmad_interfaces.msg import SceneContext
+from gravmad_interfaces.srv import Detect, MakeGravMap, Plan
+from gravmad_nodes.conversions import (cloud_to_gravmap, context_from_msg, context_to_msg, gravmap_to_cloud,
+                                       sub_goal_from_msg, sub_goal_to_msg)
+from gravmad_nodes.detector_node import DetectorNode
+from gravmad_nodes.gravmap_node import GravMapNode
+from gravmad_nodes.planner_node import PlannerNode
+from sim_bridge.bridge_node import SimBridgeNode
+from sim_bridge.foundation_glue import ALL_CAMERAS
+
+LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def test_context_sub_goal_and_gravmap_round_trip() -> None:
+    obj = core.SceneObject("cabinet/drawer_bottom/handle", 3, "handle", np.array([0.5, -0.1, 0.2]),
+                           np.array([0.02, 0.1, 0.02]), None, {"placement": "bottom"}, np.array([0.0, 1.0, 0.0]))
+    context = core.SceneContext((obj,), table_height=0.01)
+    back = context_from_msg(context_to_msg(context, "open the bottom drawer", Header()))
+    (o,) = back.objects
+    assert (o.name, o.mark, o.kind, dict(o.attributes), back.table_height) == (obj.name, 3, "handle",
+                                                                              {"placement": "bottom"}, 0.01)
+    assert np.allclose(o.position, obj.position) and np.allclose(o.axis, obj.axis)
+    plan = OfflinePlanner().plan("open the bottom drawer", back)
+    assert plan.ok, plan.error
+    for goal in plan.subgoals:
+        again = sub_goal_from_msg(sub_goal_to_msg(goal))
+        assert np.allclose(again.position, goal.position)
+        assert (again.action, again.object, again.reference, again.holding_after) == \
+            (goal.action, goal.object, goal.reference, goal.holding_after)
+    gravmap = np.random.default_rng(0).random((1024, 5)).astype(np.float32)
+    assert np.array_equal(cloud_to_gravmap(gravmap_to_cloud(gravmap, Header())), gravmap)
+    bad = context_to_msg(context, "", Header())
+    bad.objects[0].position.x = math.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        context_from_msg(bad)
+
+
+@pytest.fixture
+def nodes(graph):
+    cameras, namespaces = list(ALL_CAMERAS), [f"camera_{c}" for c in ALL_CAMERAS]
+    namespaces[0] = "camera"  # the front camera, which the GravMap node reads
+    bridge = graph.add(SimBridgeNode(context=graph.context, parameter_overrides=[
+        Parameter("task", value="push_buttons"), Parameter("cameras", value=cameras),
+        Parameter("camera_namespaces", value=namespaces)]))
+    detector = graph.add(DetectorNode(context=graph.context, parameter_overrides=[
+        Parameter("backend", value="som"), Parameter("camera_namespaces", value=namespaces)]))
+    planner = graph.add(PlannerNode(context=graph.context))
+    gravmap = graph.add(GravMapNode(context=graph.context))
+    probe = graph.node("probe")
+    return bridge, detector, planner, gravmap, probe
+
+
+def test_som_detection_planning_and_refusals(nodes) -> None:
+    bridge, _, _, _, probe = nodes
+    images: list[Image] = []
+    probe.create_subscription(Image, "/detector/som_image", images.append, LATCHED)
+    status: list[str] = []
+    probe.create_subscription(String, "/gravmap/status",
+                              lambda m: status.append(m.data), LATCHED)
+    detect = probe.create_client(Detect, "detect")
+    plan = probe.create_client(Plan, "plan")
+    make = probe.create_client(MakeGravMap, "make_gravmap")
+    for client in (detect, plan, make):
+        assert client.wait_for_service(timeout_sec=20.0)
+
+    instruction = bridge.task.instruction
+    detected = wait_future(detect.call_async(Detect.Request(instruction=instruction)), 60.0, "the detection")
+    assert detected.success, detected.message
+    assert detected.context.objects and all(o.mark_id > 0 for o in detected.context.objects)
+    wait_for(lambda: images, 10.0, "the Set-of-Mark image")
+    assert images[-1].encoding == "rgb8" and images[-1].width == 512  # the four views, two by two
+
+    planned = wait_future(plan.call_async(Plan.Request(instruction=instruction, context=detected.context)), 20.0,
+                          "the plan")
+    assert planned.success and planned.sub_goals, planned.message
+    refused = wait_future(plan.call_async(Plan.Request(instruction="open the fridge", context=detected.context)),
+                          20.0, "a refusal")
+    assert not refused.success and refused.message.startswith("plan refused") and not refused.sub_goals
+
+    made = wait_future(make.call_async(MakeGravMap.Request(sub_goal=planned.sub_goals[0])), 30.0, "a GravMap")
+    assert made.success and cloud_to_gravmap(made.gravmap).shape == (1024, 5), made.message
+    outside = planned.sub_goals[0]
+    outside.position.x = 5.0
+    made = wait_future(make.call_async(MakeGravMap.Request(sub_goal=outside)), 30.0, "a refused GravMap")
+    assert not made.success and made.message.startswith("no GravMap"), made.message
+    outside.position.x = math.nan
+    made = wait_future(make.call_async(MakeGravMap.Request(sub_goal=outside)), 30.0, "a refused GravMap")
+    assert not made.success and "non-finite" in made.message, made.message
+    wait_for(lambda: any(s.startswith("error: no GravMap") for s in status), 10.0, "the GravMap error on ~/status")
+
+
+def test_detector_without_ground_truth_says_why(graph) -> None:
+    graph.add(DetectorNode(context=graph.context, parameter_overrides=[Parameter("input_timeout_s", value=0.5)]))
+    probe = graph.node("probe")
+    detect = probe.create_client(Detect, "detect")
+    assert detect.wait_for_service(timeout_sec=20.0)
+    answer = wait_future(detect.call_async(Detect.Request(instruction="push the red button")), 20.0, "the answer")
+    assert not answer.success and "no ground truth" in answer.message
+    assert isinstance(answer.context, SceneContext)
