@@ -57,7 +57,7 @@ from gravmad_interfaces.srv import Plan as PlanSrv
 from sim_bridge.node_main import run_node
 
 from .conversions import joint_arrays, sub_goal_from_msg, sub_goal_to_msg
-from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
+from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
 from .status import LATCHED, StatusReporter
 
 # Fingers at least this wide (m each) after a close command hold something: the joint-state
@@ -265,13 +265,11 @@ class PolicyNode(Node):
         check = self._check is not None and self._check.wait_for_service(timeout_sec=1.0)
 
         history: deque[np.ndarray] = deque(maxlen=self._predictor.history)
-        timeout = self.get_parameter("input_timeout_s").value
-        stop = lambda: episode.stop_reason is not None  # noqa: E731
-        joints = self._inputs_or_end(lambda: self._joints.wait(since, timeout, stop), episode)
+        joints = self._fresh(self._joints, since, episode)
         gripper_open = 1.0 if np.mean(joints.positions[panda.ARM_DOF:]) >= OPEN_WIDTH else 0.0
         for step in range(max_steps):
-            frame = self._inputs_or_end(lambda: self._camera.wait(since, timeout, stop), episode)
-            joints = self._inputs_or_end(lambda: self._joints.wait(since, timeout, stop), episode)
+            frame = self._fresh(self._camera, since, episode)
+            joints = self._fresh(self._joints, since, episode)
             position, orientation = self._kinematics.fk(joints.positions[:panda.ARM_DOF])
             row = self._predictor.proprio_row(position, orientation, gripper_open)
             while len(history) < self._predictor.history - 1:
@@ -340,10 +338,11 @@ class PolicyNode(Node):
             episode.goal_handle.publish_feedback(RunEpisode.Feedback(
                 stage=stage, step=step, sub_goal_index=sub_goal, keypose=keypose or Keypose()))
 
-    @staticmethod
-    def _inputs_or_end(wait, episode: Episode):
+    def _fresh(self, source: CameraInput | JointInput, since: float, episode: Episode) -> CameraFrame | JointSample:
+        """The first input received after ``since``; EpisodeEnded on timeout or when the episode is stopped."""
         try:
-            return wait()
+            return source.wait(since, self.get_parameter("input_timeout_s").value,
+                               stop=lambda: episode.stop_reason is not None)
         except InputTimeout as e:
             raise EpisodeEnded(episode.stop_reason or str(e)) from None
 
