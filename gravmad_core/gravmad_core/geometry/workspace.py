@@ -21,3 +21,6 @@ class WorkspaceBounds:
 
 
 WORKSPACE = WorkspaceBounds()
+# (2,) m, base frame: the middle of the table area where the task suite lays objects out. A
+# tower without a stacking zone grows on the block nearest it (the planner and the experts).
+TABLE_MIDDLE_XY = (0.45, 0.0)

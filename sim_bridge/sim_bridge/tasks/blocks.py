@@ -16,6 +16,8 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
+from gravmad_core.geometry.workspace import TABLE_MIDDLE_XY
+
 from .assets import (
     COLOR_NAMES, NEAR_GRASP_X, add_cube, grasped, hand_clearance, rgba, scatter, top_down_near,
 )
@@ -31,12 +33,17 @@ ZONE_RGBA = (0.2, 0.2, 0.2, 1.0)
 LEVEL_TOLERANCE = 0.008  # m: a block rests on the one below when this close to one block higher
 STACK_TOLERANCE = 0.02  # m: ... and its centre this close to above the lower one's
 BLOCKS = 7
+# m per finger: one control period after the command to open, free fingers are ~35 mm apart
+# from the middle; fingers stuck on a block stay at ~23 mm.
+STUCK_FINGERS = 0.03
+TWIST = 0.15  # rad the open hand turns to come free of a block it stuck on
 
 
 class _BlocksTask(Task):
     """BLOCKS cubes (their colours set by the subclass) and a stacking zone, spread on the table."""
 
     kind = TaskKind.GRASPING
+    has_zone: bool = True  # whether the stacking zone is marked on the table (it is kept clear either way)
 
     @abc.abstractmethod
     def block_colors(self) -> list[str]:
@@ -45,8 +52,9 @@ class _BlocksTask(Task):
     def build(self) -> None:
         self.colors = self.block_colors()
         self.zone = scatter(self.rng, 1, 0.0, x=(0.42, 0.5), y=(-0.08, 0.08))[0]
-        self.world.add_box("stacking_zone", (ZONE_HALF, ZONE_HALF, 0.0005), (*self.zone, 0.0005), ZONE_RGBA,
-                           mass=0.0, collide=False)
+        if self.has_zone:
+            self.world.add_box("stacking_zone", (ZONE_HALF, ZONE_HALF, 0.0005), (*self.zone, 0.0005), ZONE_RGBA,
+                               mass=0.0, collide=False)
         # Clear of the zone by more than the open fingers' reach, so that releasing on a
         # tower never touches a neighbour.
         spots = scatter(self.rng, len(self.colors), 0.1, x=NEAR_GRASP_X, avoid=[self.zone], avoid_gap=0.14)
@@ -114,6 +122,12 @@ class _BlocksTask(Task):
         place = top_down_near(yaw, xy)
         yield Waypoint((xy[0], xy[1], place_z + LIFT), place, "close")
         yield Waypoint((xy[0], xy[1], place_z), place, "open", "linear", (name, "table") + below)
+        if min(self.world.robot.state().finger_positions) < STUCK_FINGERS:
+            # The opening fingers now and then stick on the block, held by contacts whose normals
+            # turned sideways (stack_blocks v32 seed 0, v17 seed 0): a small turn of the open
+            # hand about the vertical breaks them.
+            twist = tuple((Rotation.from_euler("z", TWIST) * Rotation.from_quat(place)).as_quat())
+            yield Waypoint((xy[0], xy[1], place_z), twist, "open", "linear", (name, "table") + below)
         if retreat:
             yield Waypoint((xy[0], xy[1], place_z + 0.06), place, "open", "linear", (name,) + below)
 
@@ -133,11 +147,18 @@ class _BlocksTask(Task):
         near = [b for b in self.blocks if np.linalg.norm(self.block_pose(b)[0][:2] - xy) < STACK_TOLERANCE]
         return max(near, key=lambda b: self.block_pose(b)[0][2])
 
+    def nearest_first(self, blocks: list[int], xy: np.ndarray) -> list[int]:
+        """The blocks sorted by distance from xy (m): the order the planner stacks them in."""
+        return sorted(blocks, key=lambda b: float(np.linalg.norm(self.block_pose(b)[0][:2] - xy)))
+
     def objects(self) -> list[ObjectInfo]:
+        blocks = [self.object_info(f"block_{k}", color=c, rgba=rgba(c), kind="block")
+                  for k, c in enumerate(self.colors)]
+        if not self.has_zone:
+            return blocks
         zone = ObjectInfo("stacking_zone", (float(self.zone[0]), float(self.zone[1]), 0.0005),
                           (2 * ZONE_HALF, 2 * ZONE_HALF, 0.001), attributes={"kind": "stacking_zone"})
-        return [self.object_info(f"block_{k}", color=c, rgba=rgba(c), kind="block")
-                for k, c in enumerate(self.colors)] + [zone]
+        return blocks + [zone]
 
 
 class StackBlocks(_BlocksTask):
@@ -179,8 +200,9 @@ class StackBlocks(_BlocksTask):
         )
 
     def expert(self) -> Iterator[Waypoint]:
-        targets = [b for b, c in zip(self.blocks, self.colors) if c == self.color][: self.count]
-        yield from self.build_tower(self.zone, targets)
+        # The target blocks nearest the zone, nearest first.
+        targets = self.nearest_first([b for b, c in zip(self.blocks, self.colors) if c == self.color], self.zone)
+        yield from self.build_tower(self.zone, targets[: self.count])
 
 
 CONDITION_COLORS = tuple(c for c in COLOR_NAMES if c not in ("black", "white"))
@@ -191,11 +213,13 @@ class ConditionBlock(_BlocksTask):
 
     Variation v: colour CONDITION_COLORS[v % 18], count 2 + (v // 18) % 2, a black block
     present for v < 36 (18 x 2 x 2 = 72 variations, the paper's count). Three blocks have the
-    target colour; the tower grows on the one nearest the table's middle.
+    target colour; the tower grows on the one nearest the table's middle (TABLE_MIDDLE_XY). No
+    stacking zone is marked.
     """
 
     name = "condition_block"
     variation_count = 72
+    has_zone = False  # the tower may stand anywhere
 
     @property
     def color(self) -> str:
@@ -230,10 +254,13 @@ class ConditionBlock(_BlocksTask):
             sorted(self.colors[self.blocks.index(b)] for b in t) == self.wanted() for t in self.towers()
         )
 
+    def tower_blocks(self) -> list[int]:
+        """The tower's blocks, bottom first: `count` target blocks nearest TABLE_MIDDLE_XY,
+        nearest first, then the black one if there is one."""
+        targets = self.nearest_first([b for b, c in zip(self.blocks, self.colors) if c == self.color],
+                                     np.asarray(TABLE_MIDDLE_XY))
+        return targets[:self.count] + [b for b, c in zip(self.blocks, self.colors) if c == "black"]
+
     def expert(self) -> Iterator[Waypoint]:
-        targets = [b for b, c in zip(self.blocks, self.colors) if c == self.color]
-        middle = np.array([0.45, 0.0])
-        targets.sort(key=lambda b: float(np.linalg.norm(self.block_pose(b)[0][:2] - middle)))
-        base, rest = targets[0], targets[1:self.count]
-        black = [b for b, c in zip(self.blocks, self.colors) if c == "black"]
-        yield from self.build_tower(self.block_pose(base)[0][:2], rest + black, first_level=1)
+        base, *rest = self.tower_blocks()
+        yield from self.build_tower(self.block_pose(base)[0][:2], rest, first_level=1)

@@ -67,8 +67,9 @@ class LightBulbIn(Task):
         spots = scatter(self.rng, 2, 0.15, avoid=[self.lamp_xy], avoid_gap=0.15)
         self.bulbs = {}
         for color, xy in zip(self.colors, spots):
+            # The holder has its bulb's colour: "the light bulb from the red holder".
             add_cylinder(self.world, f"holder_{color}", HOLDER_RADIUS, HOLDER_HEIGHT, (*xy, HOLDER_HEIGHT / 2),
-                         LAMP_RGBA)
+                         rgba(color))
             self.bulbs[color] = add_cylinder(self.world, f"bulb_{color}", BULB_RADIUS, BULB_LENGTH,
                                              (*xy, HOLDER_HEIGHT + BULB_LENGTH / 2), rgba(color), mass=0.03,
                                              friction=1.2)
@@ -105,6 +106,6 @@ class LightBulbIn(Task):
 
     def objects(self) -> list[ObjectInfo]:
         return [self.object_info(f"bulb_{c}", color=c, rgba=rgba(c), kind="light_bulb") for c in self.colors] + [
-            *(self.object_info(f"holder_{c}", kind="bulb_holder") for c in self.colors),
+            *(self.object_info(f"holder_{c}", color=c, rgba=rgba(c), kind="bulb_holder") for c in self.colors),
             self.object_info("lamp", kind="lamp"),
         ]

@@ -253,11 +253,16 @@ class PlaceCups(_CupsTask):
         seated = [c for c in self.cup_colors if self.seated(c)]
         return len(seated) == self.count and not any(grasped(self.world, self.cups[c]) for c in self.cup_colors)
 
+    def cups_in_order(self) -> list[str]:
+        """The `count` cups nearest the holder's centre, nearest first (the planner's choice)."""
+        center = np.mean(self.wells, axis=0)
+        cups = sorted(self.cup_colors, key=lambda c: float(np.linalg.norm(self.cup_pose(c)[0][:2] - center)))
+        return cups[:self.count]
+
     def expert(self) -> Iterator[Waypoint]:
-        # The cups nearest the holder go into the wells nearest them.
+        # The cups nearest the holder's centre go into the wells nearest them.
         free = list(self.wells)
-        cups = sorted(self.cup_colors, key=lambda c: min(np.linalg.norm(self.cup_pose(c)[0][:2] - w) for w in free))
-        for k, color in enumerate(cups[: self.count]):
+        for k, color in enumerate(self.cups_in_order()):
             yield from self.pick(color)
             bottom, _ = self.cup_pose(color)
             well = min(free, key=lambda w: float(np.linalg.norm(w - bottom[:2])))

@@ -15,7 +15,7 @@ import numpy as np
 import pybullet as p
 
 from .assets import COLOR_NAMES, ScrewMonitor, add_cylinder, rgba, scatter
-from .base import ObjectInfo, Task, TaskKind, Waypoint, top_down
+from .base import LayoutError, ObjectInfo, Task, TaskKind, Waypoint, top_down
 from .buttons import add_button, cap_top, is_pressed, press
 
 JAR_RADIUS = 0.028
@@ -33,6 +33,7 @@ GRASP_YAW = np.pi / 4
 LIFT = 0.12  # m
 BLOCK_HALF = 0.022
 TALL_GAP = 0.15  # m between the jars, the lid and the other items
+LAYOUTS = 50  # jar layouts tried before a scene counts as impossible
 BANANA_HALF = (0.05, 0.014, 0.014)
 BANANA_RGBA = (0.95, 0.85, 0.2, 1.0)
 
@@ -65,9 +66,17 @@ class _JarTask(Task):
         subclasses' items go to self.extra_xy."""
         # The open hand spans 21 cm along the finger axis and its palm passes below a jar's
         # top while it grasps the lid: TALL_GAP keeps jars out of its way at any yaw.
-        spots = scatter(self.rng, 3, TALL_GAP)
-        self.extra_xy = scatter(self.rng, self.extra_items, 0.13, avoid=spots, avoid_gap=TALL_GAP)
-        return dict(zip(self.colors, spots[:2])), spots[2]
+        for _ in range(LAYOUTS):
+            spots = scatter(self.rng, 3, TALL_GAP)
+            try:
+                # Some jar layouts leave no room for the items (close_jar_distractor v14 seed
+                # 1000, which looped for ever before scatter gave up): lay the jars out again.
+                self.extra_xy = scatter(self.rng, self.extra_items, 0.13, avoid=spots, avoid_gap=TALL_GAP)
+            except LayoutError:
+                continue
+            return dict(zip(self.colors, spots[:2])), spots[2]
+        raise LayoutError(f"no room for {self.extra_items} items {TALL_GAP} m clear of the jars and lid "
+                          f"in {LAYOUTS} jar layouts")
 
     @property
     def target_color(self) -> str:
@@ -148,7 +157,7 @@ class CloseJarBanana(_JarTask):
         return [str(c) for c in self.rng.choice(COLOR_NAMES, 2, replace=False)]
 
     def layout(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        while True:
+        for _ in range(LAYOUTS):
             *jars, lid = scatter(self.rng, 3, TALL_GAP)
             jars.sort(key=lambda xy: -xy[1])  # the left jar (+y) first
             target, other = jars[self.variation], jars[1 - self.variation]
@@ -159,6 +168,7 @@ class CloseJarBanana(_JarTask):
             self.banana_xy = target + 0.09 * away
             if np.linalg.norm(self.banana_xy - lid) > 0.12 and abs(self.banana_xy[1]) < 0.3:
                 return {self.colors[0]: target, self.colors[1]: other}, lid
+        raise LayoutError(f"no room for the banana beside the target jar in {LAYOUTS} jar layouts")
 
     def build(self) -> None:
         super().build()
