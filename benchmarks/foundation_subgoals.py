@@ -90,10 +90,8 @@ def _detection_scores(task, context, labels) -> dict:
             "found": len(found & needed)}
 
 
-def _demo_subgoals(task, runner) -> tuple[list[tuple[np.ndarray, float, float]] | None, str]:
-    """Run the expert, recording the low-dim signals; the discovered sub-goal keyposes as
-    (ee position (3,), gripper before, gripper at)."""
-    world = task.world
+def _recorder(world):
+    """A tick callback recording the low-dim signals, and the log it fills."""
     log: dict[str, list] = {"gripper_open": [], "joint_velocities": [], "touch_force": [], "ee_position": []}
 
     def capture() -> None:
@@ -102,16 +100,16 @@ def _demo_subgoals(task, runner) -> tuple[list[tuple[np.ndarray, float, float]] 
             log[k].append(np.asarray(getattr(s, k), dtype=np.float64))
 
     capture()
-    try:
-        runner.run(task, capture)
-    except ExpertFailed as e:
-        return None, str(e)
-    if not task.success():
-        return None, "expert finished but not done"
+    return capture, log
+
+
+def _discovered(task, log) -> list[tuple[np.ndarray, float, float]]:
+    """The sub-goal keyposes segment_episode discovers in a recorded run, as (ee position (3,),
+    gripper before, gripper at)."""
     low = {k: np.stack(v) for k, v in log.items()}
     seg = segment_episode(low["gripper_open"], low["joint_velocities"], low["touch_force"], task.kind.value)
     g = low["gripper_open"]
-    return [(low["ee_position"][k], float(g[max(0, k - APPROACH_FRAMES)]), float(g[k])) for k in seg.subgoals], ""
+    return [(low["ee_position"][k], float(g[max(0, k - APPROACH_FRAMES)]), float(g[k])) for k in seg.subgoals]
 
 
 def _attempt(job: tuple[str, int, int, bool]) -> dict:
@@ -119,13 +117,12 @@ def _attempt(job: tuple[str, int, int, bool]) -> dict:
     world, runner, manual, selector, planner = _rig
     task = make_task(name, world, variation, seed)
     obs, frames = glue.observe(task)
-    ref = glue.expert_subgoals(task)
     out: dict = {"task": name, "variation": variation, "seed": seed, "instruction": task.instruction}
+    # Plans first, from the scene as it starts; then the reference (some experts must run).
     ctx = manual.detect(task.instruction, obs)
     same = lambda n: n  # noqa: E731
     manual_plan = planner.plan(task.instruction, ctx)
-    out["manual"] = _compare(manual_plan, ref, same)
-    out["paraphrases_manual"] = [_compare(planner.plan(p, ctx), ref, same)["correct"] for p in task.instructions()]
+    manual_paraphrases = [planner.plan(p, ctx) for p in task.instructions()]
     t0 = time.perf_counter()
     seg = segment(obs.views, obs.joint_positions)
     t_seg = time.perf_counter() - t0
@@ -135,17 +132,34 @@ def _attempt(job: tuple[str, int, int, bool]) -> dict:
     t0 = time.perf_counter()
     som_plan = planner.plan(task.instruction, som_ctx)
     t_plan = time.perf_counter() - t0
-    out["som"] = _compare(som_plan, ref, labels.get)
-    out["som_detection"] = _detection_scores(task, som_ctx, labels)
-    out["som_marks"] = len(seg.marks)
-    out["paraphrases_som"] = []
+    som_paraphrases = []
     for p in task.instructions():
         c = selector.select(p, seg, {})
-        out["paraphrases_som"].append(_compare(planner.plan(p, c), ref, glue.context_labels(c, mark_names).get)
-                                      ["correct"])
+        som_paraphrases.append((planner.plan(p, c), glue.context_labels(c, mark_names).get))
+    out["som_detection"] = _detection_scores(task, som_ctx, labels)
+    out["som_marks"] = len(seg.marks)
     out["seconds"] = {"segment": t_seg, "plan": t_plan}
+    capture, log = _recorder(world)
+    try:
+        if name in glue.STATIC_TASKS:
+            ref = glue.expert_subgoals(task)
+            if discover:
+                runner.run(task, capture)
+        else:
+            ref = glue.expert_subgoals(task, runner, capture)
+        ran = discover or name not in glue.STATIC_TASKS
+        why = "" if not ran or task.success() else "expert finished but not done"
+    except ExpertFailed as e:
+        ref, why = None, str(e)
+    out["reference_failure"] = why if ref is None else ""
+    if ref is None:
+        return out
+    out["manual"] = _compare(manual_plan, ref, same)
+    out["paraphrases_manual"] = [_compare(p, ref, same)["correct"] for p in manual_paraphrases]
+    out["som"] = _compare(som_plan, ref, labels.get)
+    out["paraphrases_som"] = [_compare(p, ref, names)["correct"] for p, names in som_paraphrases]
     if discover:
-        demo, why = _demo_subgoals(task, runner)
+        demo = None if why else _discovered(task, log)
         out["discovered"] = None if demo is None else {
             "count": len(demo), "planned": len(manual_plan.subgoals),
             "errors": [float(np.linalg.norm(g.position - d[0])) for g, d in zip(manual_plan.subgoals, demo)],
@@ -167,8 +181,11 @@ def _cm(xs: list[float], q: float = 50) -> float:
 def summarize(results: list[dict], tasks: list[str]) -> dict:
     table = {}
     for name in tasks + ["all"]:
-        rows = [r for r in results if name in ("all", r["task"])]
-        row: dict = {"scenes": len(rows)}
+        rows = [r for r in results if name in ("all", r["task"]) and not r.get("reference_failure")]
+        row: dict = {"scenes": len(rows),
+                     "reference_failures": [f"{r['task']} v{r['variation']} s{r['seed']}: {r['reference_failure']}"
+                                            for r in results if name in ("all", r["task"])
+                                            and r.get("reference_failure")]}
         for det in ("manual", "som"):
             errs = [e for r in rows for e in r[det]["errors"]]
             row[det] = {"correct": _pct([r[det]["correct"] for r in rows]), "subgoals": len(errs),
@@ -206,9 +223,12 @@ def markdown(report: dict) -> str:
     t = report["tasks"]
     lines = [
         "# Detector, planner and composer against the experts", "",
-        f"`{report['command']}` on {report['machine']}: {report['scenes']} scenes (every variation x "
-        f"{report['seeds']} fresh seeds from {report['seed_start']}) in {report['wall_s']:.0f} s. "
-        "Other processes shared the machine; times are indicative.", "",
+        f"{report['scenes']} scenes, from these runs (each over its tasks' variations and fresh seeds; a "
+        "later run replaces the scenes of the tasks it names):", "",
+        *[f"- `{r['command']}` on {r['machine']}: {r['scenes']} scenes in {r['wall_s']:.0f} s" for r in report["runs"]],
+        "", "Other processes shared the machine; times are indicative. For the issue-7 tasks the expert runs "
+        "first (its towers and nested cups are read as they grow); scenes whose expert failed are left out "
+        "and listed in the json (`reference_failures`).", "",
         "Reference: the experts' sub-goals (waypoints where the gripper changes or contact starts). A sequence is "
         "correct when the objects, their order and the gripper openness before/at every sub-goal match; position "
         "error is the distance from each planned sub-goal to the expert's (correct sequences).", "",
@@ -255,19 +275,40 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="*", default=list(glue.PLANNED_TASKS))
     parser.add_argument("--image-size", type=int, default=256)
     parser.add_argument("--no-discovery", action="store_true", help="skip running and segmenting the expert demos")
+    parser.add_argument("--variations", type=int, default=0,
+                        help="at most this many variations a task, spread over its range (0: all)")
     args = parser.parse_args()
-    jobs = [(n, v, s, not args.no_discovery) for n in args.tasks for v in range(TASKS[n].variation_count)
+
+    def picked(n: str) -> list[int]:
+        count = TASKS[n].variation_count
+        if not args.variations or args.variations >= count:
+            return list(range(count))
+        return sorted(set(np.linspace(0, count - 1, args.variations).round().astype(int).tolist()))
+
+    jobs = [(n, v, s, not args.no_discovery) for n in args.tasks for v in picked(n)
             for s in range(args.seed_start, args.seed_start + args.seeds)]
     start = time.perf_counter()
     with mp.get_context("forkserver").Pool(args.workers, _init, (args.image_size,)) as pool:
         results = list(tqdm(pool.imap(_attempt, jobs, chunksize=2), total=len(jobs), desc="scenes"))
     elapsed = time.perf_counter() - start
     command = (f"benchmarks/foundation_subgoals.py --seeds {args.seeds} --seed-start {args.seed_start} "
-               f"--workers {args.workers}" + (" --no-discovery" if args.no_discovery else ""))
+               f"--workers {args.workers}" + (" --no-discovery" if args.no_discovery else "")
+               + (f" --variations {args.variations}" if args.variations else "")
+               + f" --tasks {' '.join(args.tasks)}")
+    machine = f"{platform.processor() or platform.machine()}, {mp.cpu_count()} cores"
+    # Scenes of tasks not run now are kept from the earlier report, each run with its command.
+    path = RESULTS / "foundation_subgoals.json"
+    earlier = json.loads(path.read_text()) if path.exists() else {}
+    runs = [r for r in earlier.get("runs", [{k: earlier[k] for k in ("command", "machine", "scenes", "wall_s")
+                                              if k in earlier}] if earlier else [])
+            if set(r.get("tasks", glue.STATIC_TASKS)) - set(args.tasks)]
+    runs.append({"command": command, "machine": machine, "scenes": len(jobs), "wall_s": round(elapsed, 1),
+                 "tasks": list(args.tasks)})
+    kept = [r for r in earlier.get("scenes_detail", []) if r["task"] not in args.tasks]
+    results = kept + results
+    tasks = [n for n in TASKS if any(r["task"] == n for r in results)]
     report = {
-        "command": command, "machine": f"{platform.processor() or platform.machine()}, {mp.cpu_count()} cores",
-        "seeds": args.seeds, "seed_start": args.seed_start, "scenes": len(jobs), "wall_s": round(elapsed, 1),
-        "tasks": summarize(results, args.tasks), "scenes_detail": results,
+        "runs": runs, "scenes": len(results), "tasks": summarize(results, tasks), "scenes_detail": results,
     }
     RESULTS.mkdir(exist_ok=True)
     atomic_write_bytes(RESULTS / "foundation_subgoals.json", json.dumps(report, indent=1).encode())

@@ -18,17 +18,33 @@ from gravmad_core.foundation.context import CameraView, GroundTruthObject, Obser
 from gravmad_core.foundation.som import Segmentation
 
 from .tasks import Task, TaskKind
+from .tasks.blocks import ConditionBlock, StackBlocks
+from .tasks.bulb import LightBulbIn
+from .tasks.button_shapes import PushButtonsShape
+from .tasks.buttons import _ButtonsTask
+from .tasks.cups import PlaceCups, StackCups
+from .tasks.drawer_item import PutItemInDrawer
 from .tasks.drawers import DRAWERS, _DrawerTask
 from .tasks.grill import _GrillTask
+from .tasks.jars import ButtonCloseJar, _JarTask
+from .tasks.peg import InsertOntoSquarePeg
+from .tasks.pour import PourFromCupToCup
 from .tasks.slide_block import SlideBlockToColorTarget
-from .tasks.buttons import _ButtonsTask
+from .tasks.wine import PlaceWineAtRackLocation
 from .world.cameras import CameraFrame
 from .world.world import World
 
 ALL_CAMERAS = ("front", "left_shoulder", "right_shoulder", "wrist")
-# The tasks whose reference sub-goals this module knows (the foundation stage's eight).
-PLANNED_TASKS = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill",
-                 "close_drawer", "open_drawer_small", "push_button_light", "meat_on_grill")
+# The tasks whose reference sub-goals this module knows: the foundation stage's eight, whose
+# experts read the scene only at the start, then the rest of the suite (issue 7), whose
+# experts read it as they go (towers, nested cups), so that their sub-goals need a run.
+STATIC_TASKS = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill",
+                "close_drawer", "open_drawer_small", "push_button_light", "meat_on_grill")
+RUN_TASKS = ("close_jar", "light_bulb_in", "put_item_in_drawer", "stack_blocks", "insert_onto_square_peg",
+             "stack_cups", "place_cups", "place_wine_at_rack_location", "close_jar_banana",
+             "close_jar_distractor", "condition_block", "stack_cups_blocks", "push_buttons_shape",
+             "button_close_jar", "pour_from_cup_to_cup")
+PLANNED_TASKS = STATIC_TASKS + RUN_TASKS
 TABLE_HEIGHT = 0.0  # m: the table top is z = 0 in the base frame (world.py)
 _BODY_MASK = 0xFFFFFF
 
@@ -67,8 +83,45 @@ class ReferenceSubGoal:
     reference: str | None
 
 
+def _tower(task, base: str, blocks: list[int]) -> list[tuple[str, str | None]]:
+    out, below = [], base
+    for b in blocks:
+        name = task.world.names[b]
+        out += [(name, None), (name, below)]
+        below = name
+    return out
+
+
 def _objects_acted_on(task: Task) -> list[tuple[str, str | None]]:
-    """(object, reference) of each expert sub-goal, from the task's own attributes."""
+    """(object, reference) of each expert sub-goal, from the task's own attributes (read
+    before the expert runs: the order follows the scene as it is at the start)."""
+    if isinstance(task, PushButtonsShape):
+        return [(f"button_{c}", None) for c in task.targets]
+    if isinstance(task, _JarTask):
+        out = [("lid", None), ("lid", f"jar_{task.target_color}")]
+        return out + [(f"button_{task.button_color}", None)] if isinstance(task, ButtonCloseJar) else out
+    if isinstance(task, LightBulbIn):
+        return [(f"bulb_{task.color}", None), (f"bulb_{task.color}", "lamp")]
+    if isinstance(task, PutItemInDrawer):
+        handle = f"cabinet/drawer_{task.drawer}/handle"
+        return [(handle, None), (handle, None), ("item", None), ("item", handle)]
+    if isinstance(task, StackBlocks):
+        targets = task.nearest_first([b for b, c in zip(task.blocks, task.colors) if c == task.color], task.zone)
+        return _tower(task, "stacking_zone", targets[:task.count])
+    if isinstance(task, ConditionBlock):
+        base, *rest = task.tower_blocks()
+        return _tower(task, task.world.names[base], rest)
+    if isinstance(task, InsertOntoSquarePeg):
+        return [("ring", None), ("ring", f"spoke_{task.color}")]
+    if isinstance(task, PourFromCupToCup):
+        return [(f"cup_{task.source}", None), (f"cup_{task.source}", f"cup_{task.target}")]
+    if isinstance(task, StackCups):  # and stack_cups_blocks
+        others = [c for c in task.cup_colors if c != task.target]
+        return [x for c in others for x in ((f"cup_{c}", None), (f"cup_{c}", f"cup_{task.target}"))]
+    if isinstance(task, PlaceCups):
+        return [x for c in task.cups_in_order() for x in ((f"cup_{c}", None), (f"cup_{c}", "cup_holder"))]
+    if isinstance(task, PlaceWineAtRackLocation):
+        return [("wine_bottle", None), ("wine_bottle", f"wine_rack/{task.slot}")]
     if isinstance(task, _ButtonsTask):
         colors = task.targets if task.name == "push_buttons" else task.targets[:1]
         return [(f"button_{c}", None) for c in colors]
@@ -82,14 +135,21 @@ def _objects_acted_on(task: Task) -> list[tuple[str, str | None]]:
     raise TypeError(f"no reference sub-goals for task {task.name}")
 
 
-def expert_subgoals(task: Task) -> list[ReferenceSubGoal]:
-    """The expert's sub-goals, from its waypoints without running them.
+def expert_subgoals(task: Task, runner=None, on_tick=lambda: None) -> list[ReferenceSubGoal]:
+    """The expert's sub-goals, from its waypoints.
 
-    Stands in for sub-goal keypose discovery on recorded demos (paper Algorithm 4): a
-    waypoint is a sub-goal when the gripper changes there (grasping tasks) or when contact
-    with a new set of objects starts there (a straight-line move allowed to touch them).
-    The experts read the scene only at the start, so their waypoints need no execution.
+    Stands in for sub-goal keypose discovery on recorded demos (paper Algorithm 4). For the
+    foundation stage's tasks (STATIC_TASKS), whose experts read the scene only at the start,
+    from the waypoints without running them: a waypoint is a sub-goal when the gripper
+    changes there (grasping tasks) or when contact with a new set of objects starts there (a
+    straight-line move allowed to touch them). The other tasks' experts run in the task's
+    world with `runner` (an ExpertRunner; ExpertFailed passes through; `on_tick` as in
+    ExpertRunner.run), and their sub-goals are where the gripper changes (grasping tasks),
+    a closing in free air counting at the contact that follows it (a press), or where a
+    contact starts (touch tasks); pouring's is where the cup is tipped.
     """
+    if task.name not in STATIC_TASKS:
+        return _run_subgoals(task, runner, on_tick)
     out: list[tuple[np.ndarray, float, float]] = []
     gripper, allowed = 1.0, ()
     for wp in task.expert():
@@ -100,6 +160,41 @@ def expert_subgoals(task: Task) -> list[ReferenceSubGoal]:
             out.append((np.asarray(wp.position, dtype=float), gripper, g))
         gripper, allowed = g, wp.allowed
     names = _objects_acted_on(task)
+    if len(names) != len(out):
+        raise RuntimeError(f"{task.name}: {len(out)} expert sub-goals but {len(names)} objects")
+    return [ReferenceSubGoal(pos, before, at, o, r) for (pos, before, at), (o, r) in zip(out, names)]
+
+
+def _run_subgoals(task: Task, runner, on_tick) -> list[ReferenceSubGoal]:
+    if runner is None:
+        raise ValueError(f"{task.name}: its expert reads the scene as it goes; its sub-goals need a runner")
+    names = _objects_acted_on(task)
+    done: list = []
+
+    def recorded():
+        for wp in task.expert():
+            yield wp
+            done.append(wp)  # reached: the runner asks for the next one only after this one
+
+    runner.run_waypoints(task, recorded(), on_tick)
+    out: list[tuple[np.ndarray, float, float]] = []
+    gripper, allowed, pending = 1.0, (), False
+    for k, wp in enumerate(done):
+        g = 1.0 if wp.gripper == "open" else 0.0
+        pos = np.asarray(wp.position, dtype=float)
+        contact = wp.motion == "linear" and bool(wp.allowed) and set(wp.allowed) != set(allowed)
+        if task.kind is TaskKind.TOUCH:
+            if contact:
+                out.append((pos, gripper, g))
+        elif g != gripper and g == 0.0 and not wp.allowed:
+            pending = True  # closing in the air: the press that follows is the sub-goal
+        elif g != gripper or (pending and contact):
+            out.append((pos, gripper if not pending else 0.0, g))
+            pending = False
+        elif isinstance(task, PourFromCupToCup) and g == 0.0 and wp.motion == "linear" and not wp.allowed \
+                and len(out) == 1:
+            out.append((pos, 0.0, 0.0))  # tipped over the target
+        gripper, allowed = g, wp.allowed
     if len(names) != len(out):
         raise RuntimeError(f"{task.name}: {len(out)} expert sub-goals but {len(names)} objects")
     return [ReferenceSubGoal(pos, before, at, o, r) for (pos, before, at), (o, r) in zip(out, names)]

@@ -121,7 +121,7 @@ def test_drawer_skills(kitchen):
     ("press the purple button", "no 'the purple button' in the scene"),
     ("press the red blue button", "contradictory"),
     ("open the top drawer shut", "there is no drawer"),
-    ("press the banana", "unknown object 'banana'"),
+    ("press the giraffe", "unknown object 'giraffe'"),
     ("juggle the red button", "unsupported action 'juggle'"),
     ("don't press the red button", "negations"),
     ("press the button", "ambiguous: 3 objects match"),

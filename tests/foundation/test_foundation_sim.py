@@ -134,3 +134,33 @@ def test_core_library_does_not_import_the_simulator():
     code = ("import sys, gravmad_core.foundation.plan_command, gravmad_core.foundation.llm_backend; "
             "assert 'sim_bridge' not in sys.modules and 'rclpy' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# The rest of the suite (issue 7): their experts run for the reference (towers, nested cups).
+SUITE2_SCENES = [("close_jar_banana", 1, 3), ("light_bulb_in", 4, 3), ("put_item_in_drawer", 1, 3),
+                 ("stack_blocks", 25, 3), ("condition_block", 3, 3), ("stack_cups_blocks", 6, 3),
+                 ("place_cups", 2, 3), ("place_wine_at_rack_location", 0, 3), ("push_buttons_shape", 5, 3),
+                 ("button_close_jar", 7, 3), ("pour_from_cup_to_cup", 8, 3)]
+
+
+@pytest.fixture(scope="module")
+def runner():
+    r = ExpertRunner()
+    yield r
+    r.close()
+
+
+@pytest.mark.parametrize("name, variation, seed", SUITE2_SCENES)
+def test_manual_plans_of_the_other_tasks_match_their_expert(world, runner, name, variation, seed):
+    task = make_task(name, world, variation, seed)
+    obs, _ = glue.observe(task)
+    manual = ManualDetector().detect(task.instruction, obs)
+    plans = {i: OfflinePlanner().plan(i, manual) for i in task.instructions()}
+    ref = glue.expert_subgoals(task, runner)  # runs the expert
+    assert task.success()
+    assert len(plans) >= 3
+    for instruction, plan in plans.items():
+        assert sequence(plan) == reference(ref), (instruction, plan.error)
+        for g, r in zip(plan.subgoals, ref):
+            assert np.linalg.norm(g.position - r.position) <= (0.12 if g.action.startswith("place") else 0.06), \
+                (instruction, g.text)

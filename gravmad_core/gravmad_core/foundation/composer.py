@@ -12,6 +12,7 @@ Frames and units: base frame, metres; gripper 1 open, 0 closed.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
@@ -30,6 +31,11 @@ FINGERTIP_REACH = 0.015  # closed fingertips reach this far beyond the grasp poi
 SHUT_MARGIN = 0.01  # push a drawer in to this far from fully closed (the cabinet stops the rest)
 FINGER_HALF_THICKNESS = 0.012  # closed fingers' half size along a push
 CLOSED_OPENING = 0.02  # a drawer out by less than this counts as closed
+NEST_GAP = 0.025  # a cup going into another is let go with its bottom this far above the other's
+NEST_RISE = 0.028  # a cup nested in another stands this much higher than it (the task suite's cups)
+POUR_BACK = 0.035  # m: a cup is tipped from this far short of the target's axis (towards the robot) ...
+POUR_ABOVE = 0.08  # ... and this far above the target's rim (the mouth turns away from the robot)
+DRAWER_DROP_OUT = 0.07  # m along the drawer's outward normal from its (closed) handle: where an item is let go
 
 ACTIONS: dict[str, tuple[float, float, bool]] = {
     # action: (gripper before, gripper at, holding after)
@@ -41,7 +47,9 @@ ACTIONS: dict[str, tuple[float, float, bool]] = {
     "pull_open": (0.0, 1.0, False),  # pulled with closed fingers, released on arrival
     "push_shut": (0.0, 0.0, False),
     "push_to": (0.0, 0.0, False),
+    "pour": (0.0, 0.0, True),  # tipped over the target, still held
 }
+NESTING_KINDS = ("cup",)  # objects that go into one another of their kind
 
 
 class ComposeError(ValueError):
@@ -210,8 +218,15 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
                           distance=opening - SHUT_MARGIN - FINGERTIP_REACH, **g)
     if ref is None:
         raise ComposeError(f"{a} needs a reference object")
+    if a in ("place_on", "place_in") and obj.kind == ref.kind and obj.kind in NESTING_KINDS:
+        return TargetSpec(ref.name, "bottom", offset=(0.0, 0.0, grasp_height(obj) + NEST_GAP), **g)
+    if a == "place_in" and ref.kind == "handle":
+        # into the (pulled out) drawer of that handle, level with the handle
+        return TargetSpec(ref.name, "center", direction="outward", distance=DRAWER_DROP_OUT, **g)
     if a in ("place_on", "place_in"):
         return TargetSpec(ref.name, "top", offset=(0.0, 0.0, grasp_height(obj) + PLACE_CLEARANCE), **g)
+    if a == "pour":
+        return TargetSpec(ref.name, "top", offset=(-POUR_BACK, 0.0, POUR_ABOVE), **g)
     if a == "place_beside":
         # On the table beside the support, on the lateral side nearer the robot's midline
         # (better reach), clear of the support's edge.
@@ -227,3 +242,16 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
         return TargetSpec(ref.name, "center", direction="toward", toward=obj.name,
                           distance=_extent_along(obj, u) + FINGER_HALF_THICKNESS, z=float(obj.position[2]), **g)
     raise ComposeError(f"no skill for {a!r}")
+
+
+def placed_object(obj: SceneObject, support: SceneObject, goal: np.ndarray, action: str) -> SceneObject:
+    """Where a placing sub-goal at `goal` (3,) leaves `obj`: under the hand, resting on (or,
+    for cups, nested in) `support`; a drawer's item and a set-down beside land on their floor."""
+    if obj.kind == support.kind and obj.kind in NESTING_KINDS:
+        bottom = float(support.lower[2]) + NEST_RISE
+    elif action == "place_beside" or support.kind == "handle":
+        bottom = float(goal[2]) - grasp_height(obj) - PLACE_CLEARANCE
+    else:
+        bottom = float(support.upper[2])
+    position = np.array([goal[0], goal[1], bottom + obj.extent[2] / 2])
+    return dataclasses.replace(obj, position=position)

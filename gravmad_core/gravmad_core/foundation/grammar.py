@@ -31,6 +31,7 @@ PLACEMENTS = {
     "bottom": "bottom", "bottommost": "bottom", "lowest": "bottom", "lower": "bottom",
 }
 SIZES = {"small": "small", "smaller": "small", "smallest": "small", "little": "small", "tiny": "small",
+         "medium": "medium",
          "big": "large", "bigger": "large", "biggest": "large", "large": "large", "larger": "large",
          "largest": "large"}
 SIDES = {"left": "left", "leftmost": "left", "right": "right", "rightmost": "right"}
@@ -38,7 +39,8 @@ COUNTS = {"one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "both": 2}
 DETERMINERS = {"the", "a", "an", "any", "all", "every", "each", "some"}
 NEGATIONS = {"not", "never", "don't", "dont", "without", "nothing", "no"}
 FILLERS = {"please", "now", "first", "firstly", "finally", "next", "then", "and", "also", "just", "carefully",
-           "robot", "gently", "quickly", "slowly", "you", "can", "could"}
+           "robot", "gently", "quickly", "slowly", "you", "can", "could", "after"}
+ADJECTIVES = {"tall", "high", "vertical", "single", "neat", "big", "small"}  # of a tower: they change nothing
 POSTURES = {"sitting", "lying", "resting", "standing", "placed", "located"}
 
 # verb word -> verb class; a class with particles may change by its particle
@@ -52,8 +54,14 @@ VERBS: dict[str, str] = {
     "grip": "grasp", "grasp": "grasp", "grab": "grasp", "hold": "grasp", "pick": "grasp", "lift": "grasp",
     "take": "take", "remove": "take", "get": "take",
     "put": "place", "place": "place", "set": "place", "lay": "place", "drop": "place", "leave": "place",
-    "stack": "stack",
+    "stack": "stack", "arrange": "stack",
     "cover": "cover",
+    # the rest of the task suite
+    "screw": "screw", "seal": "close", "insert": "place", "add": "place",
+    "build": "build", "make": "build", "create": "build",
+    "pour": "pour", "empty": "pour",
+    "use": "use",
+    "identify": "note", "find": "note",
 }
 PARTICLES = {"up", "down", "open", "shut", "closed", "in", "out", "off", "away", "aside", "over"}
 
@@ -75,6 +83,9 @@ class NounPhrase:
     most_common_color: bool = False
     closer_to: NounPhrase | None = None
     optional: bool = False  # 'if it exists'
+    owner_kind: str | None = None  # 'jar' in 'the red jar lid', 'rack' in 'the left slot of the rack'
+    other: bool = False  # 'the other cups', 'the remaining two cups': not the destination
+    by_size: str | None = None  # 'ascending' / 'descending': 'in order of their size, from smallest to largest'
 
 
 @dataclass
@@ -89,6 +100,7 @@ class Command:
     relation: str | None = None  # 'on', 'in', 'to', 'beside' for the destination
     source: NounPhrase | None = None  # 'from X', 'off X'
     particles: list[str] = field(default_factory=list)
+    stack: bool = False  # 'on top of each other', 'in a vertical stack': the objects make one tower
 
 
 def tokenize(text: str) -> list[str]:
@@ -114,7 +126,8 @@ def split_clauses(tokens: list[str]) -> list[list[str]]:
             clauses.append([])
             i += 2 if t == "after" else 1
             continue
-        if t in (",", "and") and (nxt in VERBS or nxt in ("then", "after")):
+        if t in (",", "and") and (nxt in VERBS or nxt in ("then", "after", "if")) \
+                and not (nxt == "if" and _tail_condition(tokens, i + 1)):
             clauses.append([])
             i += 1
             continue
@@ -123,7 +136,15 @@ def split_clauses(tokens: list[str]) -> list[list[str]]:
             continue
         clauses[-1].append(t)
         i += 1
+    clauses = [c[:-1] if c and c[-1] == "and" else c for c in clauses]  # 'X and, if ..., Y'
     return [c for c in clauses if c]
+
+
+def _tail_condition(tokens: list[str], i: int) -> bool:
+    """Whether tokens[i:] start with a trailing condition ('if it exists') rather than a
+    leading one ('if a black cube exists, add it')."""
+    return tokens[i + 1:i + 3] in (["it", "exists"], ["there", "is"], ["present"], ["any"], ["possible"],
+                                   ["they", "exist"]) or tokens[i + 1:i + 2] in (["present"], ["any"], ["possible"])
 
 
 class _Cursor:
@@ -162,17 +183,52 @@ def parse(text: str) -> list[Command]:
     if negated:
         raise GrammarError(f"negations ({negated[0]!r}) are not supported: say what to do, not what not to do")
     commands: list[Command] = []
-    for clause in split_clauses(tokens):
+    clauses = split_clauses(tokens)
+    for k in range(len(clauses) - 1):
+        if clauses[k][0] == "if" and not any(t in VERBS for t in clauses[k]):
+            clauses[k], clauses[k + 1] = [], clauses[k] + clauses[k + 1]  # 'if X exists, add it ...'
+    clauses = [c for c in clauses if c]
+    for k, clause in enumerate(clauses):
+        if k + 1 < len(clauses) and clause[0] in VERBS and all(t in PARTICLES for t in clause[1:]):
+            continue  # 'pick up and set down two red blocks ...': the last verb says it
         commands.append(_parse_clause(clause, commands[-1] if commands else None))
     if not commands:
         raise GrammarError("no action found in the instruction")
     return commands
 
 
+def _gerund(word: str | None) -> str | None:
+    """The verb of 'grasping', 'placing' ..., if it is one."""
+    if word is None or not word.endswith("ing"):
+        return None
+    for stem in (word[:-3], word[:-3] + "e"):
+        if stem in VERBS:
+            return stem
+    return None
+
+
 def _parse_clause(tokens: list[str], previous: Command | None) -> Command:
     c = _Cursor(tokens)
     while c.peek() in FILLERS and c.peek() not in VERBS:
         c.next()
+    condition = None
+    if c.take("if"):
+        # 'if a black cube exists, add it to the tower': 'it' is the optional object
+        condition = _noun_phrase(c)
+        condition.optional = True
+        if not (c.take("exists") or c.take("is", "there") or c.take("exist")):
+            raise GrammarError(f"cannot read the condition in {' '.join(tokens)!r}")
+    if _gerund(c.peek()) is not None:
+        tokens = list(tokens)
+        tokens[c.i] = _gerund(c.peek())  # 'grasping the lid, ...'
+        c = _Cursor(tokens[c.i:])
+    cmd = _parse_verb_clause(c, tokens, previous)
+    if condition is not None and cmd.object.pronoun:
+        cmd.object = condition
+    return cmd
+
+
+def _parse_verb_clause(c: _Cursor, tokens: list[str], previous: Command | None) -> Command:
     word = c.peek()
     if word in VERBS:
         c.next()
@@ -185,6 +241,34 @@ def _parse_clause(tokens: list[str], previous: Command | None) -> Command:
         raise GrammarError(f"unsupported action {word!r} in {' '.join(tokens)!r}; known verbs: {known}")
     cmd = Command(text=" ".join(tokens), verb=VERBS[verb_word], verb_word=verb_word,
                   object=NounPhrase(text=""))
+    if cmd.verb == "note":
+        # 'identify the most common color in the block pile', 'find the colour most of the
+        # blocks share': what 'that color' means in the next clause
+        cmd.object = _noted_color(c, cmd.text)
+        return cmd
+    if cmd.verb == "build":
+        # 'build a tall tower out of two red cubes', 'create a stack of cups with X as its base'
+        c.take("a") or c.take("the")
+        while c.peek() in ADJECTIVES:
+            c.next()
+        if noun_for_word(c.peek() or "") is None or noun_for_word(c.next()).kind != "tower" \
+                or not (c.take("out", "of") or c.take("of") or c.take("from") or c.take("with") or c.take("using")):
+            raise GrammarError(f"expected 'build a tower of X' in {cmd.text!r}")
+        cmd.verb, cmd.stack = "stack", True
+    if cmd.verb == "use":
+        # 'use it to seal the red jar': put it on the jar
+        instrument = _noun_phrase(c)
+        if not c.take("to") or c.peek() not in VERBS:
+            raise GrammarError(f"expected 'use X to VERB Y' in {cmd.text!r}")
+        inner = _parse_verb_clause(_Cursor(c.tokens[c.i:]), c.tokens[c.i:], previous)
+        if inner.verb != "close":
+            raise GrammarError(f"cannot read 'use ... to {inner.verb_word}' in {cmd.text!r}")
+        cmd.verb, cmd.verb_word, cmd.object = "place", "put", instrument
+        cmd.destination, cmd.relation = inner.object, "on"
+        return cmd
+    if cmd.verb == "screw" and c.peek() in ("in", "on") and c.peek(1) is not None:
+        cmd.particles.append(c.next())  # 'screw in the bulb', 'screw on the jar lid'
+
     # Particles may come before the object ('pick up the chicken', 'push down the button').
     while c.peek() in PARTICLES and c.peek() not in ("in", "open") and c.peek(1) is not None:
         cmd.particles.append(c.next())
@@ -194,17 +278,68 @@ def _parse_clause(tokens: list[str], previous: Command | None) -> Command:
         if not c.take("with"):
             raise GrammarError(f"expected 'cover X with Y' in {cmd.text!r}")
         cmd.object = _noun_phrase(c)
-    else:
+    elif not cmd.object.kind:
         cmd.object = _noun_phrase(c)
     _clause_tail(c, cmd)
     return cmd
+
+
+def _noted_color(c: _Cursor, text: str) -> NounPhrase:
+    """'the most common color in/among the X', 'the color most of the X share'."""
+    c.take("the")
+    if c.take("most", "common", "color") or c.take("color", "most", "common"):
+        if not (c.take("in") or c.take("among") or c.take("of")):
+            raise GrammarError(f"the most common colour of what, in {text!r}?")
+        np = _noun_phrase(c, possessive=True)
+    elif c.take("color", "most", "of"):
+        np = _noun_phrase(c, possessive=True)
+        c.take("share") or c.take("have")
+    else:
+        raise GrammarError(f"cannot read what to find in {text!r}")
+    if not c.done():
+        raise GrammarError(f"cannot read {c.rest()!r} in {text!r}")
+    if np.kind == "tower" and np.owner_kind:
+        np.kind, np.owner_kind = np.owner_kind, None  # 'the block pile': the blocks
+    np.count, np.most_common_color = 0, True
+    return np
 
 
 def _clause_tail(c: _Cursor, cmd: Command) -> None:
     """Particles, 'from/off X', destinations and trailing conditions after the object."""
     while not c.done():
         t = c.peek()
-        if t == "by" and (c.peek(1) or "").endswith("ing"):
+        if c.take("on", "top", "of", "each", "other") or c.take("on", "each", "other") \
+                or c.take("in", "a", "vertical", "stack") or c.take("in", "a", "stack") or c.take("into", "a", "stack"):
+            cmd.stack = True
+        elif c.take("in", "order", "of", "their", "size") or c.take("by", "size"):
+            cmd.object.by_size = cmd.object.by_size or "ascending"
+        elif t == "from" and c.peek(1) in ("smallest", "largest", "the") and \
+                (c.peek(1) in ("smallest", "largest") or c.peek(2) in ("smallest", "largest")):
+            c.next()
+            c.take("the")
+            first = SIZES[c.next()]
+            c.take("one")
+            if not c.take("to"):
+                raise GrammarError(f"cannot read 'from the {first}est' in {cmd.text!r}")
+            c.take("the")
+            c.next()
+            c.take("one")
+            cmd.object.by_size = "ascending" if first == "small" else "descending"
+        elif t in ("first", "last", "next") or (t in ("in", "on") and c.peek(1) is None):
+            c.next()  # 'press the smallest button first', 'screw it in'
+
+        elif c.take("with") and cmd.verb == "stack":
+            # 'create a stack of cups with the red cup as its base'
+            _set_destination(cmd, "on", _noun_phrase(c))
+            if not (c.take("as", "its", "base") or c.take("as", "the", "base") or c.take("at", "the", "bottom")):
+                raise GrammarError(f"expected 'with X as its base' in {cmd.text!r}")
+        elif c.peek(0) == "on" and c.peek(1) == "top" and c.peek(2) != "of":
+            c.take("on", "top")
+            _set_destination(cmd, "on", NounPhrase(text="top", kind="tower"))
+        elif t == "of" and cmd.object.kind == "liquid":
+            c.next()  # 'the contents of the red cup'
+            cmd.source = _noun_phrase(c)
+        elif t == "by" and (c.peek(1) or "").endswith("ing"):
             c.next()
             gerund = c.next()
             if gerund[:-3] not in VERBS and gerund[:-3] + "e" not in VERBS:
@@ -237,7 +372,7 @@ def _clause_tail(c: _Cursor, cmd: Command) -> None:
                 raise GrammarError(f"cannot read 'until {c.rest()}' in {cmd.text!r}")
             _set_destination(cmd, rel, _noun_phrase(c))
         elif (rel := _relation_word(c)) is not None:
-            _set_destination(cmd, rel, _noun_phrase(c))
+            _set_destination(cmd, rel, _noun_phrase(c, destination=True))
         elif t in PARTICLES:
             cmd.particles.append(c.next())
         else:
@@ -255,17 +390,21 @@ def _relation_word(c: _Cursor) -> str | None:
     if c.take("on", "top", "of") or c.take("onto", "the", "top", "of") or c.take("onto") or c.take("on") \
             or c.take("over") or c.take("atop"):
         return "on"
-    if c.take("into") or c.take("inside") or c.take("in"):
+    if c.take("into") or c.take("inside", "of") or c.take("inside") or c.take("in"):
         return "in"
     if c.take("towards") or c.take("toward") or c.take("to") or c.take("at"):
         return "to"
     return None
 
 
-def _noun_phrase(c: _Cursor, possessive: bool = False) -> NounPhrase:
-    """A noun phrase; `possessive`: the owner in "the light's color" (no modifiers)."""
+def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False) -> NounPhrase:
+    """A noun phrase; `possessive`: the owner in "the light's color" (no modifiers);
+    `destination`: where something goes ('the jar next to the banana' is one phrase there)."""
     start = c.i
     np = NounPhrase(text="")
+    if c.peek() == "that" and c.peek(1) == "color":
+        c.i += 2
+        return NounPhrase(text="that color", kind="noted_color")  # the colour a 'find' clause found
     if c.peek() in ("it", "them", "this", "that"):
         c.next()
         np.pronoun = True
@@ -280,6 +419,9 @@ def _noun_phrase(c: _Cursor, possessive: bool = False) -> NounPhrase:
         elif det in ("all", "every", "each"):
             np.count = 0
             c.take("the")
+    if c.take("other") or c.take("remaining") or c.take("rest", "of", "the"):
+        np.other = True
+        np.count = 0
     if c.peek() in COUNTS or (c.peek() or "").isdigit():
         word = c.next()
         np.count = int(word) if word.isdigit() else COUNTS[word]
@@ -301,12 +443,24 @@ def _noun_phrase(c: _Cursor, possessive: bool = False) -> NounPhrase:
             np.sides.append(SIDES[c.next()])
         elif t in ("most", "more") and c.peek(1) in PLACEMENTS | SIDES:
             c.next()
+        elif t == "sized" and np.placements and np.placements[-1] == "middle":
+            c.next()  # 'the middle-sized one'
+            np.placements.pop()
+            np.sizes.append("medium")
+        elif t == "of" and np.kind is None and (np.sides or np.placements):
+            c.next()  # 'the left of the rack': its left slot
+            c.take("the")
+            owner = _noun_phrase(c, possessive=True)
+            np.kind, np.owner_kind = "slot", owner.kind
+            break
         elif t == "one" and np.kind is None:
             c.next()
             np.kind = "one"
             break
         elif t == "color" and np.colors:
             c.next()  # 'the red colored button'
+        elif t in (None, "if", "first", "then") or (t in (",", ";") and np.sizes):
+            break
         else:
             n = noun_for_word(t)
             if n is None:
@@ -319,20 +473,41 @@ def _noun_phrase(c: _Cursor, possessive: bool = False) -> NounPhrase:
             # 'drawer handle', 'grill top': the last noun names the thing
             while noun_for_word(c.peek() or "") is not None and c.peek() not in ("side",):
                 n = noun_for_word(c.next())
-                np.kind = n.kind
+                np.owner_kind, np.kind = np.kind, n.kind
+            if np.owner_kind == np.kind:
+                np.owner_kind = None  # 'the wine bottle'
             break
+    if np.kind is None and (np.sizes or np.colors):
+        np.kind = "one"  # 'then the largest': the kind carries over
     if np.kind is None:
         got = c.peek() or "the end of the instruction"
         raise GrammarError(f"expected an object after {' '.join(c.tokens[start:c.i]) or 'the verb'!r}, got {got!r}")
     if not possessive:
-        _post_modifiers(c, np)
+        _post_modifiers(c, np, destination)
     np.text = " ".join(c.tokens[start:c.i])
     return np
 
 
-def _post_modifiers(c: _Cursor, np: NounPhrase) -> None:
+def _post_modifiers(c: _Cursor, np: NounPhrase, destination: bool = False) -> None:
     while True:
-        if c.take("with", "the", "same", "color", "as") or c.take("of", "the", "same", "color", "as") \
+        if c.take("of", "wine"):
+            pass  # 'the bottle of wine'
+        elif np.kind == "slot" and c.take("of"):
+            c.take("the")
+            np.owner_kind = _noun_phrase(c, possessive=True).kind
+        elif c.take("whose", "color", "is", "the", "most", "common", "among") \
+                or c.take("whose", "color", "is", "the", "most", "common", "of"):
+            ref = _noun_phrase(c, possessive=True)
+            ref.count, ref.most_common_color = 0, True
+            np.same_color_as = ref
+        elif c.take("of", "that", "color") or c.take("that", "matches", "that", "color") \
+                or c.take("matching", "that", "color"):
+            np.same_color_as = NounPhrase(text="that color", kind="noted_color")
+        elif destination and (c.take("next", "to") or c.take("that", "is", "nearest", "to")
+                              or c.take("that", "is", "closest", "to") or c.take("that", "is", "next", "to")
+                              or c.take("beside")):
+            np.closer_to = _noun_phrase(c)
+        elif c.take("with", "the", "same", "color", "as") or c.take("of", "the", "same", "color", "as") \
                 or c.take("in", "the", "same", "color", "as") or c.take("that", "is", "the", "same", "color", "as") \
                 or c.take("whose", "color", "matches") or c.take("that", "matches") or c.take("matching") \
                 or c.take("which", "matches") or c.take("the", "same", "color", "as"):

@@ -9,13 +9,16 @@ a refused plan has no sub-goals, so nothing is executed.
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-from .composer import ComposeError, offline_spec, realize
+from gravmad_core.geometry.workspace import TABLE_MIDDLE_XY
+
+from .composer import ComposeError, offline_spec, placed_object, realize
 from .context import Plan, SceneContext, SceneObject, SubTask
 from .grammar import Command, GrammarError, NounPhrase, parse
 from .instruction import InstructionError, check_instruction
@@ -51,6 +54,7 @@ class Resolver:
 
     def __init__(self, context: SceneContext) -> None:
         self.ctx = context
+        self.noted: NounPhrase | None = None  # what a 'find the most common colour of X' clause named
 
     def resolve(self, np_: NounPhrase, previous: list[SceneObject], previous_kind: str | None) -> list[SceneObject]:
         """The objects a noun phrase refers to (PlanningError when none or too many fit)."""
@@ -75,10 +79,11 @@ class Resolver:
             if values:
                 candidates = [o for o in candidates if self._attr(o, attr) == values[0]]
         if np_.same_color_as is not None:
-            ref = self.one(np_.same_color_as, previous, kind)
-            if ref.color is None:
-                raise PlanningError(f"the colour of the {describe(ref)} is unknown")
-            candidates = [o for o in candidates if o.color == ref.color and o is not ref]
+            color = self.color_of(np_.same_color_as, previous, kind)
+            candidates = [o for o in candidates if o.color == color and o.kind != "noted_color"]
+            if np_.same_color_as.kind not in ("noted_color",) and not np_.same_color_as.most_common_color:
+                ref = self.one(np_.same_color_as, previous, kind)
+                candidates = [o for o in candidates if o is not ref]
         if np_.most_common_color:
             counts = Counter(o.color for o in candidates if o.color)
             if not counts:
@@ -91,8 +96,8 @@ class Resolver:
         if len(set(np_.sizes)) > 1:
             raise PlanningError(f"contradictory: {np_.text!r} cannot be both small and large")
         if np_.sizes and len(candidates) > 1:
-            pick = min if np_.sizes[0] == "small" else max
-            candidates = [pick(candidates, key=lambda o: o.volume)]
+            by_volume = sorted(candidates, key=lambda o: o.volume)
+            candidates = [by_volume[{"small": 0, "medium": len(by_volume) // 2, "large": -1}[np_.sizes[0]]]]
         if len(set(np_.sides)) > 1:
             raise PlanningError(f"contradictory: {np_.text!r} cannot be both left and right")
         if np_.sides and len(candidates) > 1:
@@ -117,6 +122,27 @@ class Resolver:
             raise PlanningError(f"{what}: {len(candidates)} objects match {np_.text!r} ({_listing(candidates)}), "
                                 f"{want} wanted")
         return candidates
+
+    def color_of(self, np_: NounPhrase, previous: list[SceneObject], previous_kind: str | None) -> str:
+        """The colour a phrase names: one object's, the most common of several ('the most
+        common colour among the blocks'), or the one a 'find' clause named ('that colour')."""
+        if np_.kind == "noted_color":
+            if self.noted is None:
+                raise PlanningError("'that color' refers to no colour found before")
+            np_ = self.noted
+        if np_.most_common_color:
+            found = self.resolve(dataclasses.replace(np_, most_common_color=False, count=0), previous, previous_kind)
+            counts = Counter(o.color for o in found if o.color).most_common()
+            if not counts:
+                raise PlanningError(f"no {np_.kind} has a known colour")
+            if len(counts) > 1 and counts[0][1] == counts[1][1]:
+                tied = sorted(c for c, n in counts if n == counts[0][1])
+                raise PlanningError(f"no single most common colour among the {np_.kind}s: {', '.join(tied)} tie")
+            return counts[0][0]
+        ref = self.one(np_, previous, previous_kind)
+        if ref.color is None:
+            raise PlanningError(f"the colour of the {describe(ref)} is unknown")
+        return ref.color
 
     def one(self, np_: NounPhrase, previous: list[SceneObject], previous_kind: str | None) -> SceneObject:
         found = self.resolve(np_, previous, previous_kind)
@@ -160,20 +186,27 @@ class OfflinePlanner:
         previous_kind: str | None = None
         held: SceneObject | None = None
         support: dict[str, SceneObject] = {}  # object name -> what it was taken from
-        for cmd in parse(instruction):
-            objects = resolver.resolve(cmd.object, previous, previous_kind)
+        state = _PlanState()
+        commands = parse(instruction)
+        for k, cmd in enumerate(commands):
+            if cmd.verb == "note":
+                resolver.noted = cmd.object
+                continue
+            after = commands[k + 1] if k + 1 < len(commands) else None
+            objects, dest = self._ground(cmd, after, resolver, previous, previous_kind, state)
+            if cmd.verb == "grasp" and len(objects) > 1 and after is not None and after.object.pronoun \
+                    and after.destination is not None:
+                previous, previous_kind = objects, objects[0].kind  # 'pick up 3 cups and place them ...':
+                continue  # one at a time, by the placing
             if not objects:
                 notes.append(f"skipped {cmd.text!r}: no {cmd.object.text!r} in the scene")
                 continue
-            if cmd.source is not None:
+            if cmd.source is not None and cmd.source.kind != "table" and cmd.object.kind != "liquid":
                 src = resolver.one(cmd.source, previous, previous_kind)
                 for o in objects:
                     support[o.name] = src
-            dest = None
-            if cmd.destination is not None:
-                dest = resolver.one(cmd.destination, objects, objects[0].kind)
             for o in objects:
-                for action, obj, ref, implied in self._expand(cmd, o, dest, held, support, resolver):
+                for action, obj, ref, implied in self._expand(cmd, o, dest, held, support, resolver, state):
                     steps.append(_Step(SubTask(action, obj.name, ref.name if ref else None,
                                                _text(action, obj, ref)), implied))
                     # an implied set-down may be replaced by a later clause: the object stays held
@@ -181,15 +214,125 @@ class OfflinePlanner:
                         held = obj
                     elif (action.startswith("place") and not implied) or action == "pull_open":
                         held = None
+                    if action == "pull_open":
+                        state.opened.add(obj.name)
+                    if action.startswith("place") and ref is not None:
+                        state.placed[obj.name] = ref.name
+                        state.tower_top = obj
             previous = objects
             previous_kind = objects[0].kind if cmd.object.kind != "one" else previous_kind
         return _tidy(steps), notes
 
+    def _ground(self, cmd: Command, after: Command | None, resolver: Resolver, previous: list[SceneObject],
+                previous_kind: str | None, state: _PlanState) -> tuple[list[SceneObject], SceneObject | None]:
+        """The objects a command acts on, in order, and its destination (if any)."""
+        np_ = cmd.object
+        if np_.kind == "liquid":
+            if cmd.source is None:
+                raise PlanningError(f"{cmd.text!r}: pour from what?")
+            np_ = cmd.source  # 'pour the contents of the red cup ...': the cup
+        owner = None
+        if np_.kind == "lid" and np_.owner_kind == "jar":
+            # 'screw on the red jar lid': the colour is the jar's
+            owner = dataclasses.replace(np_, kind="jar", owner_kind=None)
+            np_ = NounPhrase(text="the lid", kind="lid")
+        dest_np = cmd.destination if cmd.destination is not None else owner
+        if dest_np is not None and dest_np.kind == "table" and (cmd.stack or cmd.verb == "stack"):
+            dest_np = None  # 'arrange the blocks in a stack on the table'
+        if dest_np is None and cmd.verb_word == "add" and state.tower_top is not None:
+            dest_np = NounPhrase(text="the tower", kind="tower")
+        # How many of the candidates: 'stack two of the four red blocks', 'place one cup ...'
+        want = np_.count
+        selecting = want not in (None, 0) and (cmd.stack or cmd.verb == "stack" or dest_np is not None
+                                               or (after is not None and after.destination is not None
+                                                   and after.object.pronoun))
+        if selecting:
+            np_ = dataclasses.replace(np_, count=0)
+        if cmd.source is not None and cmd.source.kind not in ("table",) and cmd.object.kind != "liquid" \
+                and np_.count is None:
+            # 'the light bulb from the red holder': the one on it
+            src = resolver.one(cmd.source, previous, previous_kind)
+            found = resolver.resolve(dataclasses.replace(np_, count=0), previous, previous_kind)
+            objects = [min(found, key=lambda o: float(np.linalg.norm(o.position[:2] - src.position[:2])))]
+        else:
+            objects = resolver.resolve(np_, previous, previous_kind)
+        dest = None
+        if dest_np is not None:
+            if dest_np.kind == "tower":
+                if state.tower_top is None:
+                    raise PlanningError(f"{cmd.text!r}: there is no tower to put it on")
+                dest = state.tower_top
+            else:
+                # a pronoun destination is what the clause before named ('place the block inside of it')
+                dest = resolver.one(dest_np, previous if dest_np.pronoun else objects,
+                                    objects[0].kind if objects else None)
+        if np_.other or (dest is not None and len(objects) > 1):
+            objects = [o for o in objects if o is not dest]  # 'the other cups'
+        if np_.by_size:
+            objects = sorted(objects, key=lambda o: o.volume, reverse=np_.by_size == "descending")
+        tower = cmd.stack or cmd.verb == "stack"
+        if tower and dest is None:
+            zones = resolver.ctx.of_kind("zone")
+            if zones:
+                dest = zones[0]
+                objects = _nearest_first(objects, dest.position[:2])
+            else:
+                # no stacking zone: the tower grows on the block nearest the table's middle
+                objects = _nearest_first(objects, np.asarray(TABLE_MIDDLE_XY))
+        elif selecting and (len(objects) > want or not np_.other):
+            anchor = dest if dest is not None else (
+                resolver.one(after.destination, objects, objects[0].kind) if after is not None else None)
+            if anchor is not None:
+                objects = _nearest_first(objects, anchor.position[:2])
+        if selecting:
+            if len(objects) < want:
+                raise PlanningError(f"too few: {len(objects)} objects match {cmd.object.text!r}, {want} wanted")
+            objects = objects[:want]
+        if tower and dest is None and objects:
+            state.tower_top = objects[0]  # the base stays where it is
+            objects = objects[1:]
+        return objects, dest
+
     def _expand(self, cmd: Command, o: SceneObject, dest: SceneObject | None, held: SceneObject | None,
-                support: dict[str, SceneObject], resolver: Resolver
+                support: dict[str, SceneObject], resolver: Resolver, state: _PlanState | None = None
                 ) -> list[tuple[str, SceneObject, SceneObject | None, bool]]:
         """(action, object, reference, implied) steps of one command on one object."""
+        state = state or _PlanState()
         verb, parts = cmd.verb, set(cmd.particles)
+        tower = cmd.stack or verb == "stack"
+        if tower and (dest is None or dest.kind == "zone") and state.tower_top is not None:
+            dest = state.tower_top  # onto the tower as it grows
+        grasp = [] if held is o else [("grasp", o, None, False)]
+        if o.kind == "jar" and verb in ("close", "screw"):
+            # 'close the red jar': its lid onto it
+            lids = resolver.ctx.of_kind("lid")
+            if not lids:
+                raise PlanningError(f"{cmd.text!r}: there is no lid in the scene")
+            lid = min(lids, key=lambda x: float(np.linalg.norm(x.position[:2] - o.position[:2])))
+            return ([] if held is lid else [("grasp", lid, None, False)]) + [("place_on", lid, o, False)]
+        if verb == "screw":
+            if dest is None:
+                if state.placed.get(o.name):
+                    return []  # 'put the bulb into the lamp and screw it in': done by the placing
+                homes = resolver.ctx.of_kind("lamp" if o.kind == "bulb" else "jar")
+                if len(homes) != 1:
+                    raise PlanningError(f"{cmd.text!r}: screw it into what?")
+                dest = homes[0]
+            if state.placed.get(o.name) == dest.name:
+                return []
+            return grasp + [("place_in" if o.kind == "bulb" else "place_on", o, dest, False)]
+        if verb == "pour":
+            if dest is None:
+                raise PlanningError(f"{cmd.text!r}: pour it into what?")
+            return grasp + [("pour", o, dest, False)]
+        if dest is not None and dest.kind == "drawer" and cmd.relation == "in":
+            handle = resolver.handle_of(dest)
+            opening = [] if handle.name in state.opened else [("grasp", handle, None, True),
+                                                              ("pull_open", handle, None, True)]
+            state.opened.add(handle.name)
+            return opening + grasp + [("place_in", o, handle, False)]
+        if tower and dest is not None:
+            return grasp + [("place_in" if o.kind == dest.kind == "cup" else "place_on", o, dest, False)]
         drawer_like = o.kind in ("drawer", "handle")
         opening = bool(parts & {"open", "out"})
         closing = bool(parts & {"shut", "closed", "in"})
@@ -218,9 +361,12 @@ class OfflinePlanner:
                 steps.append(("place_beside", o, support[o.name], True))
             return steps
         if verb in ("place", "stack", "take", "move", "grasp") or (verb in ("slide", "push", "cover") and dest):
+            if cmd.relation is None and cmd.verb_word == "add" and dest is not None:
+                cmd = dataclasses.replace(cmd, relation="on")  # 'add a black block': to the tower
             if cmd.relation is None:
                 raise PlanningError(f"{cmd.text!r}: where to? (say on, in, to or beside what)")
-            if verb in ("slide", "push", "cover") or (verb == "move" and dest is not None and dest.kind == "target"):
+            if (verb in ("slide", "push", "cover") and (dest is None or dest.kind == "target")) \
+                    or (verb == "move" and dest is not None and dest.kind == "target"):
                 if dest is None:
                     raise PlanningError(f"{cmd.text!r}: slide it to what?")
                 return [("push_to", o, dest, False)]
@@ -230,7 +376,7 @@ class OfflinePlanner:
                 if ref is None:
                     raise PlanningError(f"{cmd.text!r}: beside what? (nothing it was taken from)")
                 return steps + [("place_beside", o, ref, False)]
-            if dest.kind == "handle" and cmd.relation == "in":
+            if dest.kind == "handle" and cmd.relation == "in" and dest.name not in state.opened:
                 raise PlanningError(f"{cmd.text!r}: this scene knows the drawer only by its handle; cannot put "
                                     "anything in it")
             if dest is o:
@@ -242,13 +388,46 @@ class OfflinePlanner:
         try:
             text = check_instruction(instruction)
             subtasks, notes = self.subtasks(text, context)
-            goals = tuple(realize(offline_spec(t, context), t, context) for t in subtasks)
+            goals = _realize_in_order(subtasks, context)
         except (InstructionError, GrammarError, PlanningError, ComposeError) as e:
             return Plan.refused(instruction if isinstance(instruction, str) else repr(instruction), self.name, str(e))
         if not subtasks:
             notes.append("nothing to do")
         return Plan(instruction=text, subtasks=tuple(subtasks), subgoals=goals, backend=self.name,
                     warnings=tuple(notes))
+
+
+@dataclass
+class _PlanState:
+    """What the plan has done so far: drawers opened, where objects were put, the tower's top."""
+
+    opened: set[str] = dataclasses.field(default_factory=set)
+    placed: dict[str, str] = dataclasses.field(default_factory=dict)
+    tower_top: SceneObject | None = None
+
+
+def _nearest_first(objects: list[SceneObject], xy: np.ndarray) -> list[SceneObject]:
+    return sorted(objects, key=lambda o: float(np.linalg.norm(o.position[:2] - xy)))
+
+
+def _realize_in_order(subtasks: list[SubTask], context: SceneContext) -> tuple:
+    """Sub-goals in plan order, each against the scene as the earlier ones leave it: a placed
+    object is where it was put, and a placing onto something that has objects stacked on it
+    goes onto the top of that stack (the sub-goal still names what the instruction named)."""
+    ctx, on_top, goals = context, {}, []
+    for t in subtasks:
+        anchor = t.reference
+        while anchor in on_top:
+            anchor = on_top[anchor]
+        task = t if anchor == t.reference else dataclasses.replace(t, reference=anchor)
+        goal = realize(offline_spec(task, ctx), task, ctx)
+        goals.append(dataclasses.replace(goal, reference=t.reference))
+        if t.action.startswith("place") and t.reference is not None:
+            moved = placed_object(ctx.get(t.object), ctx.get(anchor), goal.position, t.action)
+            ctx = dataclasses.replace(ctx, objects=tuple(moved if o.name == t.object else o for o in ctx.objects))
+            if t.action != "place_beside":
+                on_top[anchor] = t.object
+    return tuple(goals)
 
 
 def _text(action: str, o: SceneObject, ref: SceneObject | None) -> str:
@@ -262,6 +441,7 @@ def _text(action: str, o: SceneObject, ref: SceneObject | None) -> str:
         "pull_open": f"pull the {o.attributes.get('placement', '')} drawer open".replace("  ", " "),
         "push_shut": f"push the {o.attributes.get('placement', '')} drawer shut".replace("  ", " "),
         "push_to": f"push the {describe(o)} onto the {r}",
+        "pour": f"pour from the {describe(o)} into the {r}",
     }[action]
 
 

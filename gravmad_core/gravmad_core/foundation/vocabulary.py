@@ -79,14 +79,14 @@ class Noun:
 NOUNS: tuple[Noun, ...] = (
     Noun("button", ("button", "buttons"), footprint=(0.04, 0.10), height=(0.015, 0.06), elevated=False,
          elongated=False),
-    Noun("light", ("light", "lamp", "bulb"), footprint=(0.03, 0.08), height=(0.03, 0.08), elevated=True,
+    Noun("light", ("light", "lights"), footprint=(0.03, 0.08), height=(0.03, 0.08), elevated=True,
          elongated=False),
     Noun("handle", ("handle", "handles"), footprint=(0.04, 0.16), width=(0.01, 0.06), height=(0.008, 0.035),
          elevated=True, elongated=True),
     Noun("drawer", ("drawer", "drawers"), recognised=False),
     Noun("cabinet", ("cabinet", "chest", "dresser"), footprint=(0.2, 0.8), width=(0.15, 0.8), height=(0.2, 0.8)),
-    Noun("block", ("block", "cube", "blocks", "cubes"), footprint=(0.03, 0.08), height=(0.03, 0.08),
-         elevated=False, elongated=False),
+    Noun("block", ("block", "cube", "blocks", "cubes", "item", "items"), footprint=(0.03, 0.08),
+         height=(0.02, 0.08), elevated=None, elongated=False),
     Noun("target", ("target", "square", "plane", "targets", "squares", "spot"), footprint=(0.06, 0.16),
          height=(0.0, 0.008), elevated=False, elongated=False),
     Noun("grill", ("grill", "barbecue", "bbq"), footprint=(0.15, 0.5), height=(0.05, 0.2), elevated=False,
@@ -96,6 +96,28 @@ NOUNS: tuple[Noun, ...] = (
     Noun("steak", ("steak", "beef"), category="meat", footprint=(0.04, 0.14), height=(0.01, 0.05),
          prototype=(0.55, 0.12, 0.1)),
     Noun("meat", ("meat",), recognised=False),
+    # The rest of the task suite (issue 7): jars and lids, bulbs, cups, pegs, wine racks.
+    Noun("jar", ("jar", "jars"), footprint=(0.04, 0.08), height=(0.07, 0.12), elevated=False, elongated=False),
+    Noun("lid", ("lid", "lids", "cap"), footprint=(0.04, 0.08), height=(0.01, 0.035), elevated=None,
+         elongated=False, prototype=(0.75, 0.75, 0.75)),
+    Noun("bulb", ("bulb", "bulbs"), footprint=(0.02, 0.05), height=(0.04, 0.08), elongated=False),
+    Noun("holder", ("holder", "holders", "stand"), footprint=(0.04, 0.35), height=(0.01, 0.04), elevated=False),
+    Noun("lamp", ("lamp", "socket"), footprint=(0.07, 0.14), height=(0.06, 0.12), elevated=False,
+         elongated=False),
+    Noun("cup", ("cup", "cups", "mug", "mugs"), footprint=(0.05, 0.1), height=(0.05, 0.1), elevated=False,
+         elongated=False),
+    Noun("ring", ("ring", "rings"), footprint=(0.05, 0.2), height=(0.01, 0.04), elevated=False),
+    Noun("spoke", ("spoke", "spokes", "peg", "pegs"), footprint=(0.008, 0.03), height=(0.04, 0.1),
+         elevated=True, elongated=False),
+    Noun("bottle", ("bottle", "bottles", "wine"), footprint=(0.04, 0.09), height=(0.15, 0.3), elevated=False,
+         elongated=False),
+    Noun("rack", ("rack", "racks"), footprint=(0.2, 0.4), height=(0.04, 0.12), elevated=False),
+    Noun("slot", ("slot", "slots"), recognised=False),
+    Noun("zone", ("zone",), footprint=(0.08, 0.12), height=(0.0, 0.005), elevated=False, elongated=False),
+    Noun("banana", ("banana", "bananas"), footprint=(0.08, 0.14), height=(0.015, 0.04), elevated=False,
+         elongated=True, prototype=(1.0, 1.0, 0.0)),
+    Noun("liquid", ("liquid", "water", "contents"), recognised=False),
+    Noun("tower", ("tower", "stack", "pile"), recognised=False),
     Noun("table", ("table", "side"), recognised=False),
 )
 _BY_WORD = {w: n for n in NOUNS for w in n.words}
@@ -111,16 +133,20 @@ def noun(kind: str) -> Noun:
 
 
 def kind_for_name(name: str, attributes: dict[str, str]) -> str:
-    """The vocabulary kind of a ground-truth object named like 'button_red' or
-    'cabinet/drawer_bottom/handle': the last path part's first known word, else its
-    'kind' attribute, else the name itself."""
-    for word in name.split("/")[-1].split("_"):
+    """The vocabulary kind of a ground-truth object named like 'button_red', 'cup_holder' or
+    'cabinet/drawer_bottom/handle': the last path part's last known word (the head noun),
+    else its 'kind' attribute, else the name itself."""
+    for word in reversed(name.split("/")[-1].split("_")):
         n = _BY_WORD.get(word)
         if n is not None:
             return n.kind
     kind = attributes.get("kind")
     if kind and kind in _BY_KIND:
         return kind
+    for word in reversed((kind or "").split("_")):  # 'rack_slot', 'bulb_holder'
+        n = _BY_WORD.get(word)
+        if n is not None:
+            return n.kind
     return kind or name
 
 
