@@ -224,7 +224,9 @@ def main(argv: list[str] | None = None) -> int:
         return bringup.wait()
     from .episode_client import run_one_episode
 
-    alive = lambda: not bringup.stopping and all(p.poll() is None for p in bringup.procs.values())  # noqa: E731
+    def alive() -> bool:
+        return not bringup.stopping and all(p.poll() is None for p in bringup.procs.values())
+
     code = run_one_episode(args.instruction, args.task, args.variation, args.seed, Path(args.gif),
                            args.episode_timeout, alive, bringup.say)
     return bringup.stop() or code

@@ -15,6 +15,7 @@ from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
 
@@ -34,7 +35,8 @@ class EpisodeClient:
 
     def __init__(self, camera_namespace: str = "camera") -> None:
         self.context = Context()
-        rclpy.init(context=self.context)
+        # No rclpy signal handlers: Ctrl-C belongs to gravmad-bringup, which stops the episode and the graph.
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("gravmad_episode", context=self.context)
         self.frames: list[np.ndarray] = []
         self._seen = 0

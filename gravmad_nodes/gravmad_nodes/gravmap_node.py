@@ -1,8 +1,9 @@
 """The GravMap node: the `make_gravmap` service, a sub-goal over the current scene -> a GravMap
 (paper Algorithm 1, gravmad_core.gravmap.GravMapGenerator).
 
-The scene is the first depth frame (with camera_info and pose) received after the request,
-back-projected into the base frame. The map's parameters and workspace come from the policy's
+The scene is the depth frame (with camera_info and pose) of the request's `scene_stamp` or a
+later one (the policy passes the frame it predicts from), else the first received after the
+request, back-projected into the base frame. The map's parameters and workspace come from the policy's
 checkpoint (`checkpoint`); without one, the paper's values over the default workspace. The
 policy builds its own GravMap of the same sub-goal from its point subsample, as in training;
 this one is the map to inspect (RViz) and the GravMap stage of the graph. The GravMap goes out in the response and on
@@ -82,7 +83,9 @@ class GravMapNode(Node):
         asked = time.monotonic()
         try:
             goal = sub_goal_from_msg(request.sub_goal)
-            frame = self._camera.wait(after=asked, timeout=self.get_parameter("input_timeout_s").value)
+            t = request.scene_stamp
+            frame = self._camera.wait(after=asked, timeout=self.get_parameter("input_timeout_s").value,
+                                      stamp=(t.sec, t.nanosec) if t.sec or t.nanosec else None)
             scene = self._generator.prepare(depth_to_points(frame.depth, frame.K, frame.T_base_cam).reshape(-1, 3))
             gravmap = self._generator.generate(scene, goal.position, goal.gripper_at, goal.gripper_before)
         except (GravMapError, InputTimeout, ValueError) as e:

@@ -38,6 +38,7 @@ class CameraFrame:
     (0 = no return); K (3, 3); T_base_cam (4, 4) optical frame in the base frame."""
 
     received: float  # time.monotonic() when the frame was complete
+    stamp: tuple[int, int]  # header stamp (sec, nanosec) shared by the parts
     rgb: np.ndarray | None
     depth: np.ndarray
     K: np.ndarray
@@ -69,11 +70,11 @@ class _Latest:
         with self._cond:
             return self._value
 
-    def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None):
-        """The first value received at or after ``after`` (monotonic s); None on timeout or stop."""
+    def wait(self, fresh: Callable[[object], bool], timeout: float, stop: Callable[[], bool] | None):
+        """The latest value once ``fresh(value)``; None on timeout or stop."""
         deadline = time.monotonic() + timeout
         with self._cond:
-            while self._value is None or self._value.received < after:
+            while self._value is None or not fresh(self._value):
                 left = deadline - time.monotonic()
                 if left <= 0 or (stop is not None and stop()):
                     return None
@@ -111,14 +112,14 @@ class CameraInput:
                 return
             del self._pending[stamp]
         try:
-            frame = self._decode(parts)
+            frame = self._decode(stamp, parts)
         except ValueError as e:
             self._report(f"error: ignored a camera frame on /{self.namespace}: {e}", throttle=True)
             return
         self._latest.set(frame)
 
     @staticmethod
-    def _decode(parts: dict[str, object]) -> CameraFrame:
+    def _decode(stamp: tuple[int, int], parts: dict[str, object]) -> CameraFrame:
         depth = depth_to_metres(parts["depth"])
         if not np.all(np.isfinite(depth)) or np.any(depth < 0):
             raise ValueError("depth has negative or non-finite values")
@@ -132,14 +133,18 @@ class CameraInput:
             if rgb.shape[:2] != depth.shape:
                 raise ValueError(f"colour {rgb.shape[1]}x{rgb.shape[0]} and depth {depth.shape[1]}x{depth.shape[0]} "
                                  "differ: depth must be aligned to colour")
-        return CameraFrame(time.monotonic(), rgb, depth, camera_matrix(parts["info"], depth.shape),
+        return CameraFrame(time.monotonic(), stamp, rgb, depth, camera_matrix(parts["info"], depth.shape),
                            pose_to_matrix(parts["pose"].pose))
 
     def latest(self) -> CameraFrame | None:
         return self._latest.get()
 
-    def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None) -> CameraFrame:
-        frame = self._latest.wait(after, timeout, stop)
+    def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None,
+             stamp: tuple[int, int] | None = None) -> CameraFrame:
+        """The first frame received at or after ``after`` (monotonic s), or already one stamped at or
+        after ``stamp`` (sec, nanosec): the frame a caller has seen, or a newer one."""
+        frame = self._latest.wait(lambda f: f.received >= after or (stamp is not None and f.stamp >= stamp),
+                                  timeout, stop)
         if frame is None:
             raise InputTimeout(f"no complete camera frame on /{self.namespace}/... within {timeout} s")
         return frame
@@ -166,7 +171,8 @@ class JointInput:
         return self._latest.get()
 
     def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None) -> JointSample:
-        sample = self._latest.wait(after, timeout, stop)
+        """The first joint state received at or after ``after`` (monotonic s)."""
+        sample = self._latest.wait(lambda s: s.received >= after, timeout, stop)
         if sample is None:
             raise InputTimeout(f"no joint states on /joint_states within {timeout} s: is the arm (or the sim "
                                "bridge) running?")

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionClient, ActionServer, CancelResponse
@@ -279,8 +280,9 @@ class PolicyNode(Node):
 
             self._feedback(episode, "gravmap", step, tracker.index)
             with _timed(timings, "gravmap"):
-                gravmap = self._call(self._gravmap, MakeGravMap.Request(sub_goal=sub_goal_to_msg(goal),
-                                                                        context=detected.context), episode)
+                request = MakeGravMap.Request(sub_goal=sub_goal_to_msg(goal), context=detected.context,
+                                              scene_stamp=Time(sec=frame.stamp[0], nanosec=frame.stamp[1]))
+                gravmap = self._call(self._gravmap, request, episode)
             if not gravmap.success:
                 raise EpisodeEnded(gravmap.message)
             self._feedback(episode, "policy", step, tracker.index)
