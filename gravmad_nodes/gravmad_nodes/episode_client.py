@@ -137,7 +137,8 @@ def run_one_episode(instruction: str | None, task: str | None, variation: int, s
         say(f"[episode] instruction: {instruction!r}")
         result = client.run(instruction, timeout, alive)
         if result is None:
-            say(f"[episode] error: no episode result within {timeout} s" if alive() else "[episode] error: a node exited")
+            say(f"[episode] error: no episode result within {timeout} s" if alive() else
+                "[episode] error: stopped before the episode ended (Ctrl-C, or a node exited)")
             return 2
         say("[episode] " + report(result).replace("\n", "\n[episode] "))
         if client.frames:
