@@ -1,8 +1,9 @@
 """The detector node: the `detect` service, instruction -> scene context on the scene as it is now.
 
-Backends (parameter `backend`, gravmad_core.foundation.detector): `manual` = the simulator's
-ground truth from the sim bridge's ~/ground_truth (the paper's Manual setting); `som` =
-Set-of-Mark fused over the RGB-D cameras (`camera_namespaces`) with the offline selector. Each
+Backends (parameters `backend` and `selector`, gravmad_core.foundation.build_foundation):
+`manual` = the simulator's ground truth from the sim bridge's ~/ground_truth (the paper's
+Manual setting); `som` = Set-of-Mark fused over the RGB-D cameras (`camera_namespaces`), the
+marks picked by the offline selector or a vision-language model (`vlm`, JSON only). Each
 answer also goes out as ~/context (SceneContext), ~/context_markers (MarkerArray) and
 ~/som_image (the marks of every view in a mosaic, or the context drawn on the first camera). Errors go to the response and to ~/status.
 """
@@ -23,8 +24,8 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from gravmad_core.foundation import (CameraView, DetectionError, GroundTruthObject, ManualDetector, Observation,
-                                    SomDetector)
+from gravmad_core.foundation import (CameraView, DetectionError, FoundationSettings, GroundTruthObject, LlmError,
+                                    Observation, SomDetector, build_foundation)
 from gravmad_core.foundation.som import mosaic
 from gravmad_core.foundation.viz import draw_context
 from gravmad_core.motion import panda
@@ -37,9 +38,6 @@ from .conversions import context_markers, context_to_msg, ground_truth_from_msg
 from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput
 from .status import LATCHED, StatusReporter
 
-BACKENDS = ("manual", "som")
-
-
 class DetectorNode(Node):
     """Answers `detect` from the first camera frame (and ground truth) received after the request."""
 
@@ -49,6 +47,12 @@ class DetectorNode(Node):
         read_only = ParameterDescriptor(read_only=True)
         self.declare_parameter("backend", "manual", ParameterDescriptor(
             read_only=True, description="manual (simulator ground truth) | som (Set-of-Mark on RGB-D)"))
+        self.declare_parameter("selector", "offline", ParameterDescriptor(
+            read_only=True, description="som: how marks are picked, offline (scene vocabulary) | vlm"))
+        self.declare_parameter("llm_config", "", ParameterDescriptor(
+            read_only=True, description="vlm: YAML of LLM settings; '' = defaults and GRAVMAD_LLM_* variables"))
+        self.declare_parameter("fallback", True, ParameterDescriptor(
+            read_only=True, description="vlm: select offline when the model gives no usable answer"))
         self.declare_parameter("camera_namespaces", ["camera"], ParameterDescriptor(
             read_only=True, description="RGB-D cameras (som fuses them all; manual draws on the first)"))
         self.declare_parameter("ground_truth_topic", "/sim_bridge/ground_truth", read_only)
@@ -56,11 +60,13 @@ class DetectorNode(Node):
         self.declare_parameter("input_timeout_s", 2.0, ParameterDescriptor(
             description="s to wait for a camera frame / ground truth newer than the request"))
         self.add_on_set_parameters_callback(self._validate_parameters)
-        check = self._validate_parameters([self.get_parameter(n) for n in ("backend", "input_timeout_s")])
+        check = self._validate_parameters([self.get_parameter("input_timeout_s")])
         if not check.successful:
             raise ValueError(check.reason)
         backend = self.get_parameter("backend").value
-        self._detector = ManualDetector() if backend == "manual" else SomDetector()
+        self._detector, _ = build_foundation(FoundationSettings(
+            detector=backend, selector=self.get_parameter("selector").value,
+            llm_config=self.get_parameter("llm_config").value or None, fallback=self.get_parameter("fallback").value))
 
         self._report = StatusReporter(self)
         inputs = MutuallyExclusiveCallbackGroup()
@@ -80,8 +86,6 @@ class DetectorNode(Node):
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for param in params:
-            if param.name == "backend" and param.value not in BACKENDS:
-                return SetParametersResult(successful=False, reason=f"backend must be one of {BACKENDS}")
             if param.name == "input_timeout_s" and not param.value > 0.0:
                 return SetParametersResult(successful=False, reason=f"input_timeout_s must be > 0, got {param.value}")
         return SetParametersResult(successful=True)
@@ -103,7 +107,7 @@ class DetectorNode(Node):
             response.success = True
             response.message = f"{len(response.context.objects)} objects ({self.get_parameter('backend').value})"
             self._report(f"detected: {response.message}")
-        except (DetectionError, InputTimeout, ValueError) as e:
+        except (DetectionError, InputTimeout, LlmError, ValueError) as e:
             response.success, response.message = False, f"detection failed: {e}"
             self._report(f"error: {response.message}")
         return response

@@ -16,15 +16,12 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
-from gravmad_core.foundation import LlmClient, LlmConfig, LlmPlanner, OfflinePlanner
+from gravmad_core.foundation import FoundationSettings, build_foundation
 from gravmad_interfaces.srv import Plan
 from sim_bridge.node_main import run_node
 
 from .conversions import context_from_msg, sub_goal_to_msg
 from .status import StatusReporter
-
-BACKENDS = ("offline", "llm")
-
 
 class PlannerNode(Node):
     """Plans one instruction per request; LLM requests run beside each other (reentrant)."""
@@ -40,14 +37,9 @@ class PlannerNode(Node):
         self.declare_parameter("fallback", True, ParameterDescriptor(
             read_only=True, description="llm: plan offline when the model gives no usable answer"))
         backend = self.get_parameter("backend").value
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        if backend == "llm":
-            config = LlmConfig.load(self.get_parameter("llm_config").value or None)
-            fallback = OfflinePlanner() if self.get_parameter("fallback").value else None
-            self._planner = LlmPlanner(LlmClient(config), fallback)
-        else:
-            self._planner = OfflinePlanner()
+        _, self._planner = build_foundation(FoundationSettings(
+            planner=backend, llm_config=self.get_parameter("llm_config").value or None,
+            fallback=self.get_parameter("fallback").value))
         self._report = StatusReporter(self)
         self.create_service(Plan, "plan", self.on_plan, callback_group=ReentrantCallbackGroup())
         self._report(f"ready: backend {backend}")

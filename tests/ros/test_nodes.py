@@ -114,3 +114,13 @@ def test_detector_without_ground_truth_says_why(graph) -> None:
     answer = wait_future(detect.call_async(Detect.Request(instruction="push the red button")), 20.0, "the answer")
     assert not answer.success and "no ground truth" in answer.message
     assert isinstance(answer.context, SceneContext)
+
+
+@pytest.mark.parametrize("make, params, reason", [
+    (PlannerNode, {"backend": "gpt"}, "planner must be one of"),
+    (DetectorNode, {"backend": "manual", "selector": "vlm"}, "use it with the som detector"),
+    (GravMapNode, {"checkpoint": "/nonexistent"}, "config.json missing"),
+])
+def test_a_bad_backend_or_checkpoint_refuses_to_start(graph, make, params, reason) -> None:
+    with pytest.raises(ValueError, match=reason):
+        make(context=graph.context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
