@@ -226,6 +226,8 @@ class PolicyNode(Node):
         return result
 
     def _episode(self, episode: Episode, result: RunEpisode.Result, timings: dict[str, list[float]]) -> None:
+        if episode.seed < 0 or episode.max_steps < 0:
+            raise EpisodeEnded(f"refused: seed and max_steps must be >= 0, got {episode.seed} and {episode.max_steps}")
         instruction, max_steps = episode.instruction, episode.max_steps or self.get_parameter("max_steps").value
         if episode.task:
             if instruction:  # refused before anything moves

@@ -207,6 +207,10 @@ def test_bad_instructions_are_refused_and_the_arm_stays(procs, client) -> None:
     assert not result.success and result.message.startswith("plan refused"), result.message
     assert result.steps == 0
     client.status_with("planner", "error: plan refused")
+    bad_goal = RunEpisode.Goal(instruction=INSTRUCTION, task=TASK, seed=-1)
+    handle = wait_future(client.action.send_goal_async(bad_goal), 20.0, "goal acceptance")
+    outcome = wait_future(handle.get_result_async(), 30.0, "the refused goal's result")
+    assert outcome.status == GoalStatus.STATUS_ABORTED and outcome.result.message.startswith("refused: seed")
     client.arm_still_during(0.5)
     procs.assert_alive()
 
