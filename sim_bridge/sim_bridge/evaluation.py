@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import rankdata
 
-from gravmad_core.fileio import atomic_write_bytes
+from gravmad_core.fileio import atomic_write_bytes, write_gif
 from gravmad_core.foundation.detector import DetectionError, Detector, ManualDetector
 from gravmad_core.foundation.llm import LlmError
 from gravmad_core.foundation.pipeline import FoundationSettings, build_foundation
@@ -162,11 +162,7 @@ class _Rig:
         result = run_episode(self.predictor, self.world, self.runner, task, variation, seed, self.detector,
                              self.planner, grab)
         if record and frames:
-            import imageio.v3 as iio
-
-            out = self.gif_dir / f"{self.label}_{task}_v{variation}_s{seed}.gif"
-            out.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_bytes(out, iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=80, loop=0))
+            write_gif(self.gif_dir / f"{self.label}_{task}_v{variation}_s{seed}.gif", frames, frame_ms=80)
         return result
 
 
