@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gravmad_core.fileio import atomic_write_bytes
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 TASKS8 = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill", "close_drawer",
@@ -107,7 +109,7 @@ def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_s
 
 
 def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_steps: int | None,
-                  real_time_factor: float, log: Path) -> list[dict]:
+                  real_time_factor: float, scene_source: str, log: Path) -> list[dict]:
     import rclpy
     from rclpy.action import ActionClient
     from rclpy.context import Context
@@ -122,6 +124,7 @@ def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], samplin
         params["policy"].append(f"sampling_steps:={sampling_steps}")
     # 32FC1: the policy sees the depth the in-process loop renders, not millimetres.
     params["sim_bridge"] = ["depth_encoding:=32FC1", f"real_time_factor:={real_time_factor}"]
+    params["executor"] = [f"scene_source:={scene_source}"]
     commands = {n: node_command(n, None, params.get(n, [])) for n in GRAPHS["sim"]}
     rows = []
     with open(log, "w") as out:
@@ -172,11 +175,13 @@ def summary(rows: list[dict]) -> dict:
 
 def write(result: dict, out: Path) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(result, indent=1))
+    atomic_write_bytes(out.with_suffix(".json"), json.dumps(result, indent=1).encode())
     a, b = result["in_process"]["summary"], result["graph"]["summary"]
     lines = [f"# Graph vs in-process ({result['episodes']} episodes, checkpoint `{result['checkpoint']}`)", "",
+             f"`.venv/bin/python benchmarks/graph_latency.py {' '.join(result['argv'])}`", "",
              f"Machine: {result['machine']}. Sim bridge at {result['real_time_factor']}x real time (in-process "
-             "physics is not paced). Median seconds per episode; success over all episodes.", "",
+             f"physics is not paced); executor obstacles: {result['scene_source']}. Median seconds per episode; "
+             "success over all episodes.", "",
              "| | in-process | graph | graph / in-process |", "|---|---|---|---|"]
     for key in ("success", "episode_s_median", *[f"{s}_s_median" for s in STAGES]):
         ratio = f"{b[key] / a[key]:.2f}" if a[key] and key != "success" else ""
@@ -186,7 +191,7 @@ def write(result: dict, out: Path) -> None:
     for x, y in zip(result["in_process"]["episodes"], result["graph"]["episodes"]):
         lines.append(f"| {x['task']} | {x['variation']} | {x['seed']} | {x['reason']} ({x['episode_s']:.1f} s) | "
                      f"{y['reason']} ({y['episode_s']:.1f} s) |")
-    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    atomic_write_bytes(out.with_suffix(".md"), ("\n".join(lines) + "\n").encode())
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -198,6 +203,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--real-time-factor", type=float, default=1.0,
                         help="the sim bridge's speed: in-process physics is not paced by the wall clock, the "
                              "bridge's is (1.0 = as a real arm moves)")
+    parser.add_argument("--scene-source", default="none", choices=("none", "pointcloud", "ground_truth"),
+                        help="the executor's obstacles; none (the table only) is what the in-process loop plans "
+                             "with: the policy's keyposes grasp and push objects")
     parser.add_argument("--out", default=str(RESULTS / "graph_latency"))
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -206,8 +214,10 @@ def main(argv: list[str] | None = None) -> None:
     job_list = jobs(args.tasks.split(","), args.episodes)
     steps = args.sampling_steps or None
     local = in_process(checkpoint, job_list, steps)
-    graph = through_graph(checkpoint, job_list, steps, args.real_time_factor, Path(args.out).with_suffix(".log"))
+    graph = through_graph(checkpoint, job_list, steps, args.real_time_factor, args.scene_source,
+                          Path(args.out).with_suffix(".log"))
     result = {"checkpoint": args.checkpoint, "episodes": len(job_list), "real_time_factor": args.real_time_factor,
+              "scene_source": args.scene_source,
               "machine": f"{platform.node()}, "
               f"{os.cpu_count()} CPUs, {platform.python_version()}", "argv": sys.argv[1:],
               "in_process": {"summary": summary(local), "episodes": local},

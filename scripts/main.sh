@@ -1,8 +1,12 @@
 #!/usr/bin/env bash
-# Set up (if needed) and run the main job headless. Until the node graph lands, the main
-# job records one expert demo in simulation and saves a GIF of its front camera.
+# Set up (if needed) and run the main job headless: the whole node graph in simulation on the
+# shipped default model, one episode from an instruction on /task_instruction to the end.
+# The executor plans with the table as its only obstacle, as `gravmad eval` does (the policy's
+# keyposes grasp and push objects); -p executor:scene_source:=pointcloud plans around the camera's
+# point cloud instead.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup.sh"
 cd "$root"
-exec .venv/bin/gravmad-sim demo --task push_buttons --variation 20 --seed 0 --gif runs/demo/front.gif "$@"
+exec .venv/bin/gravmad-bringup --graph sim --checkpoint models/gravmad_base4 \
+    --task meat_off_grill --variation 0 --seed 0 -p executor:scene_source:=none --gif runs/demo/front.gif "$@"
