@@ -12,7 +12,8 @@ Episode seeds follow `gravmad eval`: 10_000 + i, variation i mod the task's coun
 Stages: detect, plan, policy (inference; it builds its own GravMap, as in training), gravmap
 (in-process: the GravMap inside the policy stage; graph: the GravMap node's call, made in
 addition to publish the map), execute (in-process: the expert runner's planning and motion;
-graph: the executor's planning + execution), check. Writes benchmarks/results/graph_latency.{json,md}.
+graph: the executor's planning + execution), check. Writes benchmarks/results/graph_latency.{json,md}
+and the nodes' log to runs/graph_latency.log.
 """
 
 from __future__ import annotations
@@ -214,8 +215,9 @@ def main(argv: list[str] | None = None) -> None:
     job_list = jobs(args.tasks.split(","), args.episodes)
     steps = args.sampling_steps or None
     local = in_process(checkpoint, job_list, steps)
+    (ROOT / "runs").mkdir(exist_ok=True)  # the nodes' log: git-ignored, the results file names it
     graph = through_graph(checkpoint, job_list, steps, args.real_time_factor, args.scene_source,
-                          Path(args.out).with_suffix(".log"))
+                          ROOT / "runs" / "graph_latency.log")
     result = {"checkpoint": args.checkpoint, "episodes": len(job_list), "real_time_factor": args.real_time_factor,
               "scene_source": args.scene_source,
               "machine": f"{platform.node()}, "
