@@ -143,13 +143,6 @@ SUITE2_SCENES = [("close_jar_banana", 1, 3), ("light_bulb_in", 4, 3), ("put_item
                  ("button_close_jar", 7, 3), ("pour_from_cup_to_cup", 8, 3)]
 
 
-@pytest.fixture(scope="module")
-def runner():
-    r = ExpertRunner()
-    yield r
-    r.close()
-
-
 @pytest.mark.parametrize("name, variation, seed", SUITE2_SCENES)
 def test_manual_plans_of_the_other_tasks_match_their_expert(world, runner, name, variation, seed):
     task = make_task(name, world, variation, seed)

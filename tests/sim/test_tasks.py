@@ -7,7 +7,6 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from sim_bridge.expert import ExpertRunner
 from sim_bridge.tasks import TASKS, LayoutError, TaskKind, UnknownTaskError, make_task, task_class
 from sim_bridge.tasks.assets import scatter
 from sim_bridge.tasks.slide_block import SlideBlockToColorTarget
@@ -24,13 +23,6 @@ def world():
     w = World(("front",), image_size=64)
     yield w
     w.close()
-
-
-@pytest.fixture(scope="module")
-def runner():
-    r = ExpertRunner()
-    yield r
-    r.close()
 
 
 def test_suite_has_the_papers_tasks_and_variation_counts():

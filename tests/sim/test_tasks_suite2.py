@@ -11,7 +11,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from gravmad_core.data.episodes import encode_episode
-from sim_bridge.expert import ExpertRunner
 from sim_bridge.recording import record_episode
 from sim_bridge.tasks import TASKS, TaskKind, make_task, task_class
 from sim_bridge.tasks.assets import COLOR_NAMES
@@ -31,13 +30,6 @@ def world():
     w = World(("front",), image_size=32)
     yield w
     w.close()
-
-
-@pytest.fixture(scope="module")
-def runner():
-    r = ExpertRunner()
-    yield r
-    r.close()
 
 
 def test_suite2_is_registered_with_the_papers_variation_counts():
