@@ -128,14 +128,14 @@ def _attempt(job: tuple[str, int, int, bool]) -> dict:
     t_seg = time.perf_counter() - t0
     mark_names = glue.segment_labels(task, frames, seg)
     som_ctx = selector.select(task.instruction, seg, {})
-    labels = glue.context_labels(som_ctx, mark_names)
+    labels = glue.context_labels(som_ctx, mark_names, task)
     t0 = time.perf_counter()
     som_plan = planner.plan(task.instruction, som_ctx)
     t_plan = time.perf_counter() - t0
     som_paraphrases = []
     for p in task.instructions():
         c = selector.select(p, seg, {})
-        som_paraphrases.append((planner.plan(p, c), glue.context_labels(c, mark_names).get))
+        som_paraphrases.append((planner.plan(p, c), glue.context_labels(c, mark_names, task).get))
     out["som_detection"] = _detection_scores(task, som_ctx, labels)
     out["som_marks"] = len(seg.marks)
     out["seconds"] = {"segment": t_seg, "plan": t_plan}

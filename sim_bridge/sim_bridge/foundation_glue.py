@@ -16,6 +16,7 @@ import pybullet as p
 
 from gravmad_core.foundation.context import CameraView, GroundTruthObject, Observation, SceneContext
 from gravmad_core.foundation.som import Segmentation
+from gravmad_core.foundation.vocabulary import kind_for_name
 
 from .tasks import Task, TaskKind
 from .tasks.blocks import ConditionBlock, StackBlocks
@@ -231,9 +232,15 @@ def handle_boxes(task: Task) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 def segment_labels(task: Task, frames: dict[str, CameraFrame], segmentation: Segmentation) -> dict[int, str | None]:
     """The ground-truth name of each mark: the body (or link) most of its pixels show, a
     handle when its centre lies within 2 cm of that handle's box; None for the table,
-    the robot and marks of several objects. For scoring only."""
+    the robot and marks of several objects; a part of a body that the task lists as an object
+    of its own (a spoke of the peg's base) when the mark lies within 2 cm of its box. For
+    scoring only."""
     world = task.world
     handles = handle_boxes(task)
+    bodies = set(world.names.values())
+    parts = {o.name: (np.asarray(o.position) - np.asarray(o.extent) / 2, np.asarray(o.position)
+                      + np.asarray(o.extent) / 2) for o in task.objects()
+             if o.name not in bodies and o.name.split("/")[0] not in bodies}
     votes: dict[int, Counter] = {m.mark: Counter() for m in segmentation.marks}
     for view_name, labels in segmentation.labels.items():
         seg = frames[view_name].seg
@@ -259,10 +266,29 @@ def segment_labels(task: Task, frames: dict[str, CameraFrame], segmentation: Seg
         for handle, (lo, hi) in handles.items():
             if handle.startswith(name + "/") and np.all(m.position >= lo - 0.02) and np.all(m.position <= hi + 0.02):
                 name = handle
+        for part, (lo, hi) in parts.items():
+            if np.all(m.lower >= lo - 0.02) and np.all(m.upper <= hi + 0.02):
+                name = part
         out[m.mark] = None if name == "table" else name
     return out
 
 
-def context_labels(context: SceneContext, marks: dict[int, str | None]) -> dict[str, str | None]:
-    """Context object name -> ground-truth name, through the marks."""
-    return {o.name: marks.get(o.mark) for o in context.objects}
+PART_MARGIN = 0.02  # m: a derived part is the ground-truth object whose box, grown by this, holds its centre
+
+
+def context_labels(context: SceneContext, marks: dict[int, str | None], task: Task) -> dict[str, str | None]:
+    """Context object name -> ground-truth name, through the marks. An object that shares
+    its mark with others (a part the selector derived from one mark: a bulb's holder, a
+    rack's slots) is the ground-truth object of its kind whose box holds its centre."""
+    shared = Counter(o.mark for o in context.objects)
+    truth = task.objects()
+    out: dict[str, str | None] = {}
+    for o in context.objects:
+        name = marks.get(o.mark)
+        if shared[o.mark] > 1:
+            hits = [t for t in truth if kind_for_name(t.name, dict(t.attributes)) == o.kind
+                    and np.all(np.abs(o.position - np.asarray(t.position)) <= np.asarray(t.extent) / 2 + PART_MARGIN)]
+            if hits:
+                name = min(hits, key=lambda t: float(np.linalg.norm(o.position - np.asarray(t.position)))).name
+        out[o.name] = name
+    return out

@@ -64,7 +64,8 @@ def test_manual_and_som_plans_match_the_expert(world, name, variation, seed):
         for g, r in zip(plan.subgoals, ref):
             assert np.linalg.norm(g.position - r.position) <= tolerance(name, g, "manual"), (instruction, g.text)
     result = SomDetector().run(task.instruction, obs)
-    labels = glue.context_labels(result.context, glue.segment_labels(task, frames, result.segmentation))
+    labels = glue.context_labels(result.context, glue.segment_labels(task, frames, result.segmentation),
+                                  task)
     plan = OfflinePlanner().plan(task.instruction, result.context)
     assert plan.ok, (plan.error, result.context.describe())
     assert sequence(plan, labels.get) == reference(ref)
@@ -80,7 +81,7 @@ def test_som_labels_colours_and_is_deterministic(world):
     a = SomDetector().run(task.instruction, obs)
     b = SomDetector().run(task.instruction, obs)
     assert [o.describe() for o in a.context.objects] == [o.describe() for o in b.context.objects]
-    labels = glue.context_labels(a.context, glue.segment_labels(task, frames, a.segmentation))
+    labels = glue.context_labels(a.context, glue.segment_labels(task, frames, a.segmentation), task)
     # every button found, each named with its true colour: precision and recall 1
     assert sorted(labels.values()) == sorted(f"button_{c}" for c in task.colors)
     assert all(labels[o.name] == f"button_{o.color}" for o in a.context.objects)
@@ -140,15 +141,26 @@ def test_core_library_does_not_import_the_simulator():
 SUITE2_SCENES = [("close_jar_banana", 1, 3), ("light_bulb_in", 4, 3), ("put_item_in_drawer", 1, 3),
                  ("stack_blocks", 25, 3), ("condition_block", 3, 3), ("stack_cups_blocks", 6, 3),
                  ("place_cups", 2, 3), ("place_wine_at_rack_location", 0, 3), ("push_buttons_shape", 5, 3),
-                 ("button_close_jar", 7, 3), ("pour_from_cup_to_cup", 8, 3)]
+                 ("button_close_jar", 7, 3), ("pour_from_cup_to_cup", 8, 3), ("insert_onto_square_peg", 2, 3),
+                 ("close_jar_distractor", 4, 3)]
+# The expert stacks "the other cups" in the task's own (random) colour order, which no
+# image shows: for som, these tasks' sequences are compared as sets of (grasp, place) pairs.
+ORDER_FREE = ("stack_cups_blocks",)
+
+
+def pairs(seq):
+    return sorted(tuple(seq[i:i + 2]) for i in range(0, len(seq), 2))
 
 
 @pytest.mark.parametrize("name, variation, seed", SUITE2_SCENES)
-def test_manual_plans_of_the_other_tasks_match_their_expert(world, runner, name, variation, seed):
+def test_manual_and_som_plans_of_the_other_tasks_match_their_expert(world, runner, name, variation, seed):
     task = make_task(name, world, variation, seed)
-    obs, _ = glue.observe(task)
+    obs, frames = glue.observe(task)
     manual = ManualDetector().detect(task.instruction, obs)
     plans = {i: OfflinePlanner().plan(i, manual) for i in task.instructions()}
+    result = SomDetector().run(task.instruction, obs)
+    labels = glue.context_labels(result.context, glue.segment_labels(task, frames, result.segmentation), task)
+    som = OfflinePlanner().plan(task.instruction, result.context)
     ref = glue.expert_subgoals(task, runner)  # runs the expert
     assert task.success()
     assert len(plans) >= 3
@@ -157,3 +169,11 @@ def test_manual_plans_of_the_other_tasks_match_their_expert(world, runner, name,
         for g, r in zip(plan.subgoals, ref):
             assert np.linalg.norm(g.position - r.position) <= (0.12 if g.action.startswith("place") else 0.06), \
                 (instruction, g.text)
+    assert som.ok, (som.error, result.context.describe())
+    if name in ORDER_FREE:
+        assert pairs(sequence(som, labels.get)) == pairs(reference(ref))
+        return
+    assert sequence(som, labels.get) == reference(ref), result.context.describe()
+    # the camera-measured geometry is within 2 cm of the ground truth's, sub-goal by sub-goal
+    for g, m, r in zip(som.subgoals, plans[task.instruction].subgoals, ref):
+        assert np.linalg.norm(g.position - r.position) <= np.linalg.norm(m.position - r.position) + 0.02, g.text

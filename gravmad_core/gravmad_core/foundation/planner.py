@@ -325,7 +325,10 @@ class OfflinePlanner:
             if dest is None:
                 raise PlanningError(f"{cmd.text!r}: pour it into what?")
             return grasp + [("pour", o, dest, False)]
-        if dest is not None and dest.kind == "drawer" and cmd.relation == "in":
+        # a detected scene knows a drawer by its handle: 'in the bottom drawer' is still a drawer
+        named = cmd.destination.kind if cmd.destination is not None else None
+        into_drawer = dest is not None and (dest.kind == "drawer" or (dest.kind == "handle" and named == "drawer"))
+        if into_drawer and cmd.relation == "in":
             handle = resolver.handle_of(dest)
             opening = [] if handle.name in state.opened else [("grasp", handle, None, True),
                                                               ("pull_open", handle, None, True)]

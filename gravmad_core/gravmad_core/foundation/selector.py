@@ -9,6 +9,7 @@ Both return a SceneContext; positions come from the marks, never from the model.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Iterable, Mapping
 
@@ -24,11 +25,18 @@ PROTOTYPE_DISTANCE = 0.2  # rgb distance (0..1) within which a mark has a noun's
 HANDLE_BAR_DEPTH = 0.015  # m: the outermost slice of a handle mark taken as its bar
 ELONGATED = 1.8  # length : width of an elongated footprint (a handle with its posts: ~2-3)
 SQUARE = 1.5  # ... and the most of a roughly square one
+PART_GAP = 0.015  # m: a part standing on an object has its bottom within this of the object's top
+SLICE = 0.005  # m: the height of the horizontal slices in which a mark's width is measured
+NARROWING = 0.8  # a slice narrower than this times the mark's bottom slice is above its base
+COMPARTMENTS = ("right", "middle", "left")  # by increasing y: the robot's left is +y
 
 IMPLIED: dict[str, tuple[str, ...]] = {
     "drawer": ("handle", "cabinet"),
     "handle": ("cabinet",),
     "meat": ("chicken", "steak"),
+    "jar": ("lid",),  # closing a jar is putting its lid on
+    "bulb": ("lamp", "holder"),  # a bulb comes from its holder and goes into the lamp
+    "block": ("zone",),  # blocks are stacked on the stacking zone when there is one
 }
 
 
@@ -73,32 +81,95 @@ def classify(m: Mark, kinds: Iterable[str], table_height: float) -> str | None:
 
 
 def build_context(segmentation: Segmentation, kinds_by_mark: Mapping[int, str], source: str) -> SceneContext:
-    """The scene context of labelled marks: names, colours, handles' drawers and bars."""
+    """The scene context of labelled marks: names, colours, handles' drawers and bars, and
+    the parts the vocabulary knows of (a lamp's socket, a bulb's holder, a rack's slots)."""
     table = segmentation.table_height
     chosen = {m.mark: m for m in segmentation.marks if m.mark in kinds_by_mark}
-    cabinets = [chosen[k] for k, kind in kinds_by_mark.items() if kind == "cabinet"]
+    kinds = dict(kinds_by_mark)
+    for number in sorted(chosen):
+        if number in chosen and noun(kinds[number]).stacked_parts:
+            chosen[number] = _with_stacked_parts(chosen[number], segmentation.marks, chosen, kinds)
+    cabinets = [chosen[k] for k, kind in kinds.items() if kind == "cabinet"]
     # fragments of the same cabinet (plinth, top edge) are not cabinets of their own
     cabinet = max(cabinets, key=lambda m: len(m.points)) if cabinets else None
-    handles = sorted((chosen[k] for k, kind in kinds_by_mark.items() if kind == "handle"),
+    handles = sorted((chosen[k] for k, kind in kinds.items() if kind == "handle"),
                      key=lambda m: float(m.position[2]))
     placement = _placements(handles, cabinet)
     objects = []
     for number in sorted(chosen):
-        m, kind = chosen[number], kinds_by_mark[number]
+        m, kind = chosen[number], kinds[number]
         if kind == "cabinet" and m is not cabinet:
             continue
         n = noun(kind)
         attributes = {"category": n.category} if n.category else {}
-        position, axis = m.position.copy(), None
+        position, extent, axis = m.position.copy(), m.extent.copy(), None
+        color = None if n.prototype is not None else m.color
         if kind == "handle":
             position, axis = _handle_bar(m, cabinet), m.axis.copy()
             if number in placement:
                 attributes["placement"] = placement[number]
-        objects.append(SceneObject(
-            name=f"{kind}_{number}", mark=number, kind=kind, position=position, extent=m.extent.copy(),
-            color=None if n.prototype is not None else m.color, attributes=attributes, axis=axis,
-        ))
+        split = _split_base(m) if n.base is not None else None
+        if split is not None:
+            (position, extent), base = split
+            objects.append(SceneObject(name=f"{n.base}_{number}", mark=number, kind=n.base, position=base[0],
+                                       extent=base[1], color=color))
+        objects.append(SceneObject(name=f"{kind}_{number}", mark=number, kind=kind, position=position,
+                                   extent=extent, color=color, attributes=attributes, axis=axis))
+        if n.divided_into is not None:
+            objects += _compartments(m, n.divided_into)
     return SceneContext(tuple(objects), table_height=table, source=source)
+
+
+def _with_stacked_parts(m: Mark, marks: Iterable[Mark], chosen: dict[int, Mark], kinds: dict[int, str]) -> Mark:
+    """The mark grown by the marks standing on its top within its footprint (transitively:
+    a socket on a lamp's body); the parts leave `chosen` and `kinds`."""
+    while True:
+        parts = [p for p in marks if p.mark != m.mark and np.all(p.position[:2] >= m.lower[:2])
+                 and np.all(p.position[:2] <= m.upper[:2]) and abs(float(p.lower[2] - m.upper[2])) <= PART_GAP]
+        if not parts:
+            return m
+        points = np.concatenate([m.points] + [p.points for p in parts])
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        m = dataclasses.replace(m, position=(lo + hi) / 2, extent=hi - lo, points=points)
+        marks = [p for p in marks if p not in parts]
+        for p in parts:
+            chosen.pop(p.mark, None)
+            kinds.pop(p.mark, None)
+
+
+def _split_base(m: Mark) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None:
+    """((position, extent) of the object, (position, extent) of its base): the mark split
+    at the lowest slice narrower than NARROWING times its bottom slice; None when it does
+    not narrow (no base seen)."""
+    pts = m.points.astype(np.float64)
+    z0 = float(pts[:, 2].min())
+    level = np.floor((pts[:, 2] - z0) / SLICE).astype(int)
+
+    def width(k: int) -> float:
+        xy = pts[level == k, :2]
+        return float(np.max(np.percentile(xy, 98, axis=0) - np.percentile(xy, 2, axis=0))) if len(xy) >= 5 else 0.0
+
+    bottom = width(0)
+    top = next((k for k in range(1, int(level.max()) + 1) if 0 < width(k) < NARROWING * bottom), None)
+    if top is None:
+        return None
+    boxes = []
+    for part in (pts[level >= top], pts[level < top]):
+        lo, hi = part.min(axis=0), part.max(axis=0)
+        boxes.append(((lo + hi) / 2, hi - lo))
+    return boxes[0], boxes[1]
+
+
+def _compartments(m: Mark, kind: str) -> list[SceneObject]:
+    """Three compartments along the mark's long axis, named by increasing y."""
+    axis = m.axis / max(float(np.linalg.norm(m.axis)), 1e-9)
+    across = np.array([-axis[1], axis[0], 0.0])
+    third = m.length / 3
+    extent = np.abs(axis) * third + np.abs(across) * m.width
+    extent[2] = m.extent[2]
+    centres = sorted((m.position + k * third * axis for k in (-1, 0, 1)), key=lambda c: float(c[1]))
+    return [SceneObject(name=f"{kind}_{m.mark}_{name}", mark=m.mark, kind=kind, position=c, extent=extent,
+                        attributes={"placement": name}) for name, c in zip(COMPARTMENTS, centres)]
 
 
 def _placements(handles: list[Mark], cabinet: Mark | None) -> dict[int, str]:

@@ -241,7 +241,7 @@ def segment(views: Sequence[CameraView], joint_positions: np.ndarray | None = No
     point_mark = np.zeros(len(points), dtype=np.int32)
     for number, k in enumerate(order, start=1):
         i = groups[k]
-        marks.append(_lift(number, points[i], rgb[i], cfg))
+        marks.append(lift_mark(number, points[i], rgb[i], cfg))
         point_mark[i] = number
     labels = {}
     for vi, v in enumerate(views):
@@ -254,10 +254,14 @@ def segment(views: Sequence[CameraView], joint_positions: np.ndarray | None = No
     return Segmentation(tuple(marks), labels, plane, table_height)
 
 
-def _lift(number: int, pts: np.ndarray, rgb: np.ndarray, cfg: SomConfig) -> Mark:
+def lift_mark(number: int, pts: np.ndarray, rgb: np.ndarray, cfg: SomConfig = SomConfig()) -> Mark:
+    """Mark `number` of a segment's points (N, 3) base frame, m, and their colours (N, 3) 0..1."""
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     top = pts[:, 2] >= hi[2] - 0.006
-    albedo = np.clip(rgb[top].mean(axis=0) / cfg.illumination, 0.0, 1.0)
+    # The brighter half of the top band: the lit top face, not the shaded sides that reach
+    # into the band (a cup's rim between its leaning walls reads 5% darker on average).
+    lit = rgb[top][rgb[top].sum(axis=1) >= np.median(rgb[top].sum(axis=1))]
+    albedo = np.clip(lit.mean(axis=0) / cfg.illumination, 0.0, 1.0)
     xy = pts[:, :2] - pts[:, :2].mean(axis=0)
     if len(xy) >= 3:
         w, vecs = np.linalg.eigh(np.cov(xy.T))

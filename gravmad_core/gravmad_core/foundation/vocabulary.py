@@ -61,7 +61,14 @@ class Noun:
     smaller one, m; height: (min, max) z size, m;
     elevated: its bottom is above the table (True), on it (False) or either (None);
     elongated: its footprint is at least 1.8:1 (True), within 1.5:1 (False) or either;
-    prototype: rgb 0..1 of an object of fixed appearance, None when any colour goes.
+    prototype: rgb 0..1 of an object of fixed appearance (its albedo as the som detector
+    measures it), None when any colour goes;
+    stacked_parts: marks standing on its top within its footprint are parts of it (a lamp's
+    body and its socket differ in colour);
+    base: the kind of the wider base of its own colour it stands in (a bulb in its holder):
+    the mark's part below where it narrows;
+    divided_into: the kind of the three compartments along its long axis (a rack's slots),
+    named left/middle/right by y (the robot's left is +y).
     """
 
     kind: str
@@ -73,11 +80,15 @@ class Noun:
     elevated: bool | None = None
     elongated: bool | None = None
     prototype: tuple[float, float, float] | None = None
+    stacked_parts: bool = False
+    base: str | None = None
+    divided_into: str | None = None
     recognised: bool = True  # whether the som selector may label a mark with it
 
 
 NOUNS: tuple[Noun, ...] = (
-    Noun("button", ("button", "buttons"), footprint=(0.04, 0.10), height=(0.015, 0.06), elevated=False,
+    # 4 cm tall (housing and cap), up to 10 cm across (push_buttons_shape's large one)
+    Noun("button", ("button", "buttons"), footprint=(0.04, 0.12), height=(0.032, 0.06), elevated=False,
          elongated=False),
     Noun("light", ("light", "lights"), footprint=(0.03, 0.08), height=(0.03, 0.08), elevated=True,
          elongated=False),
@@ -85,8 +96,9 @@ NOUNS: tuple[Noun, ...] = (
          elevated=True, elongated=True),
     Noun("drawer", ("drawer", "drawers"), recognised=False),
     Noun("cabinet", ("cabinet", "chest", "dresser"), footprint=(0.2, 0.8), width=(0.15, 0.8), height=(0.2, 0.8)),
-    Noun("block", ("block", "cube", "blocks", "cubes", "item", "items"), footprint=(0.03, 0.08),
-         height=(0.02, 0.08), elevated=None, elongated=False),
+    # 3 to 5 cm cubes; lower than a cup (7 cm) of the same footprint
+    Noun("block", ("block", "cube", "blocks", "cubes", "item", "items"), footprint=(0.025, 0.08),
+         height=(0.02, 0.06), elevated=None, elongated=False),
     Noun("target", ("target", "square", "plane", "targets", "squares", "spot"), footprint=(0.06, 0.16),
          height=(0.0, 0.008), elevated=False, elongated=False),
     Noun("grill", ("grill", "barbecue", "bbq"), footprint=(0.15, 0.5), height=(0.05, 0.2), elevated=False,
@@ -97,25 +109,31 @@ NOUNS: tuple[Noun, ...] = (
          prototype=(0.55, 0.12, 0.1)),
     Noun("meat", ("meat",), recognised=False),
     # The rest of the task suite (issue 7): jars and lids, bulbs, cups, pegs, wine racks.
-    Noun("jar", ("jar", "jars"), footprint=(0.04, 0.08), height=(0.07, 0.12), elevated=False, elongated=False),
-    Noun("lid", ("lid", "lids", "cap"), footprint=(0.04, 0.08), height=(0.01, 0.035), elevated=None,
-         elongated=False, prototype=(0.75, 0.75, 0.75)),
-    Noun("bulb", ("bulb", "bulbs"), footprint=(0.02, 0.05), height=(0.04, 0.08), elongated=False),
+    # 9 cm tall: taller than a cup (7 cm) of its size
+    Noun("jar", ("jar", "jars"), footprint=(0.04, 0.08), height=(0.08, 0.12), elevated=False, elongated=False),
+    # 2.5 cm tall: lower than a button (4 cm) of its size and grey
+    Noun("lid", ("lid", "lids", "cap"), footprint=(0.04, 0.08), height=(0.01, 0.032), elevated=None,
+         elongated=False, prototype=(0.6, 0.6, 0.62)),
+    # with the holder it stands in (same colour, merged by the segmenter): 8 cm tall
+    Noun("bulb", ("bulb", "bulbs"), footprint=(0.02, 0.06), height=(0.04, 0.1), elongated=False, base="holder"),
     Noun("holder", ("holder", "holders", "stand"), footprint=(0.04, 0.35), height=(0.01, 0.04), elevated=False),
-    Noun("lamp", ("lamp", "socket"), footprint=(0.07, 0.14), height=(0.06, 0.12), elevated=False,
-         elongated=False),
-    Noun("cup", ("cup", "cups", "mug", "mugs"), footprint=(0.05, 0.1), height=(0.05, 0.1), elevated=False,
+    # its body alone (6 cm); the socket on it is a part of another colour
+    Noun("lamp", ("lamp", "socket"), footprint=(0.07, 0.14), height=(0.04, 0.12), elevated=False,
+         elongated=False, stacked_parts=True),
+    Noun("cup", ("cup", "cups", "mug", "mugs"), footprint=(0.04, 0.1), height=(0.06, 0.08), elevated=False,
          elongated=False),
     Noun("ring", ("ring", "rings"), footprint=(0.05, 0.2), height=(0.01, 0.04), elevated=False),
+    # the spokes stand on a 1 cm base: not on the table, not far above it
     Noun("spoke", ("spoke", "spokes", "peg", "pegs"), footprint=(0.008, 0.03), height=(0.04, 0.1),
-         elevated=True, elongated=False),
+         elongated=False),
     Noun("bottle", ("bottle", "bottles", "wine"), footprint=(0.04, 0.09), height=(0.15, 0.3), elevated=False,
          elongated=False),
-    Noun("rack", ("rack", "racks"), footprint=(0.2, 0.4), height=(0.04, 0.12), elevated=False),
+    Noun("rack", ("rack", "racks"), footprint=(0.2, 0.4), height=(0.04, 0.12), elevated=False, divided_into="slot"),
     Noun("slot", ("slot", "slots"), recognised=False),
-    Noun("zone", ("zone",), footprint=(0.08, 0.12), height=(0.0, 0.005), elevated=False, elongated=False),
+    Noun("zone", ("zone",), footprint=(0.08, 0.12), height=(0.0, 0.005), elevated=False, elongated=False,
+         prototype=(0.2, 0.2, 0.2)),
     Noun("banana", ("banana", "bananas"), footprint=(0.08, 0.14), height=(0.015, 0.04), elevated=False,
-         elongated=True, prototype=(1.0, 1.0, 0.0)),
+         elongated=True, prototype=(0.95, 0.85, 0.2)),
     Noun("liquid", ("liquid", "water", "contents"), recognised=False),
     Noun("tower", ("tower", "stack", "pile"), recognised=False),
     Noun("table", ("table", "side"), recognised=False),
