@@ -101,3 +101,14 @@ def test_the_offline_selector_labels_only_what_the_instruction_needs():
                        (box((0.55, -0.2, 0.02), (0.07, 0.07, 0.04)), (0.5, 0.5, 0.5)))
     ctx = OfflineSelector().select("close the red jar", seg, {})
     assert sorted(o.kind for o in ctx.objects) == ["jar", "lid"]
+
+
+def test_touching_blocks_of_one_colour_are_split():
+    # two 3 cm grey blocks 3 mm apart: the segmenter gives one mark, too long for a block
+    pts = np.concatenate([box((0.40, -0.15, 0.015), (0.03, 0.03, 0.03)), box((0.40, -0.117, 0.015), (0.03, 0.03, 0.03))])
+    seg = segmentation((pts, (0.5, 0.5, 0.5)), (box((0.45, 0.1, 0.015), (0.03, 0.03, 0.03)), RED))
+    assert classify(seg.marks[0], ["block"], 0.0) is None
+    ctx = OfflineSelector().select("stack the cups on the cup whose color is the most common among the blocks", seg, {})
+    blocks = ctx.of_kind("block")
+    assert [o.color for o in blocks] == ["gray", "gray", "red"]
+    np.testing.assert_allclose([o.position[1] for o in blocks[:2]], [-0.15, -0.117], atol=0.004)

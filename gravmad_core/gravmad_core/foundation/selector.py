@@ -16,7 +16,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from .context import SceneContext, SceneObject
-from .som import Mark, Segmentation
+from .som import Mark, Segmentation, lift_mark
 from .vocabulary import NOUNS, Noun, noun, noun_for_word
 
 ELEVATED = 0.02  # m: a mark whose bottom is this far above the table does not stand on it
@@ -29,6 +29,7 @@ PART_GAP = 0.015  # m: a part standing on an object has its bottom within this o
 SLICE = 0.005  # m: the height of the horizontal slices in which a mark's width is measured
 NARROWING = 0.8  # a slice narrower than this times the mark's bottom slice is above its base
 COMPARTMENTS = ("right", "middle", "left")  # by increasing y: the robot's left is +y
+MAX_TOUCHING = 4  # the most touching objects of one kind and colour a mark is split into (a pile of blocks)
 
 IMPLIED: dict[str, tuple[str, ...]] = {
     "drawer": ("handle", "cabinet"),
@@ -80,6 +81,33 @@ def classify(m: Mark, kinds: Iterable[str], table_height: float) -> str | None:
     return candidates[0].kind
 
 
+def split_touching(m: Mark, n: Noun, table_height: float) -> list[Mark] | None:
+    """The mark as k = 2..MAX_TOUCHING touching objects of one compact noun (the segmenter
+    joins objects of one colour that touch): its points split by k-means on their xy, kept
+    when every part fits the noun; None when no k does."""
+    if n.elongated is not False:
+        return None
+    pts = m.points.astype(np.float64)
+    for k in range(2, MAX_TOUCHING + 1):
+        # deterministic seeds: each next one the point farthest from those chosen
+        centres = [pts[int(np.argmax(np.linalg.norm(pts[:, :2] - pts[:, :2].mean(axis=0), axis=1))), :2]]
+        while len(centres) < k:
+            d = np.min([np.linalg.norm(pts[:, :2] - c, axis=1) for c in centres], axis=0)
+            centres.append(pts[int(np.argmax(d)), :2])
+        centres = np.array(centres)
+        for _ in range(10):
+            owner = np.argmin(np.linalg.norm(pts[:, None, :2] - centres[None], axis=2), axis=1)
+            if np.any(np.bincount(owner, minlength=k) == 0):
+                break
+            centres = np.array([pts[owner == j, :2].mean(axis=0) for j in range(k)])
+        else:
+            parts = [dataclasses.replace(lift_mark(m.mark, pts[owner == j], np.zeros((int(np.sum(owner == j)), 3))),
+                                         rgb=m.rgb, color=m.color) for j in range(k)]
+            if all(fits(n, p, table_height) for p in parts):
+                return sorted(parts, key=lambda p: (float(p.position[0]), float(p.position[1])))
+    return None
+
+
 def build_context(segmentation: Segmentation, kinds_by_mark: Mapping[int, str], source: str) -> SceneContext:
     """The scene context of labelled marks: names, colours, handles' drawers and bars, and
     the parts the vocabulary knows of (a lamp's socket, a bulb's holder, a rack's slots)."""
@@ -117,7 +145,19 @@ def build_context(segmentation: Segmentation, kinds_by_mark: Mapping[int, str], 
                                    extent=extent, color=color, attributes=attributes, axis=axis))
         if n.divided_into is not None:
             objects += _compartments(m, n.divided_into)
+    objects = [o for obj in objects for o in _touching(obj, chosen[obj.mark], table)]
     return SceneContext(tuple(objects), table_height=table, source=source)
+
+
+def _touching(o: SceneObject, m: Mark, table_height: float) -> list[SceneObject]:
+    """The object, or the touching objects of its kind its mark holds (split_touching)."""
+    n = noun(o.kind)
+    parts = None if o.mark != m.mark or o.kind == "handle" or fits(n, m, table_height) \
+        else split_touching(m, n, table_height)
+    if parts is None:
+        return [o]
+    return [dataclasses.replace(o, name=f"{o.name}_{i + 1}", position=p.position.copy(), extent=p.extent.copy())
+            for i, p in enumerate(parts)]
 
 
 def _with_stacked_parts(m: Mark, marks: Iterable[Mark], chosen: dict[int, Mark], kinds: dict[int, str]) -> Mark:
@@ -212,6 +252,9 @@ class OfflineSelector:
         labelled = {}
         for m in segmentation.marks:
             kind = classify(m, kinds, segmentation.table_height)
+            if kind is None:
+                kind = next((n.kind for n in NOUNS if n.kind in kinds and n.recognised
+                             and split_touching(m, n, segmentation.table_height)), None)
             if kind is not None:
                 labelled[m.mark] = kind
         return build_context(segmentation, labelled, source="som+offline")
