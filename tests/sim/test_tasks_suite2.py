@@ -69,6 +69,23 @@ def test_expert_succeeds(world, runner, name):
     assert task.success(), f"{name} v{variation}: the expert failed"
 
 
+def test_blocks_come_free_of_the_fingers(world, runner):
+    # v4 seed 2: gripped 5 mm above its centre, the first block stayed locked between the
+    # opening fingers and the next move started in collision with it.
+    task = make_task("stack_blocks", world, 4, seed=2)
+    runner.run(task)
+    assert task.success()
+
+
+def test_ring_starts_clear_of_the_spokes(world):
+    # v4 seed 2 once put the ring 0.4 mm from the spokes' plate: lifting it started in collision.
+    for seed in range(10):
+        task = make_task("insert_onto_square_peg", world, 4, seed)
+        clearance = min(c[8] for c in p.getClosestPoints(world.body("ring"), world.body("spokes"), 0.3,
+                                                         physicsClientId=world.client))
+        assert clearance > 0.01, f"seed {seed}: ring {clearance * 100:.1f} cm from the spokes"
+
+
 def _seat_lid(task) -> None:
     """Put the lid on the target jar by hand (the test's teleport, not the task's)."""
     xy = task.jar_xy[task.target_color]

@@ -25,7 +25,10 @@ from .base import ObjectInfo, Task, TaskKind, Waypoint
 
 BLOCK_HALF = 0.022  # m: 4.4 cm cubes
 BLOCK_SIZE = 2 * BLOCK_HALF
-GRASP_ABOVE_CENTER = 0.005  # m: fingertips stay ~1.6 cm above the table
+# m: fingertips ~2.3 cm above the table. Gripped lower (5 mm above the centre), the bevel at
+# the fingertips now and then locked on the block as it was let go: 3 of 180 stack_blocks
+# demos (seeds 0-2) failed so, none of the same 180 gripped here.
+GRASP_ABOVE_CENTER = 0.012
 DROP = 0.003  # m above its resting height at which a block is let go
 LIFT = 0.1  # m
 ZONE_HALF = 0.05  # m: half the side of the stacking zone

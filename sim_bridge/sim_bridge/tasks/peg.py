@@ -82,8 +82,10 @@ class InsertOntoSquarePeg(Task):
         along = np.array([-np.sin(yaw), np.cos(yaw)])
         self.spoke_xy = {c: base_xy + y * along for c, y in zip(self.colors, SPOKE_OFFSETS)}
         self.spoke_top = 2 * BASE_HALF[2] + SPOKE_HEIGHT
-        plate = [base_xy + t * BASE_HALF[1] * along for t in np.linspace(-1, 1, 5)]
-        ring_xy = scatter(self.rng, 1, 0.0, x=(0.34, 0.46), y=(-0.22, 0.1), avoid=plate, avoid_gap=0.13)[0]
+        # Points 4.5 cm apart along the plate stand for it: 14 cm from each keeps the ring's
+        # corners (9.2 cm from its centre) >= 1 cm clear of the plate's edge between them.
+        plate = [base_xy + t * BASE_HALF[1] * along for t in np.linspace(-1, 1, 9)]
+        ring_xy = scatter(self.rng, 1, 0.0, x=(0.34, 0.46), y=(-0.22, 0.1), avoid=plate, avoid_gap=0.14)[0]
         self.ring = add_rigid(self.world, "ring", ring(), (*ring_xy, RING_HALF_HEIGHT),
                               yaw=float(self.rng.uniform(-np.pi / 4, np.pi / 4)), mass=0.05, friction=1.0)
 
