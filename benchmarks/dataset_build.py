@@ -25,18 +25,16 @@ from gravmad_core.data.dataset import TASK, KeyposeDataset, write_stats
 from gravmad_core.data.episodes import episode_paths
 from gravmad_core.fileio import atomic_write_bytes
 from sim_bridge.collect import CollectConfig, collect
-from sim_bridge.tasks import TASKS
+from sim_bridge.tasks import CORE_TASKS, TASKS
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-TASKS8 = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill", "close_drawer",
-          "open_drawer_small", "push_button_light", "meat_on_grill")
 
 
 def record(data: Path, demos: int, workers: int) -> dict[str, float]:
     """Record `demos` demos of each task (front camera, 256x256) unless already there; seconds per task."""
     seconds = {}
-    for task in TASKS8:
+    for task in CORE_TASKS:
         folder = data / task
         if len(episode_paths(folder)) >= demos and (folder / "dataset.json").exists():
             continue
@@ -57,7 +55,7 @@ def main() -> None:
     args = parser.parse_args()
     data = Path(args.data)
     recorded = record(data, args.demos, args.workers)
-    folders = [data / t for t in TASKS8]
+    folders = [data / t for t in CORE_TASKS]
     with tempfile.TemporaryDirectory() as cache:
         t0 = time.perf_counter()
         ds = KeyposeDataset(folders, cache_dir=cache)

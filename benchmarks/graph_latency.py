@@ -34,11 +34,10 @@ from pathlib import Path
 import numpy as np
 
 from gravmad_core.fileio import atomic_write_bytes
+from sim_bridge.tasks import CORE_TASKS
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-TASKS8 = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill", "close_drawer",
-          "open_drawer_small", "push_button_light", "meat_on_grill")
 STAGES = ("detect", "plan", "gravmap", "policy", "execute", "check")
 
 
@@ -198,7 +197,7 @@ def write(result: dict, out: Path) -> None:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoint", default=str(ROOT / "models" / "gravmad_base4"))
-    parser.add_argument("--tasks", default=",".join(TASKS8))
+    parser.add_argument("--tasks", default=",".join(CORE_TASKS))
     parser.add_argument("--episodes", type=int, default=10, help="per task")
     parser.add_argument("--sampling-steps", type=int, default=0, help="0 = the checkpoint's")
     parser.add_argument("--real-time-factor", type=float, default=1.0,

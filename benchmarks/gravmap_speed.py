@@ -26,13 +26,11 @@ from gravmad_core.geometry.workspace import WORKSPACE
 from gravmad_core.gravmap import GravMapConfig, GravMapGenerator, reference_gravmap
 from gravmad_core.gravmap.config import target_voxel, voxel_size, voxel_to_world, world_to_voxel
 from gravmad_core.gravmap.sampling import coarse_voxels, farthest_point_order, order_length
-from sim_bridge.tasks import TASKS, make_task
+from sim_bridge.tasks import CORE_TASKS, TASKS, make_task
 from sim_bridge.world.world import World
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-TASKS8 = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill", "close_drawer",
-          "open_drawer_small", "push_button_light", "meat_on_grill")
 SAMPLINGS = ("literal", "subgoal")
 
 
@@ -43,7 +41,7 @@ def cases(n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray, float, float,
     out = []
     try:
         for k in range(n):
-            task = TASKS8[k % len(TASKS8)]
+            task = CORE_TASKS[k % len(CORE_TASKS)]
             t = make_task(task, world, int(rng.integers(0, TASKS[task].variation_count)), int(rng.integers(0, 10_000)))
             points = world.render()["front"].points().reshape(-1, 3)
             if k % 2 == 0:

@@ -24,13 +24,11 @@ import torch
 
 from gravmad_core.fileio import atomic_write_bytes
 from gravmad_core.model.inference import KeyposePredictor
-from sim_bridge.tasks import TASKS, make_task
+from sim_bridge.tasks import CORE_TASKS, TASKS, make_task
 from sim_bridge.world.world import World
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-TASKS8 = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill", "close_drawer",
-          "open_drawer_small", "push_button_light", "meat_on_grill")
 
 
 def observations(n: int, seed: int) -> list[tuple]:
@@ -40,7 +38,7 @@ def observations(n: int, seed: int) -> list[tuple]:
     out = []
     try:
         for k in range(n):
-            name = TASKS8[k % len(TASKS8)]
+            name = CORE_TASKS[k % len(CORE_TASKS)]
             task = make_task(name, world, int(rng.integers(0, TASKS[name].variation_count)), int(rng.integers(0, 10_000)))
             frame = world.render(["front"])["front"]
             state = world.robot.state()

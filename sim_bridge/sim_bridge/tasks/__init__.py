@@ -30,6 +30,11 @@ TASKS: dict[str, type[Task]] = {
     )
 }
 
+# The paper's first four base tasks and their four novel counterparts: the set the foundation,
+# the policy and the node graph were built and measured on.
+CORE_TASKS = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill",
+              "close_drawer", "open_drawer_small", "push_button_light", "meat_on_grill")
+
 
 class UnknownTaskError(KeyError):
     def __str__(self) -> str:
@@ -48,4 +53,4 @@ def make_task(name: str, world: World, variation: int, seed: int) -> Task:
     return task_class(name)(world, variation, seed)
 
 
-__all__ = ["TASKS", "LayoutError", "ObjectInfo", "Task", "TaskKind", "UnknownTaskError", "Waypoint", "make_task", "task_class"]
+__all__ = ["CORE_TASKS", "TASKS", "LayoutError", "ObjectInfo", "Task", "TaskKind", "UnknownTaskError", "Waypoint", "make_task", "task_class"]
