@@ -7,8 +7,8 @@ which adds its subparser and sets `func` (called with the parsed arguments).
 from __future__ import annotations
 
 import argparse
-import sys
 
+from .command import run_command
 from .foundation.plan_command import add_plan_parser
 from .model.cli import add_eval_parser, add_train_parser
 from .viz.cli import add_viz_parser
@@ -25,15 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    try:
-        args.func(args)
-    except (ValueError, OSError) as e:  # bad input of any command: one line, exit code 2
-        print(f"gravmad: error: {e}", file=sys.stderr)
-        sys.exit(2)
-    except KeyboardInterrupt:
-        print("gravmad: interrupted", file=sys.stderr)
-        sys.exit(130)
+    run_command("gravmad", build_parser().parse_args(argv), (ValueError, OSError))
 
 
 if __name__ == "__main__":

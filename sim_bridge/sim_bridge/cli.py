@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gravmad_core.command import run_command
 from gravmad_core.data.episodes import FolderBusyError
 from gravmad_core.fileio import write_gif
 
@@ -132,15 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    args = build_parser().parse_args(argv)
-    try:
-        args.func(args)
-    except (CollectionError, UnknownTaskError, FolderBusyError, ValueError) as e:
-        print(f"gravmad-sim: error: {e}", file=sys.stderr)
-        sys.exit(2)
-    except KeyboardInterrupt:
-        print("gravmad-sim: interrupted", file=sys.stderr)
-        sys.exit(130)
+    run_command("gravmad-sim", build_parser().parse_args(argv),
+                (CollectionError, UnknownTaskError, FolderBusyError, ValueError))
 
 
 if __name__ == "__main__":
