@@ -159,3 +159,34 @@ def test_any_text_gives_a_plan_or_a_reason(buttons, text):
         assert all(np.all(np.isfinite(g.position)) for g in plan.subgoals)
     else:
         assert plan.error and not plan.subgoals
+
+
+def test_a_drawer_known_by_its_handle_takes_an_item():
+    handles = [obj(f"handle_{p}", "handle", (0.48, 0.23, z), (0.1, 0.04, 0.015), placement=p)
+               for p, z in (("bottom", 0.13), ("middle", 0.26), ("top", 0.39))]
+    ctx = context(*handles, obj("cabinet_1", "cabinet", (0.48, 0.37, 0.26), (0.36, 0.25, 0.4)),
+                  obj("block_1", "block", (0.45, 0.35, 0.48), (0.05, 0.05, 0.04), "orange"))
+    plan = PLANNER.plan("put the block away in the bottom drawer", ctx)
+    assert plan.ok, plan.error
+    assert [(g.action, g.object) for g in plan.subgoals] == [
+        ("grasp", "handle_bottom"), ("pull_open", "handle_bottom"), ("grasp", "block_1"),
+        ("place_in", "block_1")]
+
+
+def test_a_ring_is_gripped_on_its_wall_and_dropped_around_its_spoke():
+    ring = obj("ring", "ring", (0.36, 0.0, 0.0125), (0.16, 0.16, 0.025))
+    spoke = obj("spoke_red", "spoke", (0.52, 0.13, 0.045), (0.016, 0.016, 0.07), "red")
+    plan = PLANNER.plan("put the ring on the red spoke", context(ring, spoke))
+    grasp, place = plan.subgoals
+    # the wall nearest the robot, 5 cm towards the base; the same hold over the spoke
+    np.testing.assert_allclose(grasp.position, [0.31, 0.0, 0.0125], atol=1e-6)
+    np.testing.assert_allclose(place.position, [0.47, 0.13, 0.08 + 0.0125 - 0.005], atol=1e-6)
+
+
+def test_a_bottle_goes_into_its_slot_not_onto_it():
+    bottle = obj("bottle", "bottle", (0.36, -0.1, 0.11), (0.06, 0.06, 0.22))
+    slot = obj("wine_rack/left", "slot", (0.53, 0.15, 0.043), (0.084, 0.084, 0.07), placement="left")
+    plan = PLANNER.plan("put the wine bottle in the left slot of the rack", context(bottle, slot))
+    _, place = plan.subgoals
+    # its bottom 1 cm above the slot's floor, held 1.8 cm below its top
+    assert abs(place.position[2] - (0.008 + 0.22 - 0.018 + 0.01)) < 1e-6

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from foundation_helpers import context, obj
-from gravmad_core.foundation.planner import OfflinePlanner
 from gravmad_core.foundation.selector import OfflineSelector, build_context, classify, relevant_kinds
 from gravmad_core.foundation.som import Segmentation, lift_mark
 
@@ -83,18 +81,6 @@ def test_cups_blocks_lids_and_buttons_are_told_apart_by_size():
     assert [classify(m, kinds, 0.0) for m in seg.marks] == ["cup", "block", "lid", "button", "button"]
 
 
-def test_a_drawer_known_by_its_handle_takes_an_item():
-    handles = [obj(f"handle_{p}", "handle", (0.48, 0.23, z), (0.1, 0.04, 0.015), placement=p)
-               for p, z in (("bottom", 0.13), ("middle", 0.26), ("top", 0.39))]
-    ctx = context(*handles, obj("cabinet_1", "cabinet", (0.48, 0.37, 0.26), (0.36, 0.25, 0.4)),
-                  obj("block_1", "block", (0.45, 0.35, 0.48), (0.05, 0.05, 0.04), "orange"))
-    plan = OfflinePlanner().plan("put the block away in the bottom drawer", ctx)
-    assert plan.ok, plan.error
-    assert [(g.action, g.object) for g in plan.subgoals] == [
-        ("grasp", "handle_bottom"), ("pull_open", "handle_bottom"), ("grasp", "block_1"),
-        ("place_in", "block_1")]
-
-
 def test_the_offline_selector_labels_only_what_the_instruction_needs():
     seg = segmentation((cylinder(0.4, 0.1, 0.028, 0.0, 0.09), RED), (cylinder(0.4, -0.1, 0.031, 0.0, 0.025),
                                                                      (0.6, 0.6, 0.62)),
@@ -112,3 +98,4 @@ def test_touching_blocks_of_one_colour_are_split():
     blocks = ctx.of_kind("block")
     assert [o.color for o in blocks] == ["gray", "gray", "red"]
     np.testing.assert_allclose([o.position[1] for o in blocks[:2]], [-0.15, -0.117], atol=0.004)
+

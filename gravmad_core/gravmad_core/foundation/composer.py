@@ -36,6 +36,11 @@ NEST_RISE = 0.028  # a cup nested in another stands this much higher than it (th
 POUR_BACK = 0.035  # m: a cup is tipped from this far short of the target's axis (towards the robot) ...
 POUR_ABOVE = 0.08  # ... and this far above the target's rim (the mouth turns away from the robot)
 DRAWER_DROP_OUT = 0.07  # m along the drawer's outward normal from its (closed) handle: where an item is let go
+# A ring (a square frame) is gripped on its wall nearest the robot, this far from its centre
+# (the task suite's ring: a 7 cm hole in 3 cm walls), and let go around its spoke with its
+# bottom this far below the spoke's top.
+RING_GRIP = 0.05
+RING_ENGAGE = 0.005
 
 ACTIONS: dict[str, tuple[float, float, bool]] = {
     # action: (gripper before, gripper at, holding after)
@@ -50,6 +55,8 @@ ACTIONS: dict[str, tuple[float, float, bool]] = {
     "pour": (0.0, 0.0, True),  # tipped over the target, still held
 }
 NESTING_KINDS = ("cup",)  # objects that go into one another of their kind
+FRAME_KINDS = ("ring",)  # objects with a hole, gripped on their wall and dropped around their support
+COMPARTMENT_KINDS = ("slot",)  # what is put in one stands on its floor, not on its top
 
 
 class ComposeError(ValueError):
@@ -194,6 +201,17 @@ def _extent_along(o: SceneObject, u: np.ndarray) -> float:
     return float(np.abs(u[:2]) @ (o.extent[:2] / 2))
 
 
+def grip_offset(o: SceneObject) -> tuple[float, float, float]:
+    """(3,) m from an object's grasp anchor to where the fingers close on it: a frame's
+    wall nearest the robot (the base frame's origin is under the robot); zero otherwise."""
+    if o.kind not in FRAME_KINDS:
+        return (0.0, 0.0, 0.0)
+    u = _horizontal_unit(-o.position)
+    if u is None:
+        return (0.0, 0.0, 0.0)
+    return (float(u[0] * RING_GRIP), float(u[1] * RING_GRIP), 0.0)
+
+
 def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
     """The skill library: the TargetSpec of each action from the objects' geometry."""
     if subtask.action not in ACTIONS:
@@ -206,7 +224,7 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
     if a == "press":
         return TargetSpec(obj.name, "top", **g)
     if a == "grasp":
-        return TargetSpec(obj.name, "grasp", **g)
+        return TargetSpec(obj.name, "grasp", offset=grip_offset(obj), **g)
     if a == "pull_open":
         return TargetSpec(obj.name, "center", direction="outward", distance=PULL_DISTANCE, **g)
     if a == "push_shut":
@@ -220,6 +238,12 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
         raise ComposeError(f"{a} needs a reference object")
     if a in ("place_on", "place_in") and obj.kind == ref.kind and obj.kind in NESTING_KINDS:
         return TargetSpec(ref.name, "bottom", offset=(0.0, 0.0, grasp_height(obj) + NEST_GAP), **g)
+    if a in ("place_on", "place_in") and obj.kind in FRAME_KINDS:
+        # the hand keeps its grip offset; the frame's hole goes around the support's top
+        dx, dy, _ = grip_offset(obj)
+        return TargetSpec(ref.name, "top", offset=(dx, dy, grasp_height(obj) - RING_ENGAGE), **g)
+    if a in ("place_on", "place_in") and ref.kind in COMPARTMENT_KINDS:
+        return TargetSpec(ref.name, "bottom", offset=(0.0, 0.0, grasp_height(obj) + PLACE_CLEARANCE), **g)
     if a == "place_in" and ref.kind == "handle":
         # into the (pulled out) drawer of that handle, level with the handle
         return TargetSpec(ref.name, "center", direction="outward", distance=DRAWER_DROP_OUT, **g)
