@@ -83,8 +83,9 @@ def classify(m: Mark, kinds: Iterable[str], table_height: float) -> str | None:
 
 def split_touching(m: Mark, n: Noun, table_height: float) -> list[Mark] | None:
     """The mark as k = 2..MAX_TOUCHING touching objects of one compact noun (the segmenter
-    joins objects of one colour that touch): its points split by k-means on their xy, kept
-    when every part fits the noun; None when no k does."""
+    joins touching objects of one or a neighbouring colour): its points split by k-means on
+    their xy, each part re-measured (its own colour), kept when every part fits the noun;
+    None when no k does."""
     if n.elongated is not False:
         return None
     pts = m.points.astype(np.float64)
@@ -101,8 +102,7 @@ def split_touching(m: Mark, n: Noun, table_height: float) -> list[Mark] | None:
                 break
             centres = np.array([pts[owner == j, :2].mean(axis=0) for j in range(k)])
         else:
-            parts = [dataclasses.replace(lift_mark(m.mark, pts[owner == j], np.zeros((int(np.sum(owner == j)), 3))),
-                                         rgb=m.rgb, color=m.color) for j in range(k)]
+            parts = [lift_mark(m.mark, pts[owner == j], m.point_rgb[owner == j]) for j in range(k)]
             if all(fits(n, p, table_height) for p in parts):
                 return sorted(parts, key=lambda p: (float(p.position[0]), float(p.position[1])))
     return None
@@ -156,8 +156,8 @@ def _touching(o: SceneObject, m: Mark, table_height: float) -> list[SceneObject]
         else split_touching(m, n, table_height)
     if parts is None:
         return [o]
-    return [dataclasses.replace(o, name=f"{o.name}_{i + 1}", position=p.position.copy(), extent=p.extent.copy())
-            for i, p in enumerate(parts)]
+    return [dataclasses.replace(o, name=f"{o.name}_{i + 1}", position=p.position.copy(), extent=p.extent.copy(),
+                                color=None if n.prototype is not None else p.color) for i, p in enumerate(parts)]
 
 
 def _with_stacked_parts(m: Mark, marks: Iterable[Mark], chosen: dict[int, Mark], kinds: dict[int, str]) -> Mark:
@@ -170,7 +170,8 @@ def _with_stacked_parts(m: Mark, marks: Iterable[Mark], chosen: dict[int, Mark],
             return m
         points = np.concatenate([m.points] + [p.points for p in parts])
         lo, hi = points.min(axis=0), points.max(axis=0)
-        m = dataclasses.replace(m, position=(lo + hi) / 2, extent=hi - lo, points=points)
+        m = dataclasses.replace(m, position=(lo + hi) / 2, extent=hi - lo, points=points,
+                                point_rgb=np.concatenate([m.point_rgb] + [p.point_rgb for p in parts]))
         marks = [p for p in marks if p not in parts]
         for p in parts:
             chosen.pop(p.mark, None)

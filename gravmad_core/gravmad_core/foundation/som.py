@@ -61,7 +61,8 @@ class Mark:
 
     position/extent: (3,) AABB centre and size of its points; rgb: (3,) its top surface's
     estimated albedo in 0..1, named `color`; axis: (3,) unit horizontal long axis; length
-    and width: its footprint along and across that axis; points: (N, 3) float32.
+    and width: its footprint along and across that axis; points: (N, 3) float32 and their
+    camera colours point_rgb: (N, 3) float32 in 0..1 (to re-measure a part of the mark).
     """
 
     mark: int
@@ -73,6 +74,7 @@ class Mark:
     length: float
     width: float
     points: np.ndarray
+    point_rgb: np.ndarray
 
     @property
     def lower(self) -> np.ndarray:
@@ -275,7 +277,7 @@ def lift_mark(number: int, pts: np.ndarray, rgb: np.ndarray, cfg: SomConfig = So
     width = float(np.percentile(across, 98) - np.percentile(across, 2))
     return Mark(mark=number, position=(lo + hi) / 2, extent=hi - lo, rgb=albedo, color=nearest_color(albedo)[0],
                 axis=np.array([major[0], major[1], 0.0]), length=length, width=width,
-                points=pts.astype(np.float32))
+                points=pts.astype(np.float32), point_rgb=rgb.astype(np.float32))
 
 
 _PALETTE = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
