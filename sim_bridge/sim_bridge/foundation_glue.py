@@ -117,8 +117,8 @@ def _objects_acted_on(task: Task) -> list[tuple[str, str | None]]:
     if isinstance(task, PourFromCupToCup):
         return [(f"cup_{task.source}", None), (f"cup_{task.source}", f"cup_{task.target}")]
     if isinstance(task, StackCups):  # and stack_cups_blocks
-        others = [c for c in task.cup_colors if c != task.target]
-        return [x for c in others for x in ((f"cup_{c}", None), (f"cup_{c}", f"cup_{task.target}"))]
+        return [x for c in task.others_in_order(task.target)
+                for x in ((f"cup_{c}", None), (f"cup_{c}", f"cup_{task.target}"))]
     if isinstance(task, PlaceCups):
         return [x for c in task.cups_in_order() for x in ((f"cup_{c}", None), (f"cup_{c}", "cup_holder"))]
     if isinstance(task, PlaceWineAtRackLocation):

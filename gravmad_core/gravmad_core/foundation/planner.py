@@ -284,6 +284,8 @@ class OfflinePlanner:
                 resolver.one(after.destination, objects, objects[0].kind) if after is not None else None)
             if anchor is not None:
                 objects = _nearest_first(objects, anchor.position[:2])
+        elif dest is not None and len(objects) > 1 and not np_.by_size:
+            objects = _nearest_first(objects, dest.position[:2])  # 'the other cups': nearest first
         if selecting:
             if len(objects) < want:
                 raise PlanningError(f"too few: {len(objects)} objects match {cmd.object.text!r}, {want} wanted")

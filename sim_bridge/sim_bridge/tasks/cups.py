@@ -144,10 +144,16 @@ class _CupsTask(Task):
                 return False
         return True
 
+    def others_in_order(self, base: str) -> list[str]:
+        """The cups other than `base`, the one nearest it first (the planner's order)."""
+        center = self.cup_pose(base)[0][:2]
+        return sorted((c for c in self.cup_colors if c != base),
+                      key=lambda c: float(np.linalg.norm(self.cup_pose(c)[0][:2] - center)))
+
     def stack_on(self, base: str) -> Iterator[Waypoint]:
         """The other cups, one by one, into the base cup."""
         stack = [f"cup_{base}"]  # the held cup may touch the cups it goes into
-        others = [c for c in self.cup_colors if c != base]
+        others = self.others_in_order(base)
         for c in others:
             yield from self.pick(c)
             bottom, yaw = self.cup_pose(base)
