@@ -1,16 +1,20 @@
-"""Keyposes and sub-goal keyposes per demo for each task, and whether the sub-goals land
-where a person expects them; the keypose timeline of one demo per task for the docs.
+"""Keyposes and sub-goal keyposes per demo for each task against the paper's "Avg. Keyposes",
+whether the sub-goals land where a person expects them, whether a task's episode repeats bit
+for bit, and the keypose timeline of one demo per task for the docs.
 
-    .venv/bin/python benchmarks/keyposes_subgoals.py --demos 20
+    .venv/bin/python benchmarks/keyposes_subgoals.py --demos 20 [--tasks ...]
 
 Records the demos in-process (the touch signal and keyposes need no images), spreading them
-over each task's variations. Writes benchmarks/results/keyposes_subgoals.{json,md} and
-docs/keyposes/<task>.png.
+over each task's variations. The first (variation, seed) of each task is recorded a second
+time, after the others, and both recordings are compared byte for byte. Writes
+benchmarks/results/keyposes_subgoals.{json,md} (a run replaces the rows of the tasks it names
+and keeps the others, each with its command) and docs/keyposes/<task>.png.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import platform
 import tempfile
@@ -20,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gravmad_core.data.episodes import write_episode
+from gravmad_core.data.episodes import encode_episode, write_episode
 from gravmad_core.fileio import atomic_write_bytes
 from gravmad_core.keyposes import segment_episode
 from gravmad_core.viz.keyposes import plot_keypose_timeline
@@ -31,9 +35,14 @@ from sim_bridge.world.world import World
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS, DOCS = ROOT / "benchmarks" / "results", ROOT / "docs" / "keyposes"
-PAPER_AVG_KEYPOSES = {  # the paper's task table, "Avg. Keyposes"
+# The paper's "Avg. Keyposes": base and novel task tables (Appendix B), additional novel tasks' table.
+PAPER_AVG_KEYPOSES = {
     "open_drawer": 3.0, "slide_block_to_color_target": 4.7, "push_buttons": 3.8, "meat_off_grill": 5.0,
+    "close_jar": 6.0, "light_bulb_in": 7.0, "put_item_in_drawer": 12.0, "stack_blocks": 14.6,
+    "insert_onto_square_peg": 5.0, "stack_cups": 10.0, "place_cups": 11.5, "place_wine_at_rack_location": 5.0,
     "close_drawer": 2.0, "open_drawer_small": 3.0, "push_button_light": 2.0, "meat_on_grill": 5.0,
+    "close_jar_banana": 6.0, "close_jar_distractor": 6.0, "condition_block": 11.0, "stack_cups_blocks": 10.0,
+    "push_buttons_shape": 2.0, "button_close_jar": 8.0, "pour_from_cup_to_cup": 6.0,
 }
 CONTACT_N = 0.1  # N: fingers touching something at a keypose (a slide_block push is ~0.45 N)
 
@@ -81,15 +90,24 @@ def main() -> None:
     parser.add_argument("--demos", type=int, default=20)
     parser.add_argument("--tasks", nargs="*", default=list(PAPER_AVG_KEYPOSES))
     args = parser.parse_args()
+    command = f"benchmarks/keyposes_subgoals.py --demos {args.demos} --tasks {' '.join(args.tasks)}"
+    machine = f"{platform.machine()}, shared 2-core development machine (other processes were running)"
     world, runner = World(("front",), 32), ExpertRunner()
     DOCS.mkdir(parents=True, exist_ok=True)
-    rows, start = {}, time.perf_counter()
+    results = RESULTS / "keyposes_subgoals.json"
+    rows = json.loads(results.read_text())["tasks"] if results.exists() else {}
     for task in args.tasks:
-        counts, checks, gaps, releases, failed = [], Counter(), Counter(), Counter(), 0
-        for n, (variation, seed) in enumerate(variations(task, args.demos)):
+        start = time.perf_counter()
+        counts, checks, gaps, releases, failures, digests = [], Counter(), Counter(), Counter(), [], []
+        picks = variations(task, args.demos)
+        for n, (variation, seed) in enumerate([*picks, picks[0]]):  # the first again, after the others
             episode, why = record_episode(world, runner, task, variation, seed)
             if episode is None:
-                failed += 1
+                failures.append(f"v{variation} seed {seed}: {why}")
+                continue
+            if n in (0, len(picks)):
+                digests.append(hashlib.sha256(encode_episode(episode)).hexdigest())
+            if n == len(picks):
                 continue
             low = episode.low_dim
             seg = segment_episode(low["gripper_open"], low["joint_velocities"], low["touch_force"], episode.meta["kind"])
@@ -104,38 +122,46 @@ def main() -> None:
                         counter[int(later[0] - edge)] += 1
             if n == 0:
                 with tempfile.TemporaryDirectory() as tmp:
-                    path = Path(tmp) / "episode_00000.npz"
-                    write_episode(path, episode)
-                    plot_keypose_timeline(path, DOCS / f"{task}.png")
-        k, s = np.array(counts).T
+                    episode_path = Path(tmp) / "episode_00000.npz"
+                    write_episode(episode_path, episode)
+                    plot_keypose_timeline(episode_path, DOCS / f"{task}.png")
+        k, s = np.array(counts).T if counts else (np.zeros(1, int), np.zeros(1, int))
         rows[task] = {
-            "demos": len(counts), "failed_demos": failed, "kind": TASKS[task].kind.value,
+            "command": command, "machine": machine,
+            "demos": len(counts), "failed_demos": failures, "kind": TASKS[task].kind.value,
             "keyposes": {"mean": float(k.mean()), "min": int(k.min()), "max": int(k.max())},
             "subgoals": {"mean": float(s.mean()), "min": int(s.min()), "max": int(s.max())},
             "paper_avg_keyposes": PAPER_AVG_KEYPOSES.get(task),
             "checks": {name: f"{v}/{len(counts)}" for name, v in checks.items()},
             "contact_onset_to_next_keypose_frames": dict(sorted(gaps.items())),
             "contact_release_to_next_keypose_frames": dict(sorted(releases.items())),
+            "repeat": {"variation": picks[0][0], "seed": picks[0][1],
+                       "identical": len(digests) == 2 and digests[0] == digests[1]},
         }
         print(task, rows[task]["keyposes"], rows[task]["subgoals"], rows[task]["checks"])
+        rows[task]["wall_s"] = round(time.perf_counter() - start, 1)
     world.close()
     runner.close()
-    command = f"benchmarks/keyposes_subgoals.py --demos {args.demos} --tasks {' '.join(args.tasks)}"
-    machine = f"{platform.machine()}, shared 2-core development machine (other processes were running)"
-    result = {"command": command, "machine": machine, "wall_s": round(time.perf_counter() - start, 1), "tasks": rows}
-    atomic_write_bytes(RESULTS / "keyposes_subgoals.json", json.dumps(result, indent=1).encode())
+    rows = {t: rows[t] for t in PAPER_AVG_KEYPOSES if t in rows}  # the paper's order
+    atomic_write_bytes(results, json.dumps({"tasks": rows}, indent=1).encode())
     lines = [
         "# Keyposes and sub-goal keyposes per demo", "",
-        f"`{command}` on {machine}, {result['wall_s']} s. Demos spread over each task's variations; "
-        "keyposes as PerAct / 3D Diffuser Actor, sub-goals by Algorithms 2-4 with the paper's thresholds on the "
-        "touch signal of `gravmad_core/keyposes/subgoals.py`.", "",
-        "| task | kind | demos | keyposes mean (min-max) | paper Avg. Keyposes | sub-goals mean (min-max) |",
-        "|---|---|---|---|---|---|",
+        "Demos spread over each task's variations; keyposes as PerAct / 3D Diffuser Actor, sub-goals by "
+        "Algorithms 2-4 with the paper's thresholds on the touch signal of `gravmad_core/keyposes/subgoals.py`. "
+        "\"Repeats\": the first demo recorded again after the others gives the same episode bytes. Rows come "
+        "from these runs:", "",
+        *sorted({f"- `{r['command']}` on {r['machine']}" for r in rows.values()}), "",
+        "| task | kind | demos | keyposes mean (min-max) | paper Avg. Keyposes | sub-goals mean (min-max) | repeats |",
+        "|---|---|---|---|---|---|---|",
     ]
     for task, r in rows.items():
         kp, sg = r["keyposes"], r["subgoals"]
         lines.append(f"| {task} | {r['kind']} | {r['demos']} | {kp['mean']:.2f} ({kp['min']}-{kp['max']}) | "
-                     f"{r['paper_avg_keyposes']} | {sg['mean']:.2f} ({sg['min']}-{sg['max']}) |")
+                     f"{r['paper_avg_keyposes']} | {sg['mean']:.2f} ({sg['min']}-{sg['max']}) | "
+                     f"{'yes' if r['repeat']['identical'] else 'NO'} |")
+    failed = [(t, w) for t, r in rows.items() for w in r["failed_demos"]]
+    if failed:
+        lines += ["", "Failed demos:", ""] + [f"- {t}: {w}" for t, w in failed]
     lines += ["", "## Where the sub-goals land", "", "| task | check | demos passing |", "|---|---|---|"]
     for task, r in rows.items():
         for name, v in r["checks"].items():
