@@ -18,7 +18,7 @@ from gravmad_core.foundation.context import CameraView, GroundTruthObject, Obser
 from gravmad_core.foundation.som import Segmentation
 from gravmad_core.foundation.vocabulary import kind_for_name
 
-from .tasks import Task, TaskKind
+from .tasks import CORE_TASKS, Task, TaskKind
 from .tasks.blocks import ConditionBlock, StackBlocks
 from .tasks.bulb import LightBulbIn
 from .tasks.button_shapes import PushButtonsShape
@@ -39,8 +39,7 @@ ALL_CAMERAS = ("front", "left_shoulder", "right_shoulder", "wrist")
 # The tasks whose reference sub-goals this module knows: the foundation stage's eight, whose
 # experts read the scene only at the start, then the rest of the suite (issue 7), whose
 # experts read it as they go (towers, nested cups), so that their sub-goals need a run.
-STATIC_TASKS = ("open_drawer", "slide_block_to_color_target", "push_buttons", "meat_off_grill",
-                "close_drawer", "open_drawer_small", "push_button_light", "meat_on_grill")
+STATIC_TASKS = CORE_TASKS
 RUN_TASKS = ("close_jar", "light_bulb_in", "put_item_in_drawer", "stack_blocks", "insert_onto_square_peg",
              "stack_cups", "place_cups", "place_wine_at_rack_location", "close_jar_banana",
              "close_jar_distractor", "condition_block", "stack_cups_blocks", "push_buttons_shape",
