@@ -129,6 +129,10 @@ class _CupsTask(Task):
         offset = Rotation.from_euler("z", turn).apply(state.ee_position - bottom)
         goal = np.array([xy[0], xy[1], bottom_z + drop]) + offset
         yield Waypoint(tuple(goal + [0.0, 0.0, 0.08]), hand, "close")
+        # The cup swings in the hand on the way (a few mm): where it hangs now decides where
+        # the hand goes down.
+        bottom, _ = self.cup_pose(color)
+        goal = np.array([xy[0], xy[1], bottom_z + drop]) + self.world.robot.state().ee_position - bottom
         yield Waypoint(tuple(goal), hand, "open", "linear", (f"cup_{color}",) + allowed)
         if retreat:
             yield Waypoint(tuple(goal + [0.0, 0.0, 0.06]), hand, "open", "linear", (f"cup_{color}",) + allowed)
