@@ -14,6 +14,7 @@ import re
 from collections.abc import Iterable, Mapping
 
 import numpy as np
+from scipy.cluster.vq import ClusterError, kmeans2
 
 from .context import SceneContext, SceneObject
 from .som import Mark, Segmentation, lift_mark
@@ -95,16 +96,13 @@ def split_touching(m: Mark, n: Noun, table_height: float) -> list[Mark] | None:
         while len(centres) < k:
             d = np.min([np.linalg.norm(pts[:, :2] - c, axis=1) for c in centres], axis=0)
             centres.append(pts[int(np.argmax(d)), :2])
-        centres = np.array(centres)
-        for _ in range(10):
-            owner = np.argmin(np.linalg.norm(pts[:, None, :2] - centres[None], axis=2), axis=1)
-            if np.any(np.bincount(owner, minlength=k) == 0):
-                break
-            centres = np.array([pts[owner == j, :2].mean(axis=0) for j in range(k)])
-        else:
-            parts = [lift_mark(m.mark, pts[owner == j], m.point_rgb[owner == j]) for j in range(k)]
-            if all(fits(n, p, table_height) for p in parts):
-                return sorted(parts, key=lambda p: (float(p.position[0]), float(p.position[1])))
+        try:
+            _, owner = kmeans2(pts[:, :2], np.array(centres), iter=10, minit="matrix", missing="raise")
+        except ClusterError:  # a part lost all its points: not k objects
+            continue
+        parts = [lift_mark(m.mark, pts[owner == j], m.point_rgb[owner == j]) for j in range(k)]
+        if all(fits(n, p, table_height) for p in parts):
+            return sorted(parts, key=lambda p: (float(p.position[0]), float(p.position[1])))
     return None
 
 
