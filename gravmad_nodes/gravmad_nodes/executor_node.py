@@ -45,6 +45,7 @@ SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
 POLL_S = 0.02  # arrival polling period
 GRIPPER_SETTLE_S = 0.15  # the fingers must have stopped this long
 GRIPPER_OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
+GRIPPER_MOVED = 0.002  # m per finger: the fingers have left their start width (or are at the target)
 _POSITIVE = ("goal_tolerance_rad", "arrival_timeout_s", "gripper_timeout_s", "input_timeout_s", "planning_time_s",
              "velocity_scale", "collision_margin", "voxel_size", "target_clearance", "robot_padding")
 
@@ -253,6 +254,8 @@ class ExecutorNode(Node):
 
     def _move_gripper(self, open_: bool) -> None:
         width = panda.FINGER_MAX if open_ else 0.0
+        q, _ = self._latest_joints()
+        start_width = float(np.mean(q[panda.ARM_DOF:]))
         self._gripper_pub.publish(JointTrajectoryMsg(
             joint_names=list(panda.FINGER_JOINT_NAMES),
             points=[JointTrajectoryPoint(positions=[width, width], time_from_start=seconds_to_duration(0.5))]))
@@ -260,10 +263,14 @@ class ExecutorNode(Node):
         still_since = None
         while time.monotonic() - start < self.get_parameter("gripper_timeout_s").value:
             time.sleep(POLL_S)
-            _, v = self._latest_joints()
+            q, v = self._latest_joints()
             now = time.monotonic()
+            # Fingers that have not left their start yet are not settled: the command may not
+            # have reached the arm (seen under load: a close reported done with the gripper open).
+            now_width = float(np.mean(q[panda.ARM_DOF:]))
+            started = abs(now_width - start_width) > GRIPPER_MOVED or abs(now_width - width) < GRIPPER_MOVED
             moving = np.max(np.abs(v[panda.ARM_DOF:])) > 0.005
-            still_since = None if moving else (still_since or now)
+            still_since = None if moving or not started else (still_since or now)
             if now - start > GRIPPER_SETTLE_S and still_since is not None and now - still_since >= GRIPPER_SETTLE_S:
                 return
         raise GoalFailed(f"the gripper did not settle within {self.get_parameter('gripper_timeout_s').value} s")
