@@ -38,4 +38,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except RCLError:  # the signal handler shut the context down between the check and the call
+            pass
