@@ -23,6 +23,7 @@ from gravmad_core.motion import (
     panda_urdf_path,
     time_parameterize,
 )
+from gravmad_core.motion.planner import LINEAR_SPLITS
 
 TABLE = Obstacle("table", "box", (0.6, 0.6, 0.02), (0.4, 0.0, -0.025))
 # A thin wall in front of the robot, between the two configurations below.
@@ -185,6 +186,24 @@ def test_plan_linear_descent_is_straight(checker: CollisionChecker) -> None:
     with pytest.raises(PlanningError, match="linear move step"):
         planner.plan_linear(HOME_Q, p0 + np.array([0.0, 0.0, -0.6]), quat0)  # through the table
     checker.set_obstacles([])
+
+
+def test_plan_linear_halves_steps_over_the_jump_limit(checker: CollisionChecker) -> None:
+    """A step over the joint-jump limit is halved (up to LINEAR_SPLITS times) rather than
+    refused; a limit no halving can meet still refuses the move."""
+    checker.set_obstacles([])
+    p0, quat0 = checker.fk(HOME_Q)
+    target = p0 + np.array([0.0, 0.0, -0.05])
+    steps = MotionPlanner(checker).plan_linear(HOME_Q, target, quat0)
+    typical = float(np.max(np.abs(np.diff(steps, axis=0))))
+    limit = 0.6 * typical  # the largest steps are over it, their halves under it
+    path = MotionPlanner(checker, PlannerConfig(linear_max_jump_rad=limit)).plan_linear(HOME_Q, target, quat0)
+    assert len(path) > len(steps)
+    assert np.max(np.abs(np.diff(path, axis=0))) <= limit
+    assert np.linalg.norm(checker.fk(path[-1])[0] - target) < 1e-3
+    tight = PlannerConfig(linear_max_jump_rad=typical / 2 ** (LINEAR_SPLITS + 2))
+    with pytest.raises(PlanningError, match="joint jump"):
+        MotionPlanner(checker, tight).plan_linear(HOME_Q, target, quat0)
 
 
 def test_time_parameterize_respects_limits(scene: CollisionChecker) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import contextlib
 import math
 import threading
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +22,7 @@ from gravmad_core.motion.collision import CollisionChecker
 from gravmad_core.motion.panda import ARM_DOF, JOINT_LOWER, JOINT_UPPER
 
 START_LIMIT_TOLERANCE = 0.02  # rad
+LINEAR_SPLITS = 3  # times a plan_linear step over the joint-jump limit may be halved
 
 # OMPL draws every new RNG's seed from one process-wide generator: plans must not interleave.
 _OMPL_LOCK = threading.Lock()
@@ -141,29 +142,48 @@ class MotionPlanner:
             math.ceil(angle / cfg.linear_step_rad),
         )
         slerp = Slerp([0.0, 1.0], rotations)
+
+        def pose_at(f: float) -> tuple[np.ndarray, np.ndarray]:
+            return p0 + f * (pos - p0), slerp(f).as_quat()
+
         path = [q_start]
         for k in range(1, n + 1):
-            f = k / n
-            p_k = p0 + f * (pos - p0)
-            quat_k = slerp(f).as_quat()
-            step = f"linear move step {k}/{n} at pos={np.round(p_k, 4).tolist()}"
-            solutions = self.checker.ik(
-                p_k, quat_k, None, n_seeds=1, q_hint=path[-1], allowed=allowed
-            )
-            if not solutions:
-                raise PlanningError(f"{step}: no collision-free IK solution near the previous step")
-            q = solutions[0]
-            jump = float(np.max(np.abs(q - path[-1])))
-            if jump > cfg.linear_max_jump_rad:
-                raise PlanningError(
-                    f"{step}: joint jump {jump:.3f} rad > {cfg.linear_max_jump_rad} rad"
-                )
-            if not self._segment_valid(path[-1], q, allowed):
-                raise PlanningError(f"{step}: the joint motion from the previous step collides")
-            path.append(q)
+            step = f"linear move step {k}/{n} at pos={np.round(pose_at(k / n)[0], 4).tolist()}"
+            path += self._linear_step(path[-1], (k - 1) / n, k / n, pose_at, allowed, step, LINEAR_SPLITS)
         return np.array(path)
 
     # ----------------------------------------------------------------- internals
+    def _linear_step(
+        self,
+        q: np.ndarray,
+        f0: float,
+        f1: float,
+        pose_at: Callable[[float], tuple[np.ndarray, np.ndarray]],
+        allowed: Collection[str],
+        step: str,
+        splits: int,
+    ) -> list[np.ndarray]:
+        """Joint configurations from ``q`` (at path fraction f0) to path fraction f1: one IK solve
+        seeded by ``q``; a step whose joint jump exceeds the limit is halved (up to ``splits``
+        times), since near a singularity a short Cartesian step can need a large but continuous
+        joint motion, while a flip to another IK branch stays a jump however short the step."""
+        cfg = self.config
+        p_f, quat_f = pose_at(f1)
+        solutions = self.checker.ik(p_f, quat_f, None, n_seeds=1, q_hint=q, allowed=allowed)
+        if not solutions:
+            raise PlanningError(f"{step}: no collision-free IK solution near the previous step")
+        q_next = solutions[0]
+        jump = float(np.max(np.abs(q_next - q)))
+        if jump > cfg.linear_max_jump_rad:
+            if splits == 0:
+                raise PlanningError(f"{step}: joint jump {jump:.3f} rad > {cfg.linear_max_jump_rad} rad")
+            mid = 0.5 * (f0 + f1)
+            first = self._linear_step(q, f0, mid, pose_at, allowed, step, splits - 1)
+            return first + self._linear_step(first[-1], mid, f1, pose_at, allowed, step, splits - 1)
+        if not self._segment_valid(q, q_next, allowed):
+            raise PlanningError(f"{step}: the joint motion from the previous step collides")
+        return [q_next]
+
     @staticmethod
     def _clip_measured(q: np.ndarray) -> np.ndarray:
         """A measured start state may overshoot a joint limit slightly under position

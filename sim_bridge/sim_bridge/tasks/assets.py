@@ -263,12 +263,21 @@ def hand_clearance(yaw: float, center: np.ndarray, grasp_z: float,
     return min(gaps)
 
 
+def _fingers_touching(world: World, body: int) -> list[bool]:
+    robot, c = world.robot.body_id, world.client
+    return [bool(p.getContactPoints(bodyA=robot, bodyB=body, linkIndexA=finger, physicsClientId=c))
+            for finger in PANDA_FINGER_LINKS]
+
+
 def grasped(world: World, body: int) -> bool:
     """Whether both fingers touch `body` (RLBench's "grasped"; one finger brushing it as the
     gripper opens is not a grasp)."""
-    robot, c = world.robot.body_id, world.client
-    return all(p.getContactPoints(bodyA=robot, bodyB=body, linkIndexA=finger, physicsClientId=c)
-               for finger in PANDA_FINGER_LINKS)
+    return all(_fingers_touching(world, body))
+
+
+def touched(world: World, body: int) -> bool:
+    """Whether a finger touches `body`."""
+    return any(_fingers_touching(world, body))
 
 
 class ScrewMonitor:

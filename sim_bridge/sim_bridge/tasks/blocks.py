@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from gravmad_core.geometry.workspace import TABLE_MIDDLE_XY
 
 from .assets import (
-    COLOR_NAMES, NEAR_GRASP_X, add_cube, grasped, hand_clearance, rgba, scatter, top_down_near,
+    COLOR_NAMES, NEAR_GRASP_X, add_cube, grasped, hand_clearance, rgba, scatter, top_down_near, touched,
 )
 from .base import ObjectInfo, Task, TaskKind, Waypoint
 
@@ -40,6 +40,8 @@ BLOCKS = 7
 # from the middle; fingers stuck on a block stay at ~23 mm.
 STUCK_FINGERS = 0.03
 TWIST = 0.15  # rad the open hand turns to come free of a block it stuck on
+# Times the hand closes on a released block and opens again while a finger still touches it.
+REGRIPS = 2
 
 
 class _BlocksTask(Task):
@@ -131,6 +133,15 @@ class _BlocksTask(Task):
             # hand about the vertical breaks them.
             twist = tuple((Rotation.from_euler("z", TWIST) * Rotation.from_quat(place)).as_quat())
             yield Waypoint((xy[0], xy[1], place_z), twist, "open", "linear", (name, "table") + below)
+        # A block that slid in the grip on the way can stay wedged on an open finger and leave
+        # with the hand (a finger still touched it after opening in all 13 such failures of
+        # stack_blocks and condition_block at 20 seeds); closing on it again seats it square
+        # between the fingers, and it then comes free (10 of the 13).
+        for _ in range(REGRIPS):
+            if not touched(self.world, block):
+                break
+            yield Waypoint((xy[0], xy[1], place_z), place, "close", "linear", (name, "table") + below)
+            yield Waypoint((xy[0], xy[1], place_z), place, "open", "linear", (name, "table") + below)
         if retreat:
             yield Waypoint((xy[0], xy[1], place_z + 0.06), place, "open", "linear", (name,) + below)
 
