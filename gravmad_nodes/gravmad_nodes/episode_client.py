@@ -24,6 +24,7 @@ from gravmad_interfaces.action import ExecuteKeypose, RunEpisode
 from gravmad_interfaces.srv import Detect, MakeGravMap, Plan, ResetTask
 
 from .conversions import image_to_numpy
+from .service_call import CallFailed, call_service
 from .status import LATCHED
 
 GIF_EVERY = 2  # keep every 2nd camera frame (5 Hz -> 2.5 Hz in the GIF)
@@ -83,13 +84,8 @@ class EpisodeClient:
         return "the graph did not come up: " + ", ".join(missing) if alive() else "a node exited during start-up"
 
     def reset(self, task: str, variation: int, seed: int, timeout: float) -> ResetTask.Response:
-        future = self._reset.call_async(ResetTask.Request(task=task, variation=variation, seed=seed))
-        deadline = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        if not future.done():
-            raise TimeoutError(f"no answer from /sim_bridge/reset_task within {timeout} s")
-        return future.result()
+        """The bridge's answer; CallFailed without one within ``timeout`` s."""
+        return call_service(self._reset, ResetTask.Request(task=task, variation=variation, seed=seed), timeout)
 
     def run(self, instruction: str, timeout: float, alive: Callable[[], bool]) -> RunEpisode.Result | None:
         """Publish the instruction; the first episode result that arrives after it (None on timeout)."""
@@ -129,7 +125,11 @@ def run_one_episode(instruction: str | None, task: str | None, variation: int, s
             say(f"[episode] error: {missing}")
             return 2
         if task:
-            reset = client.reset(task, variation, seed, 60.0)
+            try:
+                reset = client.reset(task, variation, seed, 60.0)
+            except CallFailed as e:
+                say(f"[episode] error: {e}")
+                return 2
             if not reset.success:
                 say(f"[episode] error: reset refused: {reset.message}")
                 return 2

@@ -59,6 +59,7 @@ from sim_bridge.node_main import run_node
 
 from .conversions import joint_arrays, sub_goal_from_msg, sub_goal_to_msg
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
+from .service_call import CallFailed, call_service
 from .status import LATCHED, StatusReporter
 
 # Fingers at least this wide (m each) after a close command hold something: the joint-state
@@ -368,12 +369,10 @@ class PolicyNode(Node):
         timeout = self.get_parameter("service_timeout_s").value
         if not client.wait_for_service(timeout_sec=min(timeout, 5.0)):
             raise EpisodeEnded(f"the service {client.srv_name} is not available: is its node running?")
-        future = client.call_async(request)
         try:
-            return self._wait(future, timeout, episode, client.srv_name)
-        finally:
-            if not future.done():
-                client.remove_pending_request(future)
+            return call_service(client, request, timeout, stop=lambda: episode.stop_reason)
+        except CallFailed as e:
+            raise EpisodeEnded(str(e)) from None
 
     def _execute(self, target: Keypose, episode: Episode) -> ExecuteKeypose.Result:
         timeout = self.get_parameter("execute_timeout_s").value

@@ -11,6 +11,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
+from gravmad_nodes.service_call import CallFailed, call_service
+
 
 class Graph:
     """A context with a multi-threaded executor spinning on a thread; nodes added on the way."""
@@ -57,6 +59,14 @@ def wait_for(condition: Callable[[], object], timeout: float, what: str) -> obje
 def wait_future(future, timeout: float, what: str):
     wait_for(future.done, timeout, what)
     return future.result()
+
+
+def call(client, request, timeout: float, what: str):
+    """The service's answer (the request sent again while unanswered); fails the test after ``timeout`` s."""
+    try:
+        return call_service(client, request, timeout)
+    except CallFailed as e:
+        pytest.fail(f"{what}: {e}")
 
 
 def make_tiny_checkpoint(folder) -> str:

@@ -8,7 +8,7 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from ros_helpers import wait_for, wait_future
+from ros_helpers import call, wait_for
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -104,11 +104,11 @@ def test_reset_and_success_services(bridge) -> None:
     reset = probe.create_client(ResetTask, "/sim_bridge/reset_task")
     check = probe.create_client(CheckSuccess, "/sim_bridge/check_success")
     assert reset.wait_for_service(10.0) and check.wait_for_service(10.0)
-    bad = wait_future(reset.call_async(ResetTask.Request(task="no_such_task")), 20.0, "reset")
+    bad = call(reset, ResetTask.Request(task="no_such_task"), 20.0, "reset")
     assert not bad.success and "unknown task" in bad.message
-    bad = wait_future(reset.call_async(ResetTask.Request(task="open_drawer", variation=7)), 20.0, "reset")
+    bad = call(reset, ResetTask.Request(task="open_drawer", variation=7), 20.0, "reset")
     assert not bad.success and "out of range" in bad.message
-    ok = wait_future(reset.call_async(ResetTask.Request(task="push_buttons", variation=20, seed=0)), 20.0, "reset")
+    ok = call(reset, ResetTask.Request(task="push_buttons", variation=20, seed=0), 20.0, "reset")
     assert ok.success and "button" in ok.instruction and ok.variation_count == 50 and ok.objects
-    done = wait_future(check.call_async(CheckSuccess.Request()), 20.0, "check")
+    done = call(check, CheckSuccess.Request(), 20.0, "check")
     assert done.task_loaded and done.task == "push_buttons" and not done.success

@@ -23,7 +23,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from ros_helpers import Graph, make_tiny_checkpoint, wait_for, wait_future
+from ros_helpers import Graph, call, make_tiny_checkpoint, wait_for, wait_future
 from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -162,8 +162,8 @@ def client(procs):
                  180.0, "every node of the graph to report ready")
         # The task's scene, so that instructions on the topic (the scene as it is) can be planned.
         reset = c.node.create_client(ResetTask, "/sim_bridge/reset_task")
-        assert wait_future(reset.call_async(ResetTask.Request(task=TASK, variation=VARIATION, seed=SEED)), 30.0,
-                           "the reset").success
+        assert call(reset, ResetTask.Request(task=TASK, variation=VARIATION, seed=SEED), 30.0,
+                    "the reset").success
         yield c
     finally:
         graph.close()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import wait_for, wait_future
+from ros_helpers import call, wait_for
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header, String
 
@@ -81,27 +81,26 @@ def test_som_detection_planning_and_refusals(nodes) -> None:
         assert client.wait_for_service(timeout_sec=20.0)
 
     instruction = bridge.task.instruction
-    detected = wait_future(detect.call_async(Detect.Request(instruction=instruction)), 60.0, "the detection")
+    detected = call(detect, Detect.Request(instruction=instruction), 60.0, "the detection")
     assert detected.success, detected.message
     assert detected.context.objects and all(o.mark_id > 0 for o in detected.context.objects)
     wait_for(lambda: images, 10.0, "the Set-of-Mark image")
     assert images[-1].encoding == "rgb8" and images[-1].width == 512  # the four views, two by two
 
-    planned = wait_future(plan.call_async(Plan.Request(instruction=instruction, context=detected.context)), 20.0,
+    planned = call(plan, Plan.Request(instruction=instruction, context=detected.context), 20.0,
                           "the plan")
     assert planned.success and planned.sub_goals, planned.message
-    refused = wait_future(plan.call_async(Plan.Request(instruction="open the fridge", context=detected.context)),
-                          20.0, "a refusal")
+    refused = call(plan, Plan.Request(instruction="open the fridge", context=detected.context), 20.0, "a refusal")
     assert not refused.success and refused.message.startswith("plan refused") and not refused.sub_goals
 
-    made = wait_future(make.call_async(MakeGravMap.Request(sub_goal=planned.sub_goals[0])), 30.0, "a GravMap")
+    made = call(make, MakeGravMap.Request(sub_goal=planned.sub_goals[0]), 30.0, "a GravMap")
     assert made.success and cloud_to_gravmap(made.gravmap).shape == (1024, 5), made.message
     outside = planned.sub_goals[0]
     outside.position.x = 5.0
-    made = wait_future(make.call_async(MakeGravMap.Request(sub_goal=outside)), 30.0, "a refused GravMap")
+    made = call(make, MakeGravMap.Request(sub_goal=outside), 30.0, "a refused GravMap")
     assert not made.success and made.message.startswith("no GravMap"), made.message
     outside.position.x = math.nan
-    made = wait_future(make.call_async(MakeGravMap.Request(sub_goal=outside)), 30.0, "a refused GravMap")
+    made = call(make, MakeGravMap.Request(sub_goal=outside), 30.0, "a refused GravMap")
     assert not made.success and "non-finite" in made.message, made.message
     wait_for(lambda: any(s.startswith("error: no GravMap") for s in status), 10.0, "the GravMap error on ~/status")
 
@@ -111,7 +110,7 @@ def test_detector_without_ground_truth_says_why(graph) -> None:
     probe = graph.node("probe")
     detect = probe.create_client(Detect, "detect")
     assert detect.wait_for_service(timeout_sec=20.0)
-    answer = wait_future(detect.call_async(Detect.Request(instruction="push the red button")), 20.0, "the answer")
+    answer = call(detect, Detect.Request(instruction="push the red button"), 20.0, "the answer")
     assert not answer.success and "no ground truth" in answer.message
     assert isinstance(answer.context, SceneContext)
 
