@@ -34,9 +34,14 @@ def bringup(tmp_path):
     try:
         yield proc, log
     finally:
+        # SIGINT, so that bringup stops its nodes (killed, it would leave them running).
         if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
 def _goal(position, orientation, gripper: float = 1.0) -> ExecuteKeypose.Goal:
