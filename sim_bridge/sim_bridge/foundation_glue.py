@@ -146,13 +146,16 @@ def expert_subgoals(task: Task, runner=None, on_tick=lambda: None) -> list[Refer
     world with `runner` (an ExpertRunner; ExpertFailed passes through; `on_tick` as in
     ExpertRunner.run), and their sub-goals are where the gripper changes (grasping tasks),
     a closing in free air counting at the contact that follows it (a press), or where a
-    contact starts (touch tasks); pouring's is where the cup is tipped.
+    contact starts (touch tasks); pouring's is where the cup is tipped. Recovery waypoints
+    are skipped.
     """
     if task.name not in STATIC_TASKS:
         return _run_subgoals(task, runner, on_tick)
     out: list[tuple[np.ndarray, float, float]] = []
     gripper, allowed = 1.0, ()
     for wp in task.expert():
+        if wp.recovery:
+            continue
         g = 1.0 if wp.gripper == "open" else 0.0
         gripper_change = task.kind is TaskKind.GRASPING and g != gripper
         contact = wp.motion == "linear" and bool(wp.allowed) and set(wp.allowed) != set(allowed)
@@ -179,7 +182,9 @@ def _run_subgoals(task: Task, runner, on_tick) -> list[ReferenceSubGoal]:
     runner.run_waypoints(task, recorded(), on_tick)
     out: list[tuple[np.ndarray, float, float]] = []
     gripper, allowed, pending = 1.0, (), False
-    for k, wp in enumerate(done):
+    for wp in done:
+        if wp.recovery:
+            continue
         g = 1.0 if wp.gripper == "open" else 0.0
         pos = np.asarray(wp.position, dtype=float)
         contact = wp.motion == "linear" and bool(wp.allowed) and set(wp.allowed) != set(allowed)

@@ -11,6 +11,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from gravmad_core.data.episodes import encode_episode
+from sim_bridge.foundation_glue import expert_subgoals
 from sim_bridge.recording import record_episode
 from sim_bridge.tasks import TASKS, TaskKind, make_task, task_class
 from sim_bridge.tasks.assets import COLOR_NAMES
@@ -75,6 +76,25 @@ def test_blocks_come_free_of_the_fingers(world, runner):
     task = make_task("stack_blocks", world, 4, seed=2)
     runner.run(task)
     assert task.success()
+
+
+def test_a_block_stuck_to_a_finger_is_gripped_again_and_is_no_sub_goal(world, runner):
+    # v29 seed 17: the third block slid in the grip on the way and stayed on one opening
+    # finger; the hand lifted it off the tower and the next move started in collision.
+    task = make_task("condition_block", world, 29, seed=17)
+    done = []
+
+    def recorded():
+        for waypoint in task.expert():
+            yield waypoint
+            done.append(waypoint)
+
+    runner.run_waypoints(task, recorded())
+    assert task.success()
+    assert [w.gripper for w in done if w.recovery] == ["close", "open"]
+    task = make_task("condition_block", world, 29, seed=17)
+    moved = task.count - 1 + task.has_black  # the tower grows on a block that stays
+    assert len(expert_subgoals(task, runner)) == 2 * moved  # a grasp and a release each
 
 
 def test_ring_starts_clear_of_the_spokes(world):

@@ -40,6 +40,8 @@ class Waypoint:
     position: base frame, metres; orientation: xyzw quaternion of the grasp-target link.
     motion: 'plan' = collision-free joint-space plan; 'linear' = straight Cartesian line.
     allowed: bodies the move may touch (the handle being grasped, the button pressed).
+    recovery: a correction the expert makes when the world went astray (gripping a block
+        again that stuck to a finger), not a step of the task: never a sub-goal.
     """
 
     position: tuple[float, float, float]
@@ -47,6 +49,7 @@ class Waypoint:
     gripper: Literal["open", "close"]
     motion: Literal["plan", "linear"] = "plan"
     allowed: tuple[str, ...] = ()
+    recovery: bool = False
 
 
 def top_down(yaw: float = 0.0) -> tuple[float, float, float, float]:

@@ -132,7 +132,7 @@ class _BlocksTask(Task):
             # turned sideways (stack_blocks v32 seed 0, v17 seed 0): a small turn of the open
             # hand about the vertical breaks them.
             twist = tuple((Rotation.from_euler("z", TWIST) * Rotation.from_quat(place)).as_quat())
-            yield Waypoint((xy[0], xy[1], place_z), twist, "open", "linear", (name, "table") + below)
+            yield Waypoint((xy[0], xy[1], place_z), twist, "open", "linear", (name, "table") + below, recovery=True)
         # A block that slid in the grip on the way can stay wedged on an open finger and leave
         # with the hand (a finger still touched it after opening in all 13 such failures of
         # stack_blocks and condition_block at 20 seeds); closing on it again seats it square
@@ -140,8 +140,8 @@ class _BlocksTask(Task):
         for _ in range(REGRIPS):
             if not touched(self.world, block):
                 break
-            yield Waypoint((xy[0], xy[1], place_z), place, "close", "linear", (name, "table") + below)
-            yield Waypoint((xy[0], xy[1], place_z), place, "open", "linear", (name, "table") + below)
+            yield Waypoint((xy[0], xy[1], place_z), place, "close", "linear", (name, "table") + below, recovery=True)
+            yield Waypoint((xy[0], xy[1], place_z), place, "open", "linear", (name, "table") + below, recovery=True)
         if retreat:
             yield Waypoint((xy[0], xy[1], place_z + 0.06), place, "open", "linear", (name,) + below)
 
