@@ -61,23 +61,6 @@ def _compare(plan, ref, names) -> dict:
             "error": plan.error}
 
 
-def _steps_any_order(plan, ref, names) -> bool:
-    """Whether the plan has the reference's steps on each object (the runs of sub-goals on one
-    object: its grasp and placing) in any order of the objects: the order among objects the
-    instruction leaves free ('stack the other cups on ...') is the expert's own choice."""
-    def runs(seq):
-        out: list[list] = []
-        for step in seq:
-            if out and out[-1][0][0] == step[0]:
-                out[-1].append(step)
-            else:
-                out.append([step])
-        return sorted(map(tuple, out), key=repr)
-
-    want = [(r.object, r.reference, r.gripper_before, r.gripper_at) for r in ref]
-    return bool(plan.ok) and runs(_sequence(plan, names)) == runs(want)
-
-
 def _detection_scores(task, context, labels) -> dict:
     """Context precision (context objects that are what they are named) and recall (objects
     the instruction needs that are in the context, named right)."""
@@ -174,7 +157,6 @@ def _attempt(job: tuple[str, int, int, bool]) -> dict:
     out["manual"] = _compare(manual_plan, ref, same)
     out["paraphrases_manual"] = [_compare(p, ref, same)["correct"] for p in manual_paraphrases]
     out["som"] = _compare(som_plan, ref, labels.get)
-    out["som"]["correct_any_order"] = _steps_any_order(som_plan, ref, labels.get)
     out["paraphrases_som"] = [_compare(p, ref, names)["correct"] for p, names in som_paraphrases]
     if discover:
         demo = None if why else _discovered(task, log)
@@ -218,8 +200,6 @@ def summarize(results: list[dict], tasks: list[str]) -> dict:
             para = [ok for r in rows for ok in r[f"paraphrases_{det}"]]
             row[det]["paraphrases"] = {"phrasings": len(rows[0][f"paraphrases_{det}"]) if rows and name != "all"
                                        else None, "correct": _pct(para), "plans": len(para)}
-        row["som"]["correct_any_order"] = _pct([r["som"].get("correct_any_order", r["som"]["correct"])
-                                                for r in rows])
         d = [r["som_detection"] for r in rows]
         tp, ctx, found, needed = (sum(x[k] for x in d) for k in ("true_positives", "context", "found", "needed"))
         row["som"]["precision"] = tp / ctx if ctx else float("nan")
@@ -261,12 +241,6 @@ def markdown(report: dict) -> str:
         lines.append(f"| {name} | {r['scenes']} | {m['correct']:.1%} | {m['median_cm']:.1f} / {m['p90_cm']:.1f} | "
                      f"{s['correct']:.1%} | {s['median_cm']:.1f} / {s['p90_cm']:.1f} | {s['precision']:.1%} | "
                      f"{s['recall']:.1%} |")
-    free = [f"{name} {r['som']['correct_any_order']:.1%}" for name, r in t.items()
-            if name != "all" and r["som"]["correct_any_order"] != r["som"]["correct"]]
-    if free:
-        lines += ["", "som correct with the objects in any order (the order among objects the instruction leaves "
-                  "free is the expert's own choice, e.g. stack_cups' random colour order, which no image shows): "
-                  + ", ".join(free) + "."]
     lines += ["", "Median error by sub-goal kind (cm), all tasks:", "",
               "| sub-goal | manual | som |", "|---|---|---|"]
     for a in t["all"]["manual"]["median_cm_by_action"]:

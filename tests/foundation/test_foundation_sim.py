@@ -143,13 +143,6 @@ SUITE2_SCENES = [("close_jar_banana", 1, 3), ("light_bulb_in", 4, 3), ("put_item
                  ("place_cups", 2, 3), ("place_wine_at_rack_location", 0, 3), ("push_buttons_shape", 5, 3),
                  ("button_close_jar", 7, 3), ("pour_from_cup_to_cup", 8, 3), ("insert_onto_square_peg", 2, 3),
                  ("close_jar_distractor", 4, 3)]
-# The expert stacks "the other cups" in the task's own (random) colour order, which no
-# image shows: for som, these tasks' sequences are compared as sets of (grasp, place) pairs.
-ORDER_FREE = ("stack_cups_blocks",)
-
-
-def pairs(seq):
-    return sorted(tuple(seq[i:i + 2]) for i in range(0, len(seq), 2))
 
 
 @pytest.mark.parametrize("name, variation, seed", SUITE2_SCENES)
@@ -170,9 +163,6 @@ def test_manual_and_som_plans_of_the_other_tasks_match_their_expert(world, runne
             assert np.linalg.norm(g.position - r.position) <= (0.12 if g.action.startswith("place") else 0.06), \
                 (instruction, g.text)
     assert som.ok, (som.error, result.context.describe())
-    if name in ORDER_FREE:
-        assert pairs(sequence(som, labels.get)) == pairs(reference(ref))
-        return
     assert sequence(som, labels.get) == reference(ref), result.context.describe()
     # the camera-measured geometry is within 2 cm of the ground truth's, sub-goal by sub-goal
     for g, m, r in zip(som.subgoals, plans[task.instruction].subgoals, ref):
