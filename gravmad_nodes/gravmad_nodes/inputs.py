@@ -174,6 +174,8 @@ class JointInput:
         """The first joint state received at or after ``after`` (monotonic s)."""
         sample = self._latest.wait(lambda s: s.received >= after, timeout, stop)
         if sample is None:
-            raise InputTimeout(f"no joint states on /joint_states within {timeout} s: is the arm (or the sim "
-                               "bridge) running?")
+            last = self._latest.get()
+            since = "none received yet" if last is None else f"the last {time.monotonic() - last.received:.1f} s ago"
+            raise InputTimeout(f"no joint states on /joint_states within {timeout} s ({since}): is the arm (or the "
+                               "sim bridge) running?")
         return sample

@@ -85,7 +85,14 @@ def test_executor_over_dds_and_clean_shutdown(graph, bringup) -> None:
     wait_for(lambda: len(joints) > n + 5, 10.0, "joint states after the refusals")
     assert np.max(np.abs(joints[-1] - q_start)) < 0.005, "a refused goal moved the arm"
 
-    result = execute(_goal((0.45, -0.15, 0.25), top_down(0.3), gripper=0.0))
+    # The executor's own /joint_states subscription may match the bridge a moment after the
+    # test's (seen on a loaded machine): a goal failed for want of joint states, before any
+    # motion, goes again.
+    deadline = time.monotonic() + 30.0
+    while True:
+        result = execute(_goal((0.45, -0.15, 0.25), top_down(0.3), gripper=0.0))
+        if not result.message.startswith("no joint states") or time.monotonic() > deadline:
+            break
     assert result.success, result.message
     assert result.position_error < 0.005 and result.orientation_error < 0.05
     assert np.max(np.abs(joints[-1] - q_start)) > 0.1
