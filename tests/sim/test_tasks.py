@@ -123,3 +123,24 @@ class _CrowdedSlide(SlideBlockToColorTarget):
 def test_a_scene_that_cannot_be_laid_out_names_the_task(world):
     with pytest.raises(LayoutError, match="crowded_slide variation 1 seed 7: cannot place 6 objects 0.4 m apart"):
         _CrowdedSlide(world, 1, 7)
+
+
+def test_the_jitter_switch_moves_the_bodies_by_its_amount_and_nothing_else(world, monkeypatch):
+    from sim_bridge.tasks.base import JITTER_ENV
+
+    def positions(task):
+        return {n: np.asarray(p.getBasePositionAndOrientation(b, physicsClientId=world.client)[0])
+                for b, n in task.world.names.items()}
+
+    plain = make_task("slide_block_to_color_target", world, 1, 3)
+    before, instruction = positions(plain), plain.instruction
+    monkeypatch.setenv(JITTER_ENV, "1e-6")
+    jittered = make_task("slide_block_to_color_target", world, 1, 3)
+    after = positions(jittered)
+    assert jittered.instruction == instruction and after.keys() == before.keys()
+    shift = max(float(np.abs(after[n] - before[n]).max()) for n in before)
+    assert 0 < shift < 1e-4  # the jitter, and what settling makes of it
+    for bad in ("one micron", "-1", "0.5"):
+        monkeypatch.setenv(JITTER_ENV, bad)
+        with pytest.raises(ValueError, match=JITTER_ENV):
+            make_task("slide_block_to_color_target", world, 1, 3)

@@ -14,7 +14,7 @@ from gravmad_core.data.episodes import encode_episode
 from sim_bridge.foundation_glue import expert_subgoals
 from sim_bridge.recording import record_episode
 from sim_bridge.tasks import TASKS, TaskKind, make_task, task_class
-from sim_bridge.tasks.assets import COLOR_NAMES
+from sim_bridge.tasks.assets import COLOR_NAMES, PANDA_FINGER_LINKS, grasped, touched
 from sim_bridge.tasks.jars import JAR_HEIGHT, LID_HALF_HEIGHT
 from sim_bridge.world.world import World
 
@@ -78,23 +78,50 @@ def test_blocks_come_free_of_the_fingers(world, runner):
     assert task.success()
 
 
+def _push_against_a_finger(world: World, block: int) -> None:
+    """Move `block` sideways until it presses 1 mm into one open finger, and update the contacts
+    (no physics step, which would push it out): the state a block that slid in the grip leaves."""
+    nearest = min(p.getClosestPoints(block, world.robot.body_id, 0.1, linkIndexB=PANDA_FINGER_LINKS[0],
+                                     physicsClientId=world.client), key=lambda c: c[8])
+    normal, distance = np.asarray(nearest[7]), nearest[8]  # from the finger towards the block
+    pos, orn = p.getBasePositionAndOrientation(block, physicsClientId=world.client)
+    p.resetBasePositionAndOrientation(block, np.asarray(pos) - (distance + 0.001) * normal, orn,
+                                      physicsClientId=world.client)
+    p.performCollisionDetection(physicsClientId=world.client)
+
+
+def _first_release_stuck_to_a_finger(waypoints, world: World, done: list):
+    """The waypoints, with the block of the first release pushed against a finger once the
+    fingers have opened; every waypoint reached goes into `done`."""
+    stuck = False
+    for waypoint in waypoints:
+        yield waypoint
+        done.append(waypoint)
+        if not stuck and _is_release(done, len(done) - 1):
+            block = world.body(waypoint.allowed[0])
+            _push_against_a_finger(world, block)
+            assert touched(world, block) and not grasped(world, block)
+            stuck = True
+
+
+def _is_release(waypoints: list, k: int) -> bool:
+    return k > 0 and waypoints[k].gripper == "open" and waypoints[k - 1].gripper == "close"
+
+
 def test_a_block_stuck_to_a_finger_is_gripped_again_and_is_no_sub_goal(world, runner):
-    # v29 seed 17: the third block slid in the grip on the way and stayed on one opening
-    # finger; the hand lifted it off the tower and the next move started in collision.
-    task = make_task("condition_block", world, 29, seed=17)
-    done = []
-
-    def recorded():
-        for waypoint in task.expert():
-            yield waypoint
-            done.append(waypoint)
-
-    runner.run_waypoints(task, recorded())
+    # The situation is built, not left to a seed: whether a block slides in the grip and stays
+    # on a finger depends on float rounding, which differs between CPUs.
+    task = make_task("stack_blocks", world, 0, seed=0)  # two blocks, each moved onto the zone
+    done: list = []
+    runner.run_waypoints(task, _first_release_stuck_to_a_finger(task.expert(), world, done))
     assert task.success()
-    assert [w.gripper for w in done if w.recovery] == ["close", "open"]
-    task = make_task("condition_block", world, 29, seed=17)
-    moved = task.count - 1 + task.has_black  # the tower grows on a block that stays
-    assert len(expert_subgoals(task, runner)) == 2 * moved  # a grasp and a release each
+    release = next(k for k in range(len(done)) if _is_release(done, k))
+    assert [(w.gripper, w.recovery) for w in done[release + 1:release + 3]] == [("close", True), ("open", True)]
+    task = make_task("stack_blocks", world, 0, seed=0)
+    expert, done = task.expert, []
+    task.expert = lambda: _first_release_stuck_to_a_finger(expert(), world, done)
+    assert len(expert_subgoals(task, runner)) == 2 * task.count  # a grasp and a release each: the regrip is none
+    assert any(w.recovery for w in done)
 
 
 def test_ring_starts_clear_of_the_spokes(world):

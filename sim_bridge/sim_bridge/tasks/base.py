@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import abc
 import enum
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
 import numpy as np
+import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from ..world.world import World
@@ -77,6 +79,24 @@ def facing_forward(yaw: float = 0.0) -> tuple[float, float, float, float]:
     return tuple(hand.as_quat())
 
 
+JITTER_ENV = "GRAVMAD_SIM_JITTER_M"
+JITTER_STREAM = 7919  # the jitter's RNG stream, apart from the task's
+
+
+def jitter_from_env() -> float:
+    """The test-only jitter of every new scene's bodies (m per axis), from GRAVMAD_SIM_JITTER_M;
+    0 when it is unset. Running the tests with e.g. 1e-6 finds a test that relies on one seed's
+    physical accident, which another CPU's float rounding would not repeat."""
+    text = os.environ.get(JITTER_ENV, "").strip()
+    try:
+        amount = float(text) if text else 0.0
+    except ValueError:
+        raise ValueError(f"{JITTER_ENV} must be a length in metres, got {text!r}") from None
+    if not 0.0 <= amount <= 0.01:
+        raise ValueError(f"{JITTER_ENV} must be in 0..0.01 m, got {amount}")
+    return amount
+
+
 class LayoutError(RuntimeError):
     """A scene's objects do not fit on the table under its layout constraints."""
 
@@ -104,7 +124,20 @@ class Task(abc.ABC):
         except LayoutError as e:
             raise LayoutError(f"{self.name} variation {variation} seed {seed}: {e}") from e
         self._instruction = str(self.rng.choice(self.instructions()))
+        self._jitter(jitter_from_env())
         self.settle()
+
+    def _jitter(self, amount: float) -> None:
+        """Shift every body by up to `amount` (m) per axis, from an RNG of its own (the task's
+        draws stay the same): a test of a physical situation must not hang on the last bits."""
+        if amount == 0.0:
+            return
+        rng = np.random.default_rng([self.seed, self.variation, JITTER_STREAM])
+        c = self.world.client
+        for body in sorted(self.world.names):
+            pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=c)
+            p.resetBasePositionAndOrientation(body, np.asarray(pos) + rng.uniform(-amount, amount, 3), orn,
+                                              physicsClientId=c)
 
     def settle(self, ticks: int = 4) -> None:
         """Let the new scene come to rest before anything is observed."""
