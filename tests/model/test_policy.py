@@ -136,3 +136,46 @@ def test_overfits_a_tiny_problem():
     error = (out["position"] - batch[K.ACTION_POSITION]).norm(dim=-1)
     assert float(error.max()) < 0.08, error
     assert np.array_equal((out["open"] > 0.5).numpy(), batch[K.ACTION_OPEN].view(-1).numpy() > 0.5)
+
+
+def test_gravmap_frame_positions_round_trip_around_the_lowest_cost_point():
+    from gravmad_core.model.modeling_gravmad import gravmap_anchor
+
+    policy = policy_for("gravmad", position_frame="gravmap")
+    batch = make_batch(b=3, seed=2)
+    gravmap = batch[K.GRAVMAP]
+    gravmap[1, 17, 3] = -1.0  # the lowest cost of map 1
+    anchor = gravmap_anchor(gravmap)
+    assert torch.equal(anchor[1], gravmap[1, 17, :3])
+    assert torch.equal(anchor[0], gravmap[0, gravmap[0, :, 3].argmin(), :3])
+    xyz = batch[K.ACTION_POSITION][:3]
+    encoded = policy.encode_action_position(xyz, anchor)
+    assert torch.allclose(encoded, (xyz - anchor) / policy.config.offset_scale)
+    assert torch.allclose(policy.decode_action_position(encoded, anchor), xyz, atol=1e-6)
+    workspace = policy_for("gravmad")
+    assert torch.allclose(workspace.decode_action_position(workspace.encode_action_position(xyz, None), None), xyz,
+                          atol=1e-6)
+
+
+def test_gravmap_frame_trains_and_overfits():
+    policy = policy_for("gravmad", position_frame="gravmap", diffusion_steps=50, contrastive_negatives=1)
+    batch = make_batch(b=2, seed=1)
+    gravmap = batch[K.GRAVMAP]
+    gravmap[:, 0, :3] = batch[K.ACTION_POSITION] + torch.tensor([0.05, -0.03, 0.02])  # the anchor, near the target
+    gravmap[:, 0, 3] = -1.0
+    opt = torch.optim.AdamW(policy.parameters(), lr=2e-3)
+    for _ in range(150):
+        loss, terms = policy.compute_loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert torch.isfinite(loss) and "contrastive" in terms
+    policy.eval()
+    out = policy.predict_action(batch, steps=50, generator=torch.Generator().manual_seed(0))
+    assert float((out["position"] - batch[K.ACTION_POSITION]).norm(dim=-1).max()) < 0.03
+
+
+@pytest.mark.parametrize("name", ["3d_diffuser_actor", "wo_gravmap", "wo_cost_map"])
+def test_gravmap_frame_needs_a_cost_map(name):
+    with pytest.raises(ValueError, match="lowest-cost point"):
+        preset(name, position_frame="gravmap")

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 GUIDANCE = ("gravmap", "raw_subgoal", "none")
+POSITION_FRAMES = ("workspace", "gravmap")
 
 
 @dataclass
@@ -18,6 +19,11 @@ class GravMADConfig:
       'gravmap' - GravMAD: a GravMap token (DP3 or PointNet encoder) in the heads.
       'raw_subgoal' - the "w/o GravMap" ablation: the raw g_pos and g_open, embedded.
       'none' - 3D Diffuser Actor: the heads attend to language tokens instead.
+    position_frame: where the diffused position lives.
+      'workspace' - the paper's: the keypose in the workspace, normalized to [-1, 1].
+      'gravmap' - the keypose relative to the GravMap's lowest-cost point (the sub-goal it was
+        built around), divided by offset_scale (m): the map tells where the target is, the
+        network how far from it the next keypose lies.
     """
 
     name: str = "gravmad"
@@ -27,6 +33,8 @@ class GravMADConfig:
     aux_losses: bool = True  # auxiliary openness and position heads (sub-goal prediction)
     contrastive: bool = True
     guided_rotation: bool = False  # the rotation head also attends to the GravMap
+    position_frame: Literal["workspace", "gravmap"] = "workspace"
+    offset_scale: float = 0.4  # m: the offset from the GravMap's anchor that maps to 1 ('gravmap' frame)
     token_dim: int = 120
     num_heads: int = 4  # token_dim / num_heads must be a multiple of 6 (3D rotary pairs)
     fps_tokens: int = 64  # farthest-point-sampled scene tokens in self-attention
@@ -54,6 +62,13 @@ class GravMADConfig:
             raise ValueError("token_dim / num_heads must be a multiple of 6 for the 3D rotary encoding")
         if self.guidance != "gravmap" and (self.contrastive or self.guided_rotation):
             raise ValueError("contrastive loss and guided rotation need guidance='gravmap'")
+        if self.position_frame not in POSITION_FRAMES:
+            raise ValueError(f"position_frame must be one of {POSITION_FRAMES}, got {self.position_frame!r}")
+        if self.position_frame == "gravmap" and (self.guidance != "gravmap" or self.gravmap_variant == "no_cost"):
+            raise ValueError("position_frame 'gravmap' needs a GravMap with its cost map (guidance 'gravmap', "
+                             "gravmap_variant 'full' or 'no_gripper'): its lowest-cost point is the anchor")
+        if not self.offset_scale > 0:
+            raise ValueError(f"offset_scale must be positive, got {self.offset_scale}")
         if self.guidance == "none" and self.aux_losses:
             raise ValueError("auxiliary sub-goal heads need a sub-goal: guidance 'gravmap' or 'raw_subgoal'")
         if self.prediction_type not in ("epsilon", "sample"):

@@ -6,7 +6,8 @@ Verbs (diffusion_policy / lerobot style): `compute_loss(batch)` for training and
 `predict_action(obs)` for inference. The batch / observation keys are the dataset's schema
 (`gravmad_core.data.dataset`), plus GRAVMAP_NEGATIVES for the contrastive loss. Positions
 are normalized to [-1, 1] with the workspace bounds held by the policy (saved with the
-weights).
+weights); the diffused keypose position is that, or (config.position_frame 'gravmap') its
+offset from the GravMap's lowest-cost point over config.offset_scale.
 """
 
 from __future__ import annotations
@@ -25,6 +26,13 @@ from .layers import Attention, Block, DP3Encoder, PointNetEncoder, Rotary3D, far
 PROPRIO_DIM = 10  # position (3, normalized) + 6D rotation + openness
 GRAVMAP_NEGATIVES = "train.gravmap_negatives"  # (N-1, N_p, 5) random GravMaps of the same scene
 GRAVMAP_DIM = 5  # x, y, z (normalized), cost, gripper
+
+
+def gravmap_anchor(gravmap: torch.Tensor) -> torch.Tensor:
+    """(B, N, 5) GravMaps -> (B, 3) base-frame position of each one's lowest-cost point: the
+    sub-goal voxel it was built around (the cost there is 0, and grows with the distance)."""
+    rows = torch.arange(gravmap.shape[0], device=gravmap.device)
+    return gravmap[rows, gravmap[..., 3].argmin(dim=1), :3]
 
 
 def _mlp(in_dim: int, out_dim: int, hidden: int) -> nn.Sequential:
@@ -84,6 +92,18 @@ class GravMADPolicy(nn.Module):
     def denormalize_position(self, xyz: torch.Tensor) -> torch.Tensor:
         return (xyz + 1) / 2 * (self.ws_upper - self.ws_lower) + self.ws_lower
 
+    def encode_action_position(self, xyz: torch.Tensor, anchor: torch.Tensor | None) -> torch.Tensor:
+        """Base-frame metres -> the diffused position (workspace-normalized, or the offset from
+        the anchor over offset_scale)."""
+        if anchor is None:
+            return self.normalize_position(xyz)
+        return (xyz - anchor) / self.config.offset_scale
+
+    def decode_action_position(self, pos: torch.Tensor, anchor: torch.Tensor | None) -> torch.Tensor:
+        if anchor is None:
+            return self.denormalize_position(pos)
+        return anchor + pos * self.config.offset_scale
+
     # -- encoders --------------------------------------------------------------------------
     def encode_context(self, obs: dict) -> dict[str, torch.Tensor]:
         """Scene tokens, language tokens, guidance token and conditioning, from an observation."""
@@ -108,6 +128,7 @@ class GravMADPolicy(nn.Module):
         scene_kv = [cross.attn.context_kv(scene, scene_rot) for cross in self.cross]
         out = {"scene_kv": scene_kv, "fps": scene[rows, fps], "fps_rot": self.rotary(fps_xyz),
                "language": language, "language_mask": mask, "proprio": cond0}
+        out["anchor"] = gravmap_anchor(obs[K.GRAVMAP]) if c.position_frame == "gravmap" else None
         if c.guidance == "gravmap":
             out["guidance"] = self.encode_gravmap(obs[K.GRAVMAP])[:, None]  # (B, 1, D)
         elif c.guidance == "raw_subgoal":
@@ -127,12 +148,15 @@ class GravMADPolicy(nn.Module):
     # -- denoising network ------------------------------------------------------------------
     def denoise(self, ctx: dict[str, torch.Tensor], noisy_pos: torch.Tensor, noisy_rot: torch.Tensor,
                 t: torch.Tensor) -> dict[str, torch.Tensor]:
-        """noisy_pos (B, 3) normalized, noisy_rot (B, 6), t (B,) -> predictions (noise or sample, by
-        config.prediction_type) and logits."""
+        """noisy_pos (B, 3) in the position frame, noisy_rot (B, 6), t (B,) -> predictions (noise or
+        sample, by config.prediction_type) and logits."""
         c = self.config
         cond = self.time_mlp(sinusoidal_embedding(t, c.token_dim)) + ctx["proprio"]
         q = self.action_in(torch.cat([noisy_pos, noisy_rot], dim=-1))[:, None]  # (B, 1, D)
-        q_rot = self.rotary(noisy_pos[:, None].clamp(-1.5, 1.5))
+        # The query sits where its position lies in the workspace, for the relative attention.
+        query_xyz = noisy_pos if ctx["anchor"] is None else \
+            self.normalize_position(self.decode_action_position(noisy_pos, ctx["anchor"]))
+        q_rot = self.rotary(query_xyz[:, None].clamp(-1.5, 1.5))
         fps_rot = ctx["fps_rot"]
         for cross, self_block, scene_kv in zip(self.cross, self.self_attn, ctx["scene_kv"]):
             q = cross(q, None, cond, x_rot=q_rot, kv=scene_kv)
@@ -159,7 +183,7 @@ class GravMADPolicy(nn.Module):
         """The paper's loss: L_open + 30 L_pos + 10 L_rot + 30 L_aux_pos + L_aux_open + 10 L_con."""
         c, w = self.config, self.config.loss_weights
         ctx = self.encode_context(batch)
-        pos = self.normalize_position(batch[K.ACTION_POSITION])  # (B, 3)
+        pos = self.encode_action_position(batch[K.ACTION_POSITION], ctx["anchor"])  # (B, 3)
         rot = batch[K.ACTION_ROT6D]  # (B, 6)
         b = pos.shape[0]
         t = torch.randint(0, c.diffusion_steps, (b,), device=pos.device)
@@ -223,7 +247,7 @@ class GravMADPolicy(nn.Module):
             pos = schedulers[0].step(out["position_pred"], t, pos, generator=generator).prev_sample
             rot = schedulers[1].step(out["rotation_pred"], t, rot, generator=generator).prev_sample
         return {
-            "position": self.denormalize_position(pos),
+            "position": self.decode_action_position(pos, ctx["anchor"]),
             "rotation": rot6d_to_matrix(rot),
             "open": torch.sigmoid(out["open_logit"]),
         }
