@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import csv
+import json
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 import yaml
@@ -23,11 +26,11 @@ def recordings(tmp_path_factory):
     return root / "push_buttons"
 
 
-def write_config(path, recordings, out, steps):
+def write_config(path, recordings, out, steps, **overrides):
     path.write_text(yaml.safe_dump({
         "data": [str(recordings)], "out": str(out), "policy": TINY_POLICY, "num_points": 128,
         "batch_size": 2, "steps": steps, "val_episodes": 1, "val_every": 2, "checkpoint_every": 2,
-        "sampling_steps": 2, "warmup_steps": 1,
+        "sampling_steps": 2, "warmup_steps": 1, **overrides,
     }))
     return path
 
@@ -46,6 +49,34 @@ def test_train_validate_checkpoint_resume(tmp_path, recordings):
     assert meta["step"] == 5
     rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
     assert [int(r["step"]) for r in rows] == [1, 2, 3, 4, 5]
+
+
+def _losses(run) -> list[str]:
+    return [r["loss"] for r in csv.DictReader(open(run / "log.csv"))]
+
+
+def _checkpoint_step(run) -> int:
+    try:
+        return int(json.loads((run / "checkpoint" / "config.json").read_text())["step"])
+    except (OSError, ValueError):  # none yet, or being replaced
+        return 0
+
+
+def test_a_killed_run_resumes_with_the_uninterrupted_losses(tmp_path, recordings):
+    sizes = dict(steps=20, val_every=100)
+    train(load_train_config(write_config(tmp_path / "whole.yaml", recordings, tmp_path / "whole", **sizes)))
+    config = write_config(tmp_path / "killed.yaml", recordings, tmp_path / "killed", **sizes)
+    proc = subprocess.Popen([sys.executable, "-m", "gravmad_core.cli", "train", "--config", str(config)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and time.monotonic() < deadline and _checkpoint_step(tmp_path / "killed") < 4:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL, "the run ended before it could be killed"
+    killed_at = _checkpoint_step(tmp_path / "killed")
+    assert 4 <= killed_at < 20
+    train(load_train_config(config), resume=True)
+    assert _losses(tmp_path / "killed") == _losses(tmp_path / "whole")
 
 
 def test_checkpoints_roll_out_and_compare(tmp_path, recordings):

@@ -2,14 +2,18 @@
 
 A YAML file gives the data, the policy preset and overrides, and the schedule. Progress bar,
 periodic validation on held-out episodes, CSV and TensorBoard logs, atomic checkpoints
-(safetensors + config + dataset stats), resume, seeds. Several processes train with
-`torchrun --nproc_per_node N -m gravmad_core.cli train ...` (DDP over gloo on CPU).
+(safetensors + config + dataset stats), seeds, and exact resume: each step's batch, its
+GravMap offsets and its diffusion noise are drawn from (seed, step, rank) alone, so a run
+killed and resumed from its checkpoint continues with the losses the uninterrupted run has.
+Several processes train with `torchrun --nproc_per_node N -m gravmad_core.cli train ...`
+(DDP over gloo on CPU).
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import math
 import os
 import time
@@ -21,11 +25,12 @@ import numpy as np
 import torch
 import torch.distributed as dist
 import yaml
-from torch.utils.data import DataLoader, Dataset, DistributedSampler, RandomSampler
+from torch.utils.data import DataLoader, Dataset, default_collate
 from tqdm import tqdm
 
 from ..data import dataset as K
 from ..data.dataset import DatasetConfig, KeyposeDataset
+from ..fileio import atomic_write_bytes
 from ..geometry.rotations import rot6d_to_matrix
 from ..gravmap import GravMapConfig
 from .checkpoint import load_checkpoint, save_checkpoint
@@ -50,6 +55,7 @@ class TrainConfig:
     val_episodes: int = 2  # held out per recording folder
     val_every: int = 250
     checkpoint_every: int = 250
+    checkpoint_minutes: float = 10.0  # also checkpoint when this much wall time passed since the last
     sampling_steps: int = 10  # DDIM steps used in validation
     seed: int = 0
 
@@ -59,6 +65,8 @@ class TrainConfig:
         for key in ("batch_size", "steps", "val_every", "checkpoint_every"):
             if getattr(self, key) < 1:
                 raise ValueError(f"train config: {key} must be positive")
+        if not self.checkpoint_minutes > 0:
+            raise ValueError("train config: checkpoint_minutes must be positive")
 
 
 def load_train_config(path: str | os.PathLike, **overrides: Any) -> TrainConfig:
@@ -111,6 +119,33 @@ def _split(cfg: TrainConfig) -> tuple[list[Path], list[Path]]:
     return train, val
 
 
+def _step_seed(seed: int, step: int, rank: int) -> int:
+    return int(np.random.SeedSequence([seed, step, rank]).generate_state(1)[0])
+
+
+def _batch(data: WithNegatives, cfg: TrainConfig, step: int, rank: int) -> dict[str, Any]:
+    """The batch of `step` (counted from 0) on `rank`: samples drawn with replacement, their
+    GravMap offsets and negatives, all from (seed, step, rank); the same on a resumed run."""
+    data.epoch = step
+    data.base.set_epoch(step)
+    rng = np.random.default_rng([cfg.seed, step, rank])
+    return _to_torch(default_collate([data[int(i)] for i in rng.integers(0, len(data), cfg.batch_size)]))
+
+
+def _trim_log(path: Path, last_step: int) -> None:
+    """Drop the rows logged after the checkpoint a run resumes from (a killed run logged them)."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    # A row the kill cut short is dropped with the rest (only whole rows have every field).
+    kept = rows[:1] + [r for r in rows[1:] if len(r) == len(rows[0]) and int(r[0]) <= last_step]
+    if kept != rows:
+        buffer = io.StringIO()
+        csv.writer(buffer).writerows(kept)
+        atomic_write_bytes(path, buffer.getvalue().encode())
+
+
 def _to_torch(batch: dict[str, Any]) -> dict[str, Any]:
     return {k: v.float() if torch.is_tensor(v) and v.is_floating_point() else v for k, v in batch.items()}
 
@@ -142,7 +177,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     if distributed:
         dist.init_process_group("gloo")
     rank = dist.get_rank() if distributed else 0
-    torch.manual_seed(cfg.seed + rank)
+    torch.manual_seed(cfg.seed + rank)  # the weights' initialization
     out = Path(cfg.out)
     ckpt_dir = out / "checkpoint"
     policy_cfg = preset(cfg.policy_preset, **cfg.policy)
@@ -174,61 +209,56 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
 
     schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_factor)
 
-    sampler = (DistributedSampler(train_data, seed=cfg.seed) if distributed
-               else RandomSampler(train_data, replacement=True, num_samples=10**9,
-                                  generator=torch.Generator().manual_seed(cfg.seed + start_step)))
-    loader = DataLoader(train_data, batch_size=cfg.batch_size, sampler=sampler, drop_last=True)
     val_loader = DataLoader(val_set, batch_size=cfg.batch_size)
     writer = log = None
     if rank == 0:
         out.mkdir(parents=True, exist_ok=True)
         from torch.utils.tensorboard import SummaryWriter
 
-        writer = SummaryWriter(str(out / "tensorboard"))
+        writer = SummaryWriter(str(out / "tensorboard"), purge_step=start_step + 1 if start_step else None)
         log_path = out / "log.csv"
+        if resume:
+            _trim_log(log_path, start_step)
         new_log = not log_path.exists() or not resume
         log = open(log_path, "w" if new_log else "a", newline="")
     extra = {"train_config": dataclasses.asdict(cfg), "gravmap": dataclasses.asdict(gravmap_cfg),
              "dataset_stats": train_set.stats()}
 
-    step, epoch, t0 = start_step, 0, time.perf_counter()
+    step, t0 = start_step, time.perf_counter()
+    saved_at = t0
     bar = tqdm(total=cfg.steps, initial=start_step, desc="train", unit="it", disable=rank != 0, dynamic_ncols=True)
     csv_writer = None
     while step < cfg.steps:
-        if distributed:
-            sampler.set_epoch(epoch)
-        train_data.epoch = epoch
-        train_set.set_epoch(epoch)
-        for batch in loader:
-            loss, terms = model(_to_torch(batch))  # forward = compute_loss; DDP all-reduces its gradients
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)
-            optimizer.step()
-            schedule.step()
-            step += 1
-            bar.update()
-            bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
-            if rank == 0:
-                row = {"step": step, "loss": float(loss.detach()), "lr": schedule.get_last_lr()[0],
-                       "seconds": round(time.perf_counter() - t0, 2), **terms}
-                if step % cfg.val_every == 0 or step == cfg.steps:
-                    row.update(validate(policy, val_loader, cfg.sampling_steps))
-                for k, v in row.items():
-                    if k != "step":
-                        writer.add_scalar(k, v, step)
-                if csv_writer is None:
-                    csv_writer = csv.DictWriter(log, fieldnames=list(row) + ["val_pos_lt_1cm", "val_rot_lt_0.025",
-                                                                              "val_open_acc"], extrasaction="ignore")
-                    if log.tell() == 0:
-                        csv_writer.writeheader()
-                csv_writer.writerow(row)
-                log.flush()
-                if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                    save_checkpoint(ckpt_dir, policy, extra={**extra, "step": step}, optimizer=optimizer)
-            if step >= cfg.steps:
-                break
-        epoch += 1
+        batch = _batch(train_data, cfg, step, rank)
+        torch.manual_seed(_step_seed(cfg.seed, step, rank))  # diffusion steps and noise
+        loss, terms = model(batch)  # forward = compute_loss; DDP all-reduces its gradients
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)
+        optimizer.step()
+        schedule.step()
+        step += 1
+        bar.update()
+        bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
+        if rank == 0:
+            row = {"step": step, "loss": float(loss.detach()), "lr": schedule.get_last_lr()[0],
+                   "seconds": round(time.perf_counter() - t0, 2), **terms}
+            if step % cfg.val_every == 0 or step == cfg.steps:
+                row.update(validate(policy, val_loader, cfg.sampling_steps))
+            for k, v in row.items():
+                if k != "step":
+                    writer.add_scalar(k, v, step)
+            if csv_writer is None:
+                csv_writer = csv.DictWriter(log, fieldnames=list(row) + ["val_pos_lt_1cm", "val_rot_lt_0.025",
+                                                                          "val_open_acc"], extrasaction="ignore")
+                if log.tell() == 0:
+                    csv_writer.writeheader()
+            csv_writer.writerow(row)
+            log.flush()
+            due = time.perf_counter() - saved_at >= 60 * cfg.checkpoint_minutes
+            if step % cfg.checkpoint_every == 0 or step == cfg.steps or due:
+                save_checkpoint(ckpt_dir, policy, extra={**extra, "step": step}, optimizer=optimizer)
+                saved_at = time.perf_counter()
     bar.close()
     if rank == 0:
         writer.close()
