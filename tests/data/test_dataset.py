@@ -208,3 +208,23 @@ def test_bad_input(recordings, tmp_path):
         assert r.meta["task"] == "push_buttons"
     with pytest.raises(IndexError):
         D.KeyposeDataset([folder])[10_000]
+
+
+def test_damaged_episode_files_are_clear_errors(recordings, tmp_path):
+    from gravmad_core.data.episodes import EpisodeFormatError
+
+    _, episodes = recordings
+    arrays = episodes[0].arrays()
+    (tmp_path / "episode_00000.npz").write_bytes(b"")
+    nan = dict(arrays, **{"low_dim.gripper_open": np.full_like(arrays["low_dim.gripper_open"], np.nan)})
+    np.savez(tmp_path / "episode_00001.npz", **nan)
+    short = dict(arrays, **{"low_dim.joint_velocities": arrays["low_dim.joint_velocities"][:3]})
+    np.savez(tmp_path / "episode_00002.npz", **short)
+    camera = next(k for k in arrays if k.endswith(".rgb"))
+    np.savez(tmp_path / "episode_00003.npz", **dict(arrays, **{camera: arrays[camera][:1, :0]}))
+    for name, message in (("episode_00000.npz", "not a readable episode file"),
+                          ("episode_00001.npz", "gripper_open holds values that are not finite"),
+                          ("episode_00002.npz", "joint_velocities has shape"),
+                          ("episode_00003.npz", "rgb has shape")):
+        with pytest.raises(EpisodeFormatError, match=message):
+            D.KeyposeDataset([tmp_path / name], train=False)[0]

@@ -3,6 +3,8 @@ problem is overfit, bad checkpoints and observations are refused with clear erro
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -85,12 +87,32 @@ def test_bad_checkpoints_are_refused(tmp_path):
     save_checkpoint(tmp_path / "ckpt", policy)
     with pytest.raises(CheckpointError, match="another configuration"):
         load_checkpoint(tmp_path / "ckpt", expect=preset("3d_diffuser_actor", **TINY))
-    weights = tmp_path / "ckpt" / "model.safetensors"
-    weights.write_bytes(weights.read_bytes()[:1000])
+    weights, config = tmp_path / "ckpt" / "model.safetensors", tmp_path / "ckpt" / "config.json"
+    data = bytearray(weights.read_bytes())
+    data[-5] ^= 0x10  # one bit of one weight
+    weights.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="checksum"):
+        load_checkpoint(tmp_path / "ckpt")
+    meta = json.loads(config.read_text())
+    del meta["weights_sha256"]  # as a checkpoint written before the checksum existed
+    config.write_text(json.dumps(meta))
+    weights.write_bytes(bytes(data[:1000]))
     with pytest.raises(CheckpointError, match="unreadable"):
+        load_checkpoint(tmp_path / "ckpt")
+    config.write_text(json.dumps({k: v for k, v in meta.items() if k != "policy"}))
+    with pytest.raises(CheckpointError, match="no policy"):
+        load_checkpoint(tmp_path / "ckpt")
+    config.write_text(json.dumps({**meta, "policy": {"token_dim": "many"}}))
+    with pytest.raises(CheckpointError, match="does not describe a policy"):
         load_checkpoint(tmp_path / "ckpt")
     with pytest.raises(CheckpointError, match="no checkpoint"):
         load_checkpoint(tmp_path / "nowhere")
+    with torch.no_grad():
+        for v in policy.parameters():
+            v.fill_(float("nan"))
+    save_checkpoint(tmp_path / "nan", policy)
+    with pytest.raises(CheckpointError, match="not finite"):
+        load_checkpoint(tmp_path / "nan")
 
 
 def test_bad_observations_are_clear_errors():

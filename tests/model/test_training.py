@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from gravmad_core.model.checkpoint import load_checkpoint
-from gravmad_core.model.training import load_train_config, train
+from gravmad_core.model.training import TrainConfig, load_train_config, train
 from sim_bridge.collect import CollectConfig, collect
 
 TINY_POLICY = {"token_dim": 60, "num_heads": 2, "fps_tokens": 8, "num_layers": 1, "contrastive_negatives": 2}
@@ -36,10 +36,11 @@ def write_config(path, recordings, out, steps, **overrides):
 
 
 def test_train_validate_checkpoint_resume(tmp_path, recordings):
-    config = write_config(tmp_path / "train.yaml", recordings, tmp_path / "run", steps=3)
+    config = write_config(tmp_path / "train.yaml", recordings, tmp_path / "run", steps=3, gravmap={"offset_range": 1})
     ckpt = train(load_train_config(config))
     policy, meta = load_checkpoint(ckpt)
     assert meta["step"] == 3 and meta["train_config"]["steps"] == 3
+    assert meta["gravmap"]["offset_range"] == 1 and meta["gravmap"]["maps"] == "full"
     assert "dataset_stats" in meta
     rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
     assert [int(r["step"]) for r in rows] == [1, 2, 3]
@@ -114,6 +115,9 @@ def test_bad_train_config_is_one_clear_error(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "gravmad_core.cli", "train", "--config", str(bad)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "unknown keys ['learning_rat']" in proc.stderr
+    for gravmap, message in (({"offset_rang": 1}, "unknown gravmap keys"), ({"maps": "no_cost"}, "policy preset")):
+        with pytest.raises(ValueError, match=message):
+            TrainConfig(data=["x"], out="y", gravmap=gravmap)
 
 
 def test_two_processes_with_torchrun(tmp_path, recordings):

@@ -97,23 +97,42 @@ class EpisodeReader:
         try:
             self._npz = np.load(self.path, allow_pickle=False)
             self.meta: dict[str, Any] = json.loads(str(self._npz["meta"][0]))
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as e:
-            raise EpisodeFormatError(f"{self.path}: not a readable episode file ({e})") from e
+        except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as e:  # EOFError: an empty file
+            raise EpisodeFormatError(f"{self.path}: not a readable episode file ({e or type(e).__name__})") from e
         if self.meta.get("format_version") != FORMAT_VERSION:
             raise EpisodeFormatError(
                 f"{self.path}: format version {self.meta.get('format_version')}, expected {FORMAT_VERSION}"
             )
 
     def low_dim(self, key: str) -> np.ndarray:
-        return self._npz[f"low_dim.{key}"]
+        """(T, ...) low-dimensional member `key`: KeyError when absent, EpisodeFormatError when it
+        is not a finite number per frame (a damaged file)."""
+        value = self._member(f"low_dim.{key}")
+        frames = len(self._member("low_dim.time"))
+        if value.ndim == 0 or len(value) != frames:
+            raise EpisodeFormatError(f"{self.path}: low_dim.{key} has shape {value.shape}, expected {frames} frames")
+        return value
 
     @property
     def image_frames(self) -> np.ndarray:
-        return self._npz["image_frames"]
+        return self._member("image_frames")
 
     def image(self, camera: str, key: str) -> np.ndarray:
         """(K, ...) array `key` (one of IMAGE_KEYS) of `camera` at the image frames."""
-        return self._npz[f"{camera}.{key}"]
+        value = self._member(f"{camera}.{key}")
+        if value.ndim == 0 or len(value) != len(self.image_frames):
+            raise EpisodeFormatError(f"{self.path}: {camera}.{key} has shape {value.shape}, "
+                                     f"expected {len(self.image_frames)} image frames")
+        return value
+
+    def _member(self, name: str) -> np.ndarray:
+        try:
+            value = self._npz[name]
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise EpisodeFormatError(f"{self.path}: member {name} unreadable ({e})") from e
+        if np.issubdtype(value.dtype, np.floating) and not np.isfinite(value).all():
+            raise EpisodeFormatError(f"{self.path}: member {name} holds values that are not finite")
+        return value
 
     def close(self) -> None:
         self._npz.close()

@@ -3,6 +3,7 @@ its workspace bounds, the format version) and training state, written atomically
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -35,7 +36,7 @@ def save_checkpoint(folder: str | os.PathLike, policy: GravMADPolicy, extra: dic
         save_file(state, str(tmp / "model.safetensors"))
         meta = {"version": CHECKPOINT_VERSION, "policy": policy.config.to_dict(),
                 "workspace_lower": policy.ws_lower.tolist(), "workspace_upper": policy.ws_upper.tolist(),
-                **(extra or {})}
+                "weights_sha256": _sha256(tmp / "model.safetensors"), **(extra or {})}
         (tmp / "config.json").write_text(json.dumps(meta, indent=1))
         if optimizer is not None:
             torch.save(optimizer.state_dict(), tmp / "optimizer.pt")
@@ -50,6 +51,11 @@ def save_checkpoint(folder: str | os.PathLike, policy: GravMADPolicy, extra: dic
     return folder
 
 
+def _sha256(path: Path) -> str:
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
 def read_checkpoint_meta(folder: str | os.PathLike) -> dict[str, Any]:
     path = Path(folder) / "config.json"
     try:
@@ -58,21 +64,32 @@ def read_checkpoint_meta(folder: str | os.PathLike) -> dict[str, Any]:
         raise CheckpointError(f"{folder}: no checkpoint here (config.json missing)") from None
     except json.JSONDecodeError as e:
         raise CheckpointError(f"{path}: corrupt ({e})") from None
-    if meta.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{path}: checkpoint version {meta.get('version')}, expected {CHECKPOINT_VERSION}")
+    if not isinstance(meta, dict) or meta.get("version") != CHECKPOINT_VERSION:
+        version = meta.get("version") if isinstance(meta, dict) else None
+        raise CheckpointError(f"{path}: checkpoint version {version}, expected {CHECKPOINT_VERSION}")
+    missing = sorted({"policy", "workspace_lower", "workspace_upper"} - set(meta))
+    if missing:
+        raise CheckpointError(f"{path}: corrupt (no {', '.join(missing)})")
     return meta
 
 
 def load_checkpoint(folder: str | os.PathLike, expect: GravMADConfig | None = None) -> tuple[GravMADPolicy, dict]:
     """Rebuild the policy from a checkpoint folder; `expect` refuses another configuration."""
     meta = read_checkpoint_meta(folder)
-    config = GravMADConfig.from_dict(meta["policy"])
+    try:
+        config = GravMADConfig.from_dict(meta["policy"])
+        policy = GravMADPolicy(config, tuple(meta["workspace_lower"]), tuple(meta["workspace_upper"]))
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{folder}: config.json does not describe a policy ({e})") from None
     if expect is not None and expect.to_dict() != config.to_dict():
         diff = sorted(k for k, v in expect.to_dict().items() if config.to_dict().get(k) != v)
         raise CheckpointError(f"{folder}: a checkpoint of another configuration (differs in {diff})")
-    policy = GravMADPolicy(config, tuple(meta["workspace_lower"]), tuple(meta["workspace_upper"]))
+    weights = Path(folder) / "model.safetensors"
+    # Checkpoints written before the checksum existed have none to check.
+    if "weights_sha256" in meta and weights.is_file() and _sha256(weights) != meta["weights_sha256"]:
+        raise CheckpointError(f"{folder}: model.safetensors does not match its checksum in config.json (corrupt)")
     try:
-        state = load_file(str(Path(folder) / "model.safetensors"))
+        state = load_file(str(weights))
     except (SafetensorError, OSError) as e:
         raise CheckpointError(f"{folder}: model.safetensors unreadable ({e})") from None
     try:
@@ -82,4 +99,7 @@ def load_checkpoint(folder: str | os.PathLike, expect: GravMADConfig | None = No
     if missing or unexpected:
         raise CheckpointError(f"{folder}: weights do not match the configuration "
                               f"(missing {missing[:3]}..., unexpected {unexpected[:3]}...)")
+    bad = [k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:
+        raise CheckpointError(f"{folder}: weights that are not finite ({bad[:3]})")
     return policy.eval(), meta

@@ -46,6 +46,7 @@ class TrainConfig:
     out: str
     policy_preset: str = "gravmad"
     policy: dict[str, Any] = field(default_factory=dict)  # GravMADConfig overrides
+    gravmap: dict[str, Any] = field(default_factory=dict)  # GravMapConfig overrides (not 'maps': the preset's)
     num_points: int = 2048
     batch_size: int = 8
     steps: int = 2000
@@ -67,6 +68,11 @@ class TrainConfig:
                 raise ValueError(f"train config: {key} must be positive")
         if not self.checkpoint_minutes > 0:
             raise ValueError("train config: checkpoint_minutes must be positive")
+        if "maps" in self.gravmap:
+            raise ValueError("train config: the GravMap's maps follow the policy preset (gravmap_variant)")
+        unknown = set(self.gravmap) - {f.name for f in dataclasses.fields(GravMapConfig)}
+        if unknown:
+            raise ValueError(f"train config: unknown gravmap keys {sorted(unknown)}")
 
 
 def load_train_config(path: str | os.PathLike, **overrides: Any) -> TrainConfig:
@@ -182,7 +188,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     ckpt_dir = out / "checkpoint"
     policy_cfg = preset(cfg.policy_preset, **cfg.policy)
     # The ablations without the cost or the gripper map change the GravMaps the data carry.
-    gravmap_cfg = GravMapConfig(maps=policy_cfg.gravmap_variant)
+    gravmap_cfg = GravMapConfig(**{**cfg.gravmap, "maps": policy_cfg.gravmap_variant})
     data_cfg = DatasetConfig(num_points=cfg.num_points, history=policy_cfg.proprio_history, gravmap=gravmap_cfg,
                              seed=cfg.seed)
     train_eps, val_eps = _split(cfg)
