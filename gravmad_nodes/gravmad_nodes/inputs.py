@@ -25,7 +25,7 @@ from gravmad_core.motion import panda
 from .conversions import camera_matrix, depth_to_metres, image_to_numpy, joint_arrays, pose_to_matrix
 
 JOINT_NAMES = (*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES)
-_KEEP_STAMPS = 4  # incomplete frames of older stamps are dropped
+_KEEP_STAMPS = 4  # incomplete frames: the 4 whose first part arrived last are kept
 
 
 class InputTimeout(Exception):
@@ -91,7 +91,9 @@ class CameraInput:
         self.namespace = namespace
         self._report = report
         self._parts = {"depth": Image, "info": CameraInfo, "pose": PoseStamped} | ({"rgb": Image} if rgb else {})
-        self._pending: dict[tuple[int, int], dict[str, object]] = {}
+        # stamp -> (arrival of its first part, parts). Evicted by arrival, not by stamp: parts
+        # stamped in the future would otherwise outrank every real frame and never complete.
+        self._pending: dict[tuple[int, int], tuple[float, dict[str, object]]] = {}
         self._lock = threading.Lock()
         self._latest = _Latest()
         topics = {"rgb": "color/image_raw", "depth": "aligned_depth_to_color/image_raw",
@@ -104,13 +106,13 @@ class CameraInput:
     def _on_part(self, part: str, msg: Image | CameraInfo | PoseStamped) -> None:
         stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         with self._lock:
-            parts = self._pending.setdefault(stamp, {})
+            _, parts = self._pending.setdefault(stamp, (time.monotonic(), {}))
             parts[part] = msg
-            for old in sorted(self._pending)[:-_KEEP_STAMPS]:
+            for old in sorted(self._pending, key=lambda k: self._pending[k][0])[:-_KEEP_STAMPS]:
                 del self._pending[old]
             if len(parts) < len(self._parts):
                 return
-            del self._pending[stamp]
+            self._pending.pop(stamp, None)  # it may just have been evicted
         try:
             frame = self._decode(stamp, parts)
         except ValueError as e:

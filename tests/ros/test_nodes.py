@@ -123,3 +123,41 @@ def test_detector_without_ground_truth_says_why(graph) -> None:
 def test_a_bad_backend_or_checkpoint_refuses_to_start(graph, make, params, reason) -> None:
     with pytest.raises(ValueError, match=reason):
         make(context=graph.context, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+def test_parts_stamped_in_the_future_do_not_hide_the_real_frames(graph) -> None:
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo
+
+    from gravmad_nodes.inputs import CameraInput
+    from sim_bridge.bridge_node import numpy_to_image
+
+    camera = CameraInput(graph.node("reader"), "camera_fuzz", lambda *a, **k: None, ReentrantCallbackGroup(),
+                         rgb=False)
+    probe = graph.node("publisher")
+    depth = probe.create_publisher(Image, "/camera_fuzz/aligned_depth_to_color/image_raw", qos_profile_sensor_data)
+    info = probe.create_publisher(CameraInfo, "/camera_fuzz/aligned_depth_to_color/camera_info",
+                                  qos_profile_sensor_data)
+    pose = probe.create_publisher(PoseStamped, "/camera_fuzz/pose", qos_profile_sensor_data)
+    wait_for(lambda: all(p.get_subscription_count() for p in (depth, info, pose)), 10.0, "the camera subscriptions")
+    for nanosec in range(4):  # the fuzzer's four poses of the year 2038: they never complete
+        pose.publish(PoseStamped(header=Header(stamp=Time(sec=2147483647, nanosec=nanosec))))
+    wait_for(lambda: len(camera._pending) == 4, 10.0, "the four future parts pending")
+
+    def publish_frame(sec: int) -> None:
+        header = Header(stamp=Time(sec=sec), frame_id="camera")
+        depth.publish(numpy_to_image(np.full((8, 8), 0.5, np.float32), "32FC1", header))
+        info.publish(CameraInfo(header=header, width=8, height=8, k=[10.0, 0, 4, 0, 10.0, 4, 0, 0, 1]))
+        msg = PoseStamped(header=header)
+        msg.pose.orientation.w = 1.0
+        pose.publish(msg)
+
+    def frame_arrived(seconds=iter(range(100, 10_000))) -> bool:
+        publish_frame(next(seconds))
+        return camera.latest() is not None
+
+    wait_for(frame_arrived, 10.0, "a real frame after the future-stamped parts")
+    assert camera.latest().stamp[0] < 2147483647 and camera.latest().depth.shape == (8, 8)
