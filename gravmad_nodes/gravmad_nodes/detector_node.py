@@ -36,6 +36,7 @@ from sim_bridge.node_main import run_node
 
 from .conversions import context_markers, context_to_msg, ground_truth_from_msg
 from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput
+from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .status import LATCHED, StatusReporter
 
 class DetectorNode(Node):
@@ -85,10 +86,7 @@ class DetectorNode(Node):
         self._report(f"ready: backend {backend}")
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for param in params:
-            if param.name == "input_timeout_s" and not param.value > 0.0:
-                return SetParametersResult(successful=False, reason=f"input_timeout_s must be > 0, got {param.value}")
-        return SetParametersResult(successful=True)
+        return check_ranges(params, {"input_timeout_s": INPUT_TIMEOUT_RANGE})
 
     def on_ground_truth(self, msg: SceneContext) -> None:
         try:

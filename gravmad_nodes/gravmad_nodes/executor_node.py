@@ -39,6 +39,7 @@ from sim_bridge.node_main import run_node
 
 from .conversions import markers_to_obstacles, pose_to_arrays, seconds_to_duration, trajectory_to_msg
 from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
+from .parameters import check_ranges
 from .status import LATCHED, StatusReporter
 
 SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
@@ -46,8 +47,13 @@ POLL_S = 0.02  # arrival polling period
 GRIPPER_SETTLE_S = 0.15  # the fingers must have stopped this long
 GRIPPER_OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
 GRIPPER_MOVED = 0.002  # m per finger: the fingers have left their start width (or are at the target)
-_POSITIVE = ("goal_tolerance_rad", "arrival_timeout_s", "gripper_timeout_s", "input_timeout_s", "planning_time_s",
-             "velocity_scale", "collision_margin", "voxel_size", "target_clearance", "robot_padding")
+# (lowest excluded, highest included): a value outside, inf or NaN is refused. The time limits
+# are bounded so that no parameter or goal can hold the arm busy for ever.
+_RANGES = {"goal_tolerance_rad": (0.0, 0.5), "arrival_timeout_s": (0.0, 60.0), "gripper_timeout_s": (0.0, 30.0),
+           "input_timeout_s": (0.0, 30.0), "planning_time_s": (0.0, 60.0), "velocity_scale": (0.0, 1.0),
+           "collision_margin": (0.0, 0.1), "voxel_size": (0.0, 0.2), "target_clearance": (0.0, 0.5),
+           "robot_padding": (0.0, 0.2)}
+MAX_GOAL_TIMEOUT_S = 60.0  # a goal's own arrival timeout (timeout_s) may not exceed this
 
 
 class GoalFailed(Exception):
@@ -79,7 +85,7 @@ class ExecutorNode(Node):
         self.declare_parameter("robot_padding", 0.03, read_only)
         self.declare_parameter("seed", 0)
         self.add_on_set_parameters_callback(self._validate_parameters)
-        check = self._validate_parameters([self.get_parameter(n) for n in ("scene_source", "seed", *_POSITIVE)])
+        check = self._validate_parameters([self.get_parameter(n) for n in ("scene_source", "seed", *_RANGES)])
         if not check.successful:
             raise ValueError(check.reason)
 
@@ -112,13 +118,9 @@ class ExecutorNode(Node):
         for param in params:
             if param.name == "scene_source" and param.value not in SCENE_SOURCES:
                 return SetParametersResult(successful=False, reason=f"scene_source must be one of {SCENE_SOURCES}")
-            if param.name == "velocity_scale" and not 0.0 < param.value <= 1.0:
-                return SetParametersResult(successful=False, reason="velocity_scale must be in (0, 1]")
             if param.name == "seed" and param.value < 0:
                 return SetParametersResult(successful=False, reason="seed must be >= 0")
-            if param.name in _POSITIVE and not param.value > 0.0:
-                return SetParametersResult(successful=False, reason=f"{param.name} must be > 0, got {param.value}")
-        return SetParametersResult(successful=True)
+        return check_ranges(params, _RANGES)
 
     # -- inputs -----------------------------------------------------------------------------
     def on_obstacles(self, msg: MarkerArray) -> None:
@@ -171,8 +173,9 @@ class ExecutorNode(Node):
                                   "linear" if k.motion == Keypose.MOTION_LINEAR else "plan", k.ignore_collisions)
             if k.header.frame_id not in ("", self.get_parameter("base_frame").value):
                 raise TargetRefused(f"keypose frame {k.header.frame_id!r} is not the base frame")
-            if not (np.isfinite(request.timeout_s) and request.timeout_s >= 0.0):
-                raise TargetRefused(f"timeout_s must be >= 0, got {request.timeout_s}")
+            if not 0.0 <= request.timeout_s <= MAX_GOAL_TIMEOUT_S:  # False for NaN
+                raise TargetRefused(f"timeout_s must be in 0..{MAX_GOAL_TIMEOUT_S:g} s (0: the node's "
+                                    f"arrival_timeout_s), got {request.timeout_s}")
         except TargetRefused as e:
             raise GoalFailed(f"refused: {e}") from e
 

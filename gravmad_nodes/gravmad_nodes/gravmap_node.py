@@ -32,6 +32,7 @@ from sim_bridge.node_main import run_node
 
 from .conversions import gravmap_to_cloud, sub_goal_from_msg
 from .inputs import CameraInput, InputTimeout
+from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .status import LATCHED, StatusReporter
 
 
@@ -74,10 +75,7 @@ class GravMapNode(Node):
         self._report(f"ready: {self._generator.cfg.num_points} points a map")
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for param in params:
-            if param.name == "input_timeout_s" and not param.value > 0.0:
-                return SetParametersResult(successful=False, reason=f"input_timeout_s must be > 0, got {param.value}")
-        return SetParametersResult(successful=True)
+        return check_ranges(params, {"input_timeout_s": INPUT_TIMEOUT_RANGE})
 
     def on_make_gravmap(self, request: MakeGravMap.Request, response: MakeGravMap.Response) -> MakeGravMap.Response:
         asked = time.monotonic()

@@ -59,6 +59,7 @@ from sim_bridge.node_main import run_node
 
 from .conversions import joint_arrays, sub_goal_from_msg, sub_goal_to_msg
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
+from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .service_call import CallFailed, call_service
 from .status import LATCHED, StatusReporter
 
@@ -66,7 +67,7 @@ from .status import LATCHED, StatusReporter
 # form of sim_bridge.foundation_glue.is_holding, which `gravmad eval` asks the simulator.
 HOLD_GAP = 0.002
 OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
-_POSITIVE = ("service_timeout_s", "execute_timeout_s", "input_timeout_s")
+_RANGES = {"service_timeout_s": (0.0, 300.0), "execute_timeout_s": (0.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE}
 
 
 class EpisodeEnded(Exception):
@@ -112,7 +113,7 @@ class PolicyNode(Node):
         self.declare_parameter("execute_timeout_s", 120.0, described("one keypose's execution deadline"))
         self.declare_parameter("input_timeout_s", 2.0, described("s to wait for a fresh camera frame / joint state"))
         self.add_on_set_parameters_callback(self._validate_parameters)
-        check = self._validate_parameters([self.get_parameter(n) for n in ("seed", "max_steps", *_POSITIVE)])
+        check = self._validate_parameters([self.get_parameter(n) for n in ("seed", "max_steps", *_RANGES)])
         if not check.successful:
             raise ValueError(check.reason)
         checkpoint = self.get_parameter("checkpoint").value
@@ -152,9 +153,7 @@ class PolicyNode(Node):
         for param in params:
             if param.name in ("seed", "max_steps") and param.value < (0 if param.name == "seed" else 1):
                 return SetParametersResult(successful=False, reason=f"{param.name} out of range: {param.value}")
-            if param.name in _POSITIVE and not param.value > 0.0:
-                return SetParametersResult(successful=False, reason=f"{param.name} must be > 0, got {param.value}")
-        return SetParametersResult(successful=True)
+        return check_ranges(params, _RANGES)
 
     # -- requests ---------------------------------------------------------------------------
     def on_instruction(self, msg: String) -> None:

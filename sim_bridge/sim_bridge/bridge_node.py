@@ -40,6 +40,7 @@ from .tasks import Task, make_task
 from .world.world import CONTROL_DT, World
 
 CONTROL_RATE_HZ = 1.0 / CONTROL_DT
+MIN_RATE_HZ = 0.5  # slower camera or joint states would starve every node's input wait
 # Like a joint_trajectory_controller's checks: a first point at t=0 must be where the arm is,
 # and no segment may ask for more than the joint velocity limits.
 START_TOLERANCE = 0.05  # rad
@@ -206,9 +207,10 @@ class SimBridgeNode(Node):
     # -- parameters -------------------------------------------------------------------------
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for param in params:
-            if param.name in ("camera_rate_hz", "joint_state_rate_hz") and not 0.0 < param.value <= CONTROL_RATE_HZ:
-                return SetParametersResult(successful=False,
-                                           reason=f"{param.name} must be in (0, {CONTROL_RATE_HZ}] Hz, got {param.value}")
+            if param.name in ("camera_rate_hz", "joint_state_rate_hz") \
+                    and not MIN_RATE_HZ <= param.value <= CONTROL_RATE_HZ:  # False for NaN
+                return SetParametersResult(successful=False, reason=f"{param.name} must be in "
+                                           f"[{MIN_RATE_HZ}, {CONTROL_RATE_HZ:g}] Hz, got {param.value}")
             if param.name == "depth_encoding" and param.value not in DEPTH_ENCODINGS:
                 return SetParametersResult(successful=False,
                                            reason=f"depth_encoding must be one of {DEPTH_ENCODINGS}, got {param.value!r}")

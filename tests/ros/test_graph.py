@@ -53,6 +53,13 @@ def _goal(position, orientation, gripper: float = 1.0) -> ExecuteKeypose.Goal:
     return goal
 
 
+def _timed_goal(timeout_s: float) -> ExecuteKeypose.Goal:
+    """A reachable keypose whose own arrival timeout would hold the executor (for ever)."""
+    goal = _goal((0.4, 0.0, 0.3), top_down())
+    goal.timeout_s = timeout_s
+    return goal
+
+
 def test_executor_over_dds_and_clean_shutdown(graph, bringup) -> None:
     proc, log = bringup
     client = graph.node("test_client")
@@ -78,7 +85,8 @@ def test_executor_over_dds_and_clean_shutdown(graph, bringup) -> None:
     q_start = joints[-1].copy()
     for goal, reason in ((_goal((1.5, 0.0, 0.2), top_down()), "outside the workspace"),
                          (_goal((np.nan, 0.0, 0.2), top_down()), "non-finite"),
-                         (_goal((0.4, 0.0, 0.3), (0.0, 0.0, 0.0, 0.0)), "not a unit quaternion")):
+                         (_goal((0.4, 0.0, 0.3), (0.0, 0.0, 0.0, 0.0)), "not a unit quaternion"),
+                         (_timed_goal(1e308), "timeout_s must be in")):
         result = execute(goal)
         assert not result.success and reason in result.message, result.message
     n = len(joints)

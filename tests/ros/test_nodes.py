@@ -161,3 +161,28 @@ def test_parts_stamped_in_the_future_do_not_hide_the_real_frames(graph) -> None:
 
     wait_for(frame_arrived, 10.0, "a real frame after the future-stamped parts")
     assert camera.latest().stamp[0] < 2147483647 and camera.latest().depth.shape == (8, 8)
+
+
+@pytest.mark.parametrize("name, value", [("arrival_timeout_s", math.inf), ("planning_time_s", 1e308),
+                                         ("input_timeout_s", math.nan), ("gripper_timeout_s", 0.0)])
+def test_the_executor_refuses_time_limits_that_never_end(graph, name, value) -> None:
+    from gravmad_nodes.executor_node import ExecutorNode
+
+    with pytest.raises(ValueError, match=f"{name} must be in"):
+        ExecutorNode(context=graph.context, parameter_overrides=[Parameter(name, value=value)])
+    executor = graph.add(ExecutorNode(context=graph.context))
+    (result,) = executor.set_parameters([Parameter(name, value=value)])
+    assert not result.successful and name in result.reason
+    assert executor.get_parameter(name).value not in (value,) and math.isfinite(executor.get_parameter(name).value)
+
+
+@pytest.mark.parametrize("make, name, value", [
+    (DetectorNode, "input_timeout_s", math.inf), (GravMapNode, "input_timeout_s", 1e9),
+    (SimBridgeNode, "camera_rate_hz", 1e-12), (SimBridgeNode, "joint_state_rate_hz", 1e-12),
+])
+def test_parameters_that_would_stop_a_node_are_refused(graph, make, name, value) -> None:
+    with pytest.raises(ValueError, match=name):
+        make(context=graph.context, parameter_overrides=[Parameter(name, value=value)])
+    node = graph.add(make(context=graph.context))
+    (result,) = node.set_parameters([Parameter(name, value=value)])
+    assert not result.successful and name in result.reason
