@@ -116,21 +116,37 @@ def trajectory_to_msg(trajectory: JointTrajectory, joint_names: Sequence[str]) -
     return msg
 
 
+MAX_OBSTACLE_SIZE = 3.0  # m: a marker larger than this along any axis is no obstacle of a table scene
+MAX_OBSTACLES = 1000
+
+
 def markers_to_obstacles(msg: MarkerArray) -> list[Obstacle]:
     """Obstacles from a MarkerArray of CUBE / CYLINDER / SPHERE markers (ns = name, scale =
-    full size, base frame); other marker types are skipped."""
+    full size, base frame); other marker types are skipped. ValueError on a marker that is not
+    finite, not a positive size up to MAX_OBSTACLE_SIZE, or not a rotation, or on more than
+    MAX_OBSTACLES markers: the whole array is refused, never a part of it."""
+    if len(msg.markers) > MAX_OBSTACLES:
+        raise ValueError(f"{len(msg.markers)} markers, at most {MAX_OBSTACLES}")
     out = []
     for m in msg.markers:
-        s, pos, quat = m.scale, m.pose.position, m.pose.orientation
-        if m.type == Marker.CUBE:
-            shape, size = "box", (s.x / 2, s.y / 2, s.z / 2)
-        elif m.type == Marker.CYLINDER:
-            shape, size = "cylinder", (s.x / 2, s.z)
-        elif m.type == Marker.SPHERE:
-            shape, size = "sphere", (s.x / 2,)
-        else:
+        if m.type not in (Marker.CUBE, Marker.CYLINDER, Marker.SPHERE):
             continue
-        out.append(Obstacle(m.ns or f"marker{m.id}", shape, size, (pos.x, pos.y, pos.z), (quat.x, quat.y, quat.z, quat.w)))
+        name = m.ns or f"marker{m.id}"
+        scale = _finite(_xyz(m.scale), f"marker {name!r} scale")
+        position = _finite(_xyz(m.pose.position), f"marker {name!r} position")
+        quat = _finite((*_xyz(m.pose.orientation), m.pose.orientation.w), f"marker {name!r} orientation")
+        if not np.all((scale > 0) & (scale <= MAX_OBSTACLE_SIZE)):
+            raise ValueError(f"marker {name!r} has scale {scale.tolist()}: each must be in (0, {MAX_OBSTACLE_SIZE}] m")
+        if not abs(np.linalg.norm(quat) - 1.0) < 1e-3:
+            raise ValueError(f"marker {name!r} orientation {quat.tolist()} is not a unit quaternion")
+        if m.type == Marker.CUBE:
+            shape, size = "box", tuple(scale / 2)
+        elif m.type == Marker.CYLINDER:
+            shape, size = "cylinder", (scale[0] / 2, scale[2])
+        else:
+            shape, size = "sphere", (scale[0] / 2,)
+        out.append(Obstacle(name, shape, tuple(float(v) for v in size), tuple(float(v) for v in position),
+                            tuple(float(v) for v in quat / np.linalg.norm(quat))))
     return out
 
 

@@ -10,6 +10,7 @@ answer also goes out as ~/context (SceneContext), ~/context_markers (MarkerArray
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Any
@@ -91,6 +92,8 @@ class DetectorNode(Node):
     def on_ground_truth(self, msg: SceneContext) -> None:
         try:
             objects = ground_truth_from_msg(msg)
+            if not math.isfinite(msg.table_height):
+                raise ValueError(f"table_height {msg.table_height} is not finite")
         except ValueError as e:
             self._report(f"error: ignored the ground truth: {e}", throttle=True)
             return

@@ -31,6 +31,7 @@ from visualization_msgs.msg import MarkerArray
 
 from gravmad_core.geometry.pointcloud import depth_to_points
 from gravmad_core.motion import panda
+from gravmad_core.motion.collision import Obstacle
 from gravmad_core.motion.keypose import KeyposePlanner, PlanningError, TargetRefused, check_target
 from gravmad_core.motion.scene import RobotShape, SceneConfig, scene_from_obstacles, scene_from_points, target_region
 from gravmad_interfaces.action import ExecuteKeypose
@@ -95,7 +96,7 @@ class ExecutorNode(Node):
                                          target_clearance=self.get_parameter("target_clearance").value,
                                          robot_padding=self.get_parameter("robot_padding").value)
         self._lock = threading.Lock()  # guards the obstacles and the busy flag
-        self._obstacles: MarkerArray | None = None
+        self._obstacles: list[Obstacle] | None = None  # the last good ground-truth obstacles
         self._busy = False
         self._goals = 0
 
@@ -124,8 +125,13 @@ class ExecutorNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------
     def on_obstacles(self, msg: MarkerArray) -> None:
+        try:
+            obstacles = markers_to_obstacles(msg)
+        except ValueError as e:
+            self._status(f"error: ignored the obstacles (kept the last good ones): {e}", throttle=True)
+            return
         with self._lock:
-            self._obstacles = msg
+            self._obstacles = obstacles
 
     # -- the action -------------------------------------------------------------------------
     def on_goal(self, goal: ExecuteKeypose.Goal) -> GoalResponse:
@@ -190,10 +196,10 @@ class ExecutorNode(Node):
             obstacles = [self._scene_config.table()]
         elif source == "ground_truth":
             with self._lock:
-                markers = self._obstacles
-            if markers is None:
+                known = self._obstacles
+            if known is None:
                 raise GoalFailed(f"no ground-truth obstacles on {self.get_parameter('obstacles_topic').value}")
-            obstacles = scene_from_obstacles(markers_to_obstacles(markers), robot_boxes, region, self._scene_config)
+            obstacles = scene_from_obstacles(known, robot_boxes, region, self._scene_config)
         else:
             points = self._wait_cloud(after=accepted)
             obstacles = scene_from_points(points, robot_boxes, region, self._scene_config)

@@ -186,3 +186,44 @@ def test_parameters_that_would_stop_a_node_are_refused(graph, make, name, value)
     node = graph.add(make(context=graph.context))
     (result,) = node.set_parameters([Parameter(name, value=value)])
     assert not result.successful and name in result.reason
+
+
+def test_hostile_obstacle_markers_are_refused_whole() -> None:
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from gravmad_nodes.conversions import markers_to_obstacles
+
+    def cube(**changes) -> Marker:
+        m = Marker(ns="grill", type=Marker.CUBE)
+        m.scale.x = m.scale.y = m.scale.z = 0.1
+        m.pose.position.x, m.pose.orientation.w = 0.5, 1.0
+        for path, value in changes.items():
+            obj, field = m, path.split("__")
+            for name in field[:-1]:
+                obj = getattr(obj, name)
+            setattr(obj, field[-1], value)
+        return m
+
+    (good,) = markers_to_obstacles(MarkerArray(markers=[cube()]))
+    assert good.shape == "box" and good.size == (0.05, 0.05, 0.05) and good.position == (0.5, 0.0, 0.0)
+    for changes, message in (({"scale__x": math.nan}, "scale has non-finite"), ({"scale__y": -0.1}, "must be in"),
+                             ({"scale__z": 1e9}, "must be in"), ({"pose__position__x": math.inf}, "position"),
+                             ({"pose__orientation__w": 0.0}, "not a unit quaternion")):
+        with pytest.raises(ValueError, match=message):
+            markers_to_obstacles(MarkerArray(markers=[cube(), cube(**changes)]))
+    with pytest.raises(ValueError, match="at most"):
+        markers_to_obstacles(MarkerArray(markers=[cube()] * 1001))
+
+
+def test_a_ground_truth_with_a_nan_table_is_ignored(graph) -> None:
+    graph.add(DetectorNode(context=graph.context, parameter_overrides=[Parameter("input_timeout_s", value=0.5)]))
+    probe = graph.node("probe")
+    status: list[str] = []
+    probe.create_subscription(String, "/detector/status", lambda m: status.append(m.data), LATCHED)
+    truth = probe.create_publisher(SceneContext, "/sim_bridge/ground_truth", LATCHED)
+    truth.publish(SceneContext(table_height=math.nan))
+    wait_for(lambda: any("table_height nan is not finite" in s for s in status), 10.0, "the refusal on ~/status")
+    detect = probe.create_client(Detect, "detect")
+    assert detect.wait_for_service(timeout_sec=20.0)
+    answer = call(detect, Detect.Request(instruction="push the red button"), 20.0, "the answer")
+    assert not answer.success and "no ground truth" in answer.message
