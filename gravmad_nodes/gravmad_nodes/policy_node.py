@@ -26,7 +26,7 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -67,6 +67,7 @@ from .status import LATCHED, StatusReporter
 # form of sim_bridge.foundation_glue.is_holding, which `gravmad eval` asks the simulator.
 HOLD_GAP = 0.002
 OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
+SERVER_GONE_S = 2.0  # s without the action server in the graph: it is gone, not late
 _RANGES = {"service_timeout_s": (0.0, 300.0), "execute_timeout_s": (0.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE}
 
 
@@ -351,15 +352,23 @@ class PolicyNode(Node):
             raise EpisodeEnded(episode.stop_reason or str(e)) from None
 
     # -- calls ------------------------------------------------------------------------------
-    def _wait(self, future: Future, timeout: float, episode: Episode, what: str) -> Any:
-        """The future's result; EpisodeEnded on timeout or when the episode is stopped."""
+    def _wait(self, future: Future, timeout: float, episode: Episode, what: str,
+              server_ready: Callable[[], bool] | None = None) -> Any:
+        """The future's result; EpisodeEnded on timeout, when the episode is stopped, or when
+        ``server_ready()`` has been False for SERVER_GONE_S (the server's node died)."""
         done = threading.Event()
         future.add_done_callback(lambda _: done.set())
         deadline = time.monotonic() + timeout
+        seen = time.monotonic()
         while not done.wait(0.05):
             if episode.stop_reason is not None:
                 raise EpisodeEnded(episode.stop_reason)
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if server_ready is None or server_ready():
+                seen = now
+            elif now - seen > SERVER_GONE_S:
+                raise EpisodeEnded(f"{what}: the server went away while it worked (its node stopped?)")
+            if now > deadline:
                 raise EpisodeEnded(f"{what}: no answer within {timeout:.0f} s")
         return future.result()
 
@@ -379,8 +388,8 @@ class PolicyNode(Node):
             raise EpisodeEnded("the execute_keypose action server is not available: is the executor running?")
         deadline = time.monotonic() + timeout
         while True:  # the executor takes one goal at a time: one of a previous episode may still run
-            handle = self._wait(self._executor_client.send_goal_async(ExecuteKeypose.Goal(target=target)),
-                                timeout, episode, "execute_keypose (goal)")
+            handle = self._wait(self._executor_client.send_goal_async(ExecuteKeypose.Goal(target=target)), timeout,
+                                episode, "execute_keypose (goal)", server_ready=self._executor_client.server_is_ready)
             if handle.accepted:
                 break
             if time.monotonic() > deadline:
@@ -389,7 +398,7 @@ class PolicyNode(Node):
             time.sleep(0.5)
         try:
             return self._wait(handle.get_result_async(), max(0.0, deadline - time.monotonic()), episode,
-                              "execute_keypose").result
+                              "execute_keypose", server_ready=self._executor_client.server_is_ready).result
         except EpisodeEnded:
             handle.cancel_goal_async()  # the executor stops the arm where it is
             raise

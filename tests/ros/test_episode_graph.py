@@ -352,6 +352,26 @@ def test_sim_bridge_restarted(procs, client) -> None:
     procs.assert_alive()
 
 
+def test_executor_killed_mid_keypose(procs, client) -> None:
+    feedback: list[str] = []
+    handle = client.goal(max_steps=5, feedback_callback=lambda f: feedback.append(f.feedback.stage))
+    wait_for(lambda: "execute" in feedback, 120.0, "the episode's first execution")
+    procs.kill("executor")
+    killed = time.monotonic()
+    outcome = wait_future(handle.get_result_async(), 60.0, "the episode's end without the executor")
+    # Ended because the server went away (DDS notices a killed participant within its 20 s
+    # lease), or, killed between two keyposes, was not there for the next one; not by the 60 s
+    # execute_timeout_s of this graph.
+    assert time.monotonic() - killed < 40.0, outcome.result.message
+    assert not outcome.result.success and ("went away" in outcome.result.message
+                                           or "not available" in outcome.result.message), outcome.result.message
+    procs.assert_alive("executor")
+    procs.start("executor")
+    outcome = wait_future(client.goal(max_steps=1).get_result_async(), 180.0, "an episode after the restart")
+    assert outcome.result.steps == 1, outcome.result.message
+    procs.assert_alive()
+
+
 def test_bringup_episode_client_runs_the_task_to_the_end(procs, client, tmp_path) -> None:
     """What `gravmad-bringup --task` does once its graph is up: reset, instruction, result, GIF."""
     lines: list[str] = []
