@@ -24,6 +24,7 @@ from gravmad_interfaces.action import ExecuteKeypose, RunEpisode
 from gravmad_interfaces.srv import Detect, MakeGravMap, Plan, ResetTask
 
 from .conversions import image_to_numpy
+from .qos import ACTION_QOS_ARGS
 from .service_call import CallFailed, call_service
 from .status import LATCHED
 
@@ -50,7 +51,7 @@ class EpisodeClient:
         self._reset = self.node.create_client(ResetTask, "/sim_bridge/reset_task")
         self._needed = [self.node.create_client(t, n) for t, n in ((Detect, "detect"), (Plan, "plan"),
                                                                     (MakeGravMap, "make_gravmap"))]
-        self._execute = ActionClient(self.node, ExecuteKeypose, "execute_keypose")
+        self._execute = ActionClient(self.node, ExecuteKeypose, "execute_keypose", **ACTION_QOS_ARGS)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._executor.spin, daemon=True)

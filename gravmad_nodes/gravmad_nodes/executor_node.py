@@ -41,6 +41,7 @@ from sim_bridge.node_main import run_node
 from .conversions import markers_to_obstacles, pose_to_arrays, seconds_to_duration, trajectory_to_msg
 from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
 from .parameters import check_ranges
+from .qos import ACTION_QOS_ARGS
 from .status import LATCHED, StatusReporter
 
 SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
@@ -112,7 +113,7 @@ class ExecutorNode(Node):
             self, ExecuteKeypose, "execute_keypose", execute_callback=self.execute,
             goal_callback=self.on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
             # Reentrant: cancel requests and new goals are served while a goal executes.
-            callback_group=ReentrantCallbackGroup())
+            callback_group=ReentrantCallbackGroup(), **ACTION_QOS_ARGS)
         self._status(f"ready: scene from {self.get_parameter('scene_source').value}")
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:

@@ -60,6 +60,7 @@ from sim_bridge.node_main import run_node
 from .conversions import joint_arrays, sub_goal_from_msg, sub_goal_to_msg
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
+from .qos import ACTION_QOS_ARGS
 from .service_call import CallFailed, call_service
 from .status import LATCHED, StatusReporter
 
@@ -136,11 +137,13 @@ class PolicyNode(Node):
         self._reset = self.create_client(ResetTask, self.get_parameter("reset_service").value, callback_group=calls)
         check_name = self.get_parameter("check_success_service").value
         self._check = self.create_client(CheckSuccess, check_name, callback_group=calls) if check_name else None
-        self._executor_client = ActionClient(self, ExecuteKeypose, "execute_keypose", callback_group=calls)
+        self._executor_client = ActionClient(self, ExecuteKeypose, "execute_keypose", callback_group=calls,
+                                             **ACTION_QOS_ARGS)
         self._keypose_pub = self.create_publisher(PoseStamped, "~/keypose", 10)
         self._result_pub = self.create_publisher(RunEpisode.Result, "~/episode_result", LATCHED)
         self._server = ActionServer(self, RunEpisode, "run_episode", execute_callback=self.execute_goal,
-                                    cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=calls)
+                                    cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=calls,
+                                    **ACTION_QOS_ARGS)
 
         self._queue: deque[Episode] = deque()
         self._current: Episode | None = None

@@ -227,3 +227,21 @@ def test_a_ground_truth_with_a_nan_table_is_ignored(graph) -> None:
     assert detect.wait_for_service(timeout_sec=20.0)
     answer = call(detect, Detect.Request(instruction="push the red button"), 20.0, "the answer")
     assert not answer.success and "no ground truth" in answer.message
+
+
+def test_a_burst_of_goals_is_answered_every_one(graph) -> None:
+    from rclpy.action import ActionClient
+
+    from gravmad_interfaces.action import ExecuteKeypose
+    from gravmad_nodes.executor_node import ExecutorNode
+    from gravmad_nodes.qos import ACTION_QOS_ARGS
+
+    graph.add(ExecutorNode(context=graph.context, parameter_overrides=[Parameter("input_timeout_s", value=0.5)]))
+    action = ActionClient(graph.node("burst"), ExecuteKeypose, "execute_keypose", **ACTION_QOS_ARGS)
+    assert action.wait_for_server(timeout_sec=20.0)
+    goal = ExecuteKeypose.Goal()
+    goal.target.pose.position.x, goal.target.pose.position.z, goal.target.pose.orientation.x = 0.4, 0.3, 1.0
+    futures = [action.send_goal_async(goal) for _ in range(40)]
+    wait_for(lambda: all(f.done() for f in futures), 60.0, "an answer to each of 40 goals")
+    accepted = [f.result() for f in futures if f.result().accepted]
+    assert 1 <= len(accepted) < 40  # one at a time: the others are refused as busy, none is lost
