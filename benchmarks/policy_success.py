@@ -23,14 +23,15 @@ ROOT = Path(__file__).resolve().parent.parent
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reports", nargs="+", required=True, help="folders written by gravmad eval --out")
-    parser.add_argument("--labels", nargs="+", help="a name for each report's model")
+    parser.add_argument("--labels", nargs="+", help="a name for each model, in the reports' order")
     parser.add_argument("--note", default="", help="what the reader must know: machine, load, departures")
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "policy_success"))
     args = parser.parse_args()
-    if args.labels and len(args.labels) != len(args.reports):
-        parser.error("give one label per report")
     reports = [json.loads((Path(r) / "report.json").read_text()) for r in args.reports]
-    combined = combine_reports(reports, args.labels)
+    try:
+        combined = combine_reports(reports, args.labels)
+    except ValueError as e:
+        parser.error(str(e))
     p = combined["protocol"]
     preamble = (f"# Policy success in simulation\n\n{p['episodes']} episodes x {p['seeds']} seed sets per task, "
                 f"detector {p['foundation']['detector']}, planner {p['foundation']['planner']}. {args.note}")

@@ -237,17 +237,18 @@ SAME_PROTOCOL = ("tasks", "episodes", "seeds", "foundation")  # what makes evalu
 def combine_reports(reports: list[dict], labels: list[str] | None = None) -> dict:
     """One report of the models of several, evaluated separately on the same episodes (the
     same tasks, episodes, seeds and foundation backends), ranks recomputed. labels: a name
-    for each report's (single) model, e.g. to tell samplers apart."""
+    for each model, in the reports' order, e.g. to tell samplers apart."""
     protocol = {k: reports[0]["protocol"][k] for k in SAME_PROTOCOL}
+    if labels is not None and len(labels) != sum(len(r["models"]) for r in reports):
+        raise ValueError(f"{len(labels)} labels for {sum(len(r['models']) for r in reports)} models")
+    names = iter(labels) if labels is not None else None
     models: dict[str, dict] = {}
     for k, r in enumerate(reports):
         theirs = {key: r["protocol"][key] for key in SAME_PROTOCOL}
         if theirs != protocol:
             raise ValueError(f"report {k} was made on other episodes: {theirs} vs {protocol}")
-        if labels is not None and len(r["models"]) != 1:
-            raise ValueError("labels name one model per report")
         for name, m in r["models"].items():
-            name = labels[k] if labels is not None else name
+            name = next(names) if names is not None else name
             models[name if name not in models else f"{name}-{len(models) + 1}"] = {
                 **m, "sampling_steps": r["protocol"]["sampling_steps"]}
     return _ranked({"protocol": protocol, "models": models})

@@ -145,3 +145,9 @@ def test_separate_evaluations_combine_with_ranks():
     assert {k: m["average_rank"] for k, m in combined["models"].items()} == {"x": 1.75, "y": 2.25, "z": 2.0}
     with pytest.raises(ValueError, match="other episodes"):
         combine_reports([report([1.0, 0.2]), report([1.0, 0.2], episodes=6)])
+    two = report([1.0, 0.2])
+    two["models"]["gravmad-2"] = report([0.0, 0.4])["models"]["gravmad"]
+    combined = combine_reports([two, report([0.5, 0.2])], ["x", "y", "z"])
+    assert list(combined["models"]) == ["x", "y", "z"] and combined["models"]["y"]["average_rank"] == 2.0
+    with pytest.raises(ValueError, match="2 labels for 3 models"):
+        combine_reports([two, report([0.5, 0.2])], ["x", "y"])
