@@ -68,6 +68,7 @@ from .status import LATCHED, StatusReporter
 # form of sim_bridge.foundation_glue.is_holding, which `gravmad eval` asks the simulator.
 HOLD_GAP = 0.002
 OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
+STALE_MARGIN_NS = 1_000_000_000  # clocks of the publisher's and this machine may differ by this much
 SERVER_GONE_S = 2.0  # s without the action server in the graph: it is gone, not late
 _RANGES = {"service_timeout_s": (0.0, 300.0), "execute_timeout_s": (0.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE}
 
@@ -129,6 +130,7 @@ class PolicyNode(Node):
         inputs = MutuallyExclusiveCallbackGroup()
         self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report, inputs)
         self._joints = JointInput(self, self._report, inputs)
+        self._started_ns = time.time_ns()
         self.create_subscription(String, "/task_instruction", self.on_instruction, LATCHED, callback_group=inputs)
         calls = ReentrantCallbackGroup()  # answers arrive while the worker waits for them
         self._detect = self.create_client(Detect, "detect", callback_group=calls)
@@ -160,7 +162,13 @@ class PolicyNode(Node):
         return check_ranges(params, _RANGES)
 
     # -- requests ---------------------------------------------------------------------------
-    def on_instruction(self, msg: String) -> None:
+    def on_instruction(self, msg: String, info: dict) -> None:
+        # The topic is latched, so a (re)started node receives the last instruction of an earlier
+        # run: acting on it would move the arm on a scene it was not meant for.
+        if info["source_timestamp"] < self._started_ns - STALE_MARGIN_NS:
+            self._report("ignored the latched instruction sent before this node started: publish it again "
+                         f"to run it ({msg.data[:80]!r})")
+            return
         try:
             check_instruction(msg.data)
         except InstructionError as e:

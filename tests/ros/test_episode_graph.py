@@ -324,14 +324,15 @@ def test_policy_node_killed_and_restarted_mid_episode(procs, client) -> None:
     procs.assert_alive("policy")
     n, n_status = len(client.results), len(client.status["policy"])
     procs.start("policy")
-    # A restarted policy runs the latest (latched) instruction; the next one preempts it.
-    wait_for(lambda: any(s.startswith("ready") for s in client.status["policy"][n_status:]), 120.0,
-             "the restarted policy")
+    # A restarted policy does not run the latched instruction of the killed one by itself.
+    wait_for(lambda: any("ignored the latched instruction" in s for s in client.status["policy"][n_status:]),
+             120.0, "the restarted policy ignoring the old instruction")
+    n_keyposes = len(client.keyposes)
+    client.arm_still_during(2.0)
+    assert len(client.keyposes) == n_keyposes and len(client.results) == n
     client.say(INSTRUCTION)
-    results = [client.next_result(n)]
-    if "preempted" in results[0].message:
-        results.append(client.next_result(n + 1))
-    assert "preempted" not in results[-1].message and results[-1].steps >= 1, results[-1].message
+    result = client.next_result(n)
+    assert "preempted" not in result.message and result.steps >= 1, result.message
     procs.assert_alive()
 
 
