@@ -4,7 +4,8 @@
 data: [data/open_drawer, data/slide_block_to_color_target, data/push_buttons, data/meat_off_grill]
 out: runs/gravmad_base4
 policy_preset: gravmad
-policy: {fps_tokens: 32}
+policy: {fps_tokens: 32, position_frame: gravmap}  # the keypose as its offset from the GravMap's anchor
+gravmap: {offset_range: 1}  # training offsets U{-1..1} voxels (the paper: 3); README, Departures
 num_points: 1024
 batch_size: 8
 steps: 3000
