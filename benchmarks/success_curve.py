@@ -30,6 +30,7 @@ def main() -> None:
     parser.add_argument("--runs", nargs="+", required=True, help="the run of each model, in the reports' order")
     parser.add_argument("--steps", nargs="+", type=int, required=True, help="the training step of each model")
     parser.add_argument("--out", required=True)
+    parser.add_argument("--note", default="", help="what the reader must know: the runs, the commands")
     args = parser.parse_args()
     if len(args.runs) != len(args.steps):
         parser.error("give one run and one step per model")
@@ -51,7 +52,7 @@ def main() -> None:
     p = combined["protocol"]
     lines = [f"# Success against training steps\n\n{p['episodes']} episodes x {p['seeds']} seed sets of "
              f"{len(tasks)} tasks ({', '.join(tasks)}), detector {p['foundation']['detector']}, planner "
-             f"{p['foundation']['planner']}.\n", "| run | step | average % | base % | novel % |", "|---|---|---|---|---|"]
+             f"{p['foundation']['planner']}. {args.note}\n", "| run | step | average % | base % | novel % |", "|---|---|---|---|---|"]
     fig, ax = new_figure(1, 1, figsize=(5.5, 3.6))
     for run, points in curves.items():
         points.sort()

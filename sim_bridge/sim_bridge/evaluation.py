@@ -249,8 +249,9 @@ def combine_reports(reports: list[dict], labels: list[str] | None = None) -> dic
             raise ValueError(f"report {k} was made on other episodes: {theirs} vs {protocol}")
         for name, m in r["models"].items():
             name = next(names) if names is not None else name
-            models[name if name not in models else f"{name}-{len(models) + 1}"] = {
-                **m, "sampling_steps": r["protocol"]["sampling_steps"]}
+            # A combined report keeps each model's sampling steps; a plain one has them in its protocol.
+            steps = m["sampling_steps"] if "sampling_steps" in m else r["protocol"]["sampling_steps"]
+            models[name if name not in models else f"{name}-{len(models) + 1}"] = {**m, "sampling_steps": steps}
     return _ranked({"protocol": protocol, "models": models})
 
 
