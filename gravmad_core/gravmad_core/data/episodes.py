@@ -19,6 +19,7 @@ episode always gives the same bytes. `np.load` reads members lazily.
 from __future__ import annotations
 
 import fcntl
+import functools
 import io
 import json
 import os
@@ -108,12 +109,16 @@ class EpisodeReader:
         """(T, ...) low-dimensional member `key`: KeyError when absent, EpisodeFormatError when it
         is not a finite number per frame (a damaged file)."""
         value = self._member(f"low_dim.{key}")
-        frames = len(self._member("low_dim.time"))
+        frames = self._frame_count
         if value.ndim == 0 or len(value) != frames:
             raise EpisodeFormatError(f"{self.path}: low_dim.{key} has shape {value.shape}, expected {frames} frames")
         return value
 
-    @property
+    @functools.cached_property
+    def _frame_count(self) -> int:
+        return len(self._member("low_dim.time"))
+
+    @functools.cached_property
     def image_frames(self) -> np.ndarray:
         return self._member("image_frames")
 
