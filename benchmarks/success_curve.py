@@ -20,9 +20,6 @@ from gravmad_core.fileio import atomic_write_bytes
 from gravmad_core.viz.figures import new_figure, save_png
 from sim_bridge.evaluation import combine_reports
 
-NOVEL = {"close_drawer", "open_drawer_small", "push_button_light", "meat_on_grill", "close_jar_banana",
-         "close_jar_distractor", "condition_block", "stack_cups_blocks"}
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -42,11 +39,9 @@ def main() -> None:
     tasks = combined["protocol"]["tasks"]
     curves: dict[str, list[tuple[int, float, float, float]]] = defaultdict(list)
     for (run, step), model in zip(zip(args.runs, args.steps), combined["models"].values()):
-        rate = {t: model["tasks"][t]["success_mean"] for t in tasks}
-        base = [rate[t] for t in tasks if t not in NOVEL]
-        novel = [rate[t] for t in tasks if t in NOVEL]
-        mean = lambda v: 100 * sum(v) / len(v) if v else float("nan")  # noqa: E731
-        curves[run].append((step, 100 * model["average_success"], mean(base), mean(novel)))
+        group = {g: 100 * model["groups"][g]["success"] if g in model["groups"] else float("nan")
+                 for g in ("base", "novel")}
+        curves[run].append((step, 100 * model["average_success"], group["base"], group["novel"]))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     p = combined["protocol"]

@@ -30,7 +30,7 @@ from gravmad_core.model.inference import KeyposePredictor
 
 from . import foundation_glue as glue
 from .expert import ExpertFailed, ExpertRunner
-from .tasks import UnknownTaskError, make_task, task_class
+from .tasks import TASK_GROUPS, UnknownTaskError, make_task, task_class
 from .tasks.base import Waypoint
 from .world.world import World
 
@@ -256,25 +256,50 @@ def combine_reports(reports: list[dict], labels: list[str] | None = None) -> dic
 
 
 def _ranked(report: dict) -> dict:
+    """Average ranks (1 = best, ties share) over all tasks, and success and rank per task group
+    (the paper's tables: base, novel, additional) over the group's tasks in the report."""
     tasks = report["protocol"]["tasks"]
     models = report["models"].values()
     success = np.array([[m["tasks"][t]["success_mean"] for t in tasks] for m in models])
     ranks = np.stack([rankdata(-success[:, j]) for j in range(len(tasks))], axis=1)
-    for m, row in zip(models, ranks):
-        m["average_rank"] = float(row.mean())
+    for k, m in enumerate(models):
+        m["average_rank"] = float(ranks[k].mean())
+        m["groups"] = {g: {"success": float(success[k, cols].mean()), "rank": float(ranks[k, cols].mean())}
+                       for g, cols in _group_columns(tasks).items()}
     return report
 
 
+def _group_columns(tasks: list[str]) -> dict[str, list[int]]:
+    """Each task group's columns among `tasks` (tasks of no group: 'other'), empty groups left out."""
+    columns = {g: [j for j, t in enumerate(tasks) if t in members] for g, members in TASK_GROUPS.items()}
+    columns["other"] = [j for j, t in enumerate(tasks) if not any(t in m for m in TASK_GROUPS.values())]
+    return {g: cols for g, cols in columns.items() if cols}
+
+
 def report_table(report: dict) -> str:
-    """The paper-style Markdown table: success % (mean +- std over seeds) per task."""
+    """The paper-style Markdown tables: success % (mean +- std over seeds) per task, one table
+    per task group with its average and average rank, then the groups side by side when the
+    report has several."""
     tasks = report["protocol"]["tasks"]
-    lines = ["| model | " + " | ".join(tasks) + " | average | avg. rank |",
-             "|---" * (len(tasks) + 3) + "|"]
-    for name, m in report["models"].items():
-        cells = [f"{100 * m['tasks'][t]['success_mean']:.1f} ± {100 * m['tasks'][t]['success_std']:.1f}" for t in tasks]
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {100 * m['average_success']:.1f} | "
-                     f"{m['average_rank']:.2f} |")
-    return "\n".join(lines)
+    tables = []
+    groups = _group_columns(tasks)
+    for g, cols in groups.items():
+        names = [tasks[j] for j in cols]
+        lines = [f"| model ({g}) | " + " | ".join(names) + " | average | avg. rank |", "|---" * (len(names) + 3) + "|"]
+        for name, m in report["models"].items():
+            cells = [f"{100 * m['tasks'][t]['success_mean']:.1f} ± {100 * m['tasks'][t]['success_std']:.1f}" for t in names]
+            lines.append(f"| {name} | " + " | ".join(cells) + f" | {100 * m['groups'][g]['success']:.1f} | "
+                         f"{m['groups'][g]['rank']:.2f} |")
+        tables.append("\n".join(lines))
+    if len(groups) > 1:
+        lines = ["| model | " + " | ".join(f"{g} average" for g in groups) + " | all tasks | avg. rank |",
+                 "|---" * (len(groups) + 3) + "|"]
+        for name, m in report["models"].items():
+            cells = [f"{100 * m['groups'][g]['success']:.1f}" for g in groups]
+            lines.append(f"| {name} | " + " | ".join(cells) + f" | {100 * m['average_success']:.1f} | "
+                         f"{m['average_rank']:.2f} |")
+        tables.append("\n".join(lines))
+    return "\n\n".join(tables)
 
 
 def eval_command(report: dict, name: str) -> str:

@@ -151,3 +151,27 @@ def test_separate_evaluations_combine_with_ranks():
     assert list(combined["models"]) == ["x", "y", "z"] and combined["models"]["y"]["average_rank"] == 2.0
     with pytest.raises(ValueError, match="2 labels for 3 models"):
         combine_reports([two, report([0.5, 0.2])], ["x", "y"])
+
+
+def test_reports_average_and_rank_each_task_group():
+    from sim_bridge.evaluation import combine_reports, report_table
+    from sim_bridge.tasks import TASK_GROUPS, expand_tasks
+
+    tasks = ["open_drawer", "close_jar", "close_drawer"]  # two base tasks, one novel
+
+    def report(success: list[float]) -> dict:
+        per_task = {t: {"success_mean": s, "success_std": 0.0} for t, s in zip(tasks, success)}
+        protocol = {"tasks": tasks, "episodes": 5, "seeds": 1, "sampling_steps": None, "foundation": {"detector": "manual"}}
+        return {"protocol": protocol, "models": {"gravmad": {"tasks": per_task, "average_success": sum(success) / 3}}}
+
+    combined = combine_reports([report([1.0, 0.5, 0.0]), report([0.0, 0.5, 1.0])], ["x", "y"])
+    x, y = combined["models"].values()
+    assert x["groups"] == {"base": {"success": 0.75, "rank": 1.25}, "novel": {"success": 0.0, "rank": 2.0}}
+    assert y["groups"]["novel"] == {"success": 1.0, "rank": 1.0} and y["groups"]["base"]["rank"] == 1.75
+    table = report_table(combined)
+    assert "| model (base) | open_drawer | close_jar | average | avg. rank |" in table
+    assert "| x | 0.0 ± 0.0 | 0.0 | 2.00 |" in table
+    assert "| y | 25.0 | 100.0 | 50.0 | 1.50 |" in table  # the groups side by side, then all tasks
+    assert expand_tasks(["novel", "close_drawer", "base"]) == TASK_GROUPS["novel"] + TASK_GROUPS["base"]
+    with pytest.raises(KeyError, match="no_such_task"):
+        expand_tasks(["base", "no_such_task"])

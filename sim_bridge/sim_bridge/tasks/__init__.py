@@ -18,17 +18,16 @@ from .pour import PourFromCupToCup
 from .slide_block import SlideBlockToColorTarget
 from .wine import PlaceWineAtRackLocation
 
-TASKS: dict[str, type[Task]] = {
-    t.name: t
-    for t in (
-        OpenDrawer, SlideBlockToColorTarget, PushButtons, MeatOffGrill,  # base
-        CloseJar, LightBulbIn, PutItemInDrawer, StackBlocks, InsertOntoSquarePeg, StackCups, PlaceCups,
-        PlaceWineAtRackLocation,
-        CloseDrawer, OpenDrawerSmall, PushButtonLight, MeatOnGrill,  # novel
-        CloseJarBanana, CloseJarDistractor, ConditionBlock, StackCupsBlocks,
-        PushButtonsShape, ButtonCloseJar, PourFromCupToCup,  # additional novel
-    )
+# The paper's task groups: trained on (Table 1), generalization (Table 2), the appendix's extra novel tasks.
+_GROUPS: dict[str, tuple[type[Task], ...]] = {
+    "base": (OpenDrawer, SlideBlockToColorTarget, PushButtons, MeatOffGrill, CloseJar, LightBulbIn, PutItemInDrawer,
+             StackBlocks, InsertOntoSquarePeg, StackCups, PlaceCups, PlaceWineAtRackLocation),
+    "novel": (CloseDrawer, OpenDrawerSmall, PushButtonLight, MeatOnGrill, CloseJarBanana, CloseJarDistractor,
+              ConditionBlock, StackCupsBlocks),
+    "additional": (PushButtonsShape, ButtonCloseJar, PourFromCupToCup),
 }
+TASK_GROUPS: dict[str, tuple[str, ...]] = {g: tuple(t.name for t in ts) for g, ts in _GROUPS.items()}
+TASKS: dict[str, type[Task]] = {t.name: t for ts in _GROUPS.values() for t in ts}
 
 # The paper's first four base tasks and their four novel counterparts: the set the foundation,
 # the policy and the node graph were built and measured on.
@@ -48,9 +47,27 @@ def task_class(name: str) -> type[Task]:
         raise UnknownTaskError(name) from None
 
 
+def expand_tasks(names: list[str] | tuple[str, ...]) -> tuple[str, ...]:
+    """Task names, with group names (TASK_GROUPS: base, novel, additional) replaced by their
+    tasks, in order, without repeats."""
+    out: list[str] = []
+    for name in names:
+        for t in TASK_GROUPS.get(name, (name,)):
+            task_class(t)
+            if t not in out:
+                out.append(t)
+    return tuple(out)
+
+
+def task_group(name: str) -> str:
+    """The group a task belongs to (TASK_GROUPS)."""
+    return next(g for g, ts in TASK_GROUPS.items() if task_class(name).name in ts)
+
+
 def make_task(name: str, world: World, variation: int, seed: int) -> Task:
     """Build task `name` (variation, seed) in `world` (which is reset first)."""
     return task_class(name)(world, variation, seed)
 
 
-__all__ = ["CORE_TASKS", "TASKS", "LayoutError", "ObjectInfo", "Task", "TaskKind", "UnknownTaskError", "Waypoint", "make_task", "task_class"]
+__all__ = ["CORE_TASKS", "TASKS", "TASK_GROUPS", "LayoutError", "ObjectInfo", "Task", "TaskKind", "UnknownTaskError", "Waypoint", "expand_tasks", "make_task",
+           "task_class", "task_group"]
