@@ -21,7 +21,6 @@
   <exec_depend>gravmad_interfaces</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <exec_depend>sim_bridge</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

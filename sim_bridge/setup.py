@@ -13,7 +13,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
     ],
-    install_requires=["setuptools", "gravmad-core"],
+    install_requires=["setuptools", "gravmad-core", "gravmad-nodes"],
     zip_safe=True,
     maintainer="GravMAD-ROS developers",
     maintainer_email="dev@gravmad-ros.org",

@@ -194,18 +194,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args.episode = bool(args.task or args.instruction)
     if args.episode and "policy" not in args.node_list:
         parser.error("--task/--instruction run an episode: the graph needs the policy node")
-    if args.task:
-        from sim_bridge.tasks import UnknownTaskError, task_class
-
-        try:
-            args.params["policy"].append(f"max_steps:={task_class(args.task).max_steps}")
-        except UnknownTaskError as e:
-            parser.error(str(e))
     for item in args.param:
         node, sep, rest = item.partition(":")
         if not sep or node not in args.node_list or ":=" not in rest:
             parser.error(f"--param {item!r}: expected NODE:NAME:=VALUE with a started node")
         args.params[node].append(rest)
+    # The bridge knows the tasks (bringup runs on a real robot without the simulator): it refuses
+    # an unknown one at the reset and tells its step limit, which the episode gives the policy
+    # unless -p policy:max_steps:=N set one.
+    args.task_max_steps = bool(args.task) and not any(p.startswith("max_steps:=") for p in args.params["policy"])
     return args
 
 
@@ -227,8 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     def alive() -> bool:
         return not bringup.stopping and all(p.poll() is None for p in bringup.procs.values())
 
-    code = run_one_episode(args.instruction, args.task, args.variation, args.seed, Path(args.gif),
-                           args.episode_timeout, alive, bringup.say)
+    code = run_one_episode(args.instruction, args.task, args.variation, args.seed, args.task_max_steps,
+                           Path(args.gif), args.episode_timeout, alive, bringup.say)
     return bringup.stop() or code
 
 

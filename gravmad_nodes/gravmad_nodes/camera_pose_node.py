@@ -16,7 +16,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo
 
-from sim_bridge.node_main import run_node
+from .node_main import run_node
 
 
 class CameraPoseNode(Node):

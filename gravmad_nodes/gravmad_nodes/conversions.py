@@ -49,6 +49,14 @@ def image_to_numpy(msg: Image) -> np.ndarray:
     return image[..., 0] if channels == 1 else image
 
 
+def numpy_to_image(array: np.ndarray, encoding: str, header: Header) -> Image:
+    """Image of a contiguous (H, W) or (H, W, C) array (little-endian)."""
+    array = np.ascontiguousarray(array)
+    h, w = array.shape[:2]
+    return Image(header=header, height=h, width=w, encoding=encoding, is_bigendian=0,
+                 step=array.strides[0], data=array.tobytes())
+
+
 def depth_to_metres(msg: Image) -> np.ndarray:
     """(H, W) float32 metres of an aligned depth image (32FC1 metres or 16UC1 millimetres)."""
     if msg.encoding not in ("32FC1", "16UC1", "mono16"):

@@ -32,11 +32,10 @@ from gravmad_core.foundation.viz import draw_context
 from gravmad_core.motion import panda
 from gravmad_interfaces.msg import SceneContext
 from gravmad_interfaces.srv import Detect
-from sim_bridge.bridge_node import numpy_to_image
-from sim_bridge.node_main import run_node
 
-from .conversions import context_markers, context_to_msg, ground_truth_from_msg
+from .conversions import context_markers, context_to_msg, ground_truth_from_msg, numpy_to_image
 from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput
+from .node_main import run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .status import LATCHED, StatusReporter
 

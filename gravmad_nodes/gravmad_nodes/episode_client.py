@@ -11,9 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
@@ -49,6 +51,7 @@ class EpisodeClient:
         self.node.create_subscription(RunEpisode.Result, "/policy/episode_result", self._on_result, LATCHED)
         self._instruction = self.node.create_publisher(String, "/task_instruction", LATCHED)
         self._reset = self.node.create_client(ResetTask, "/sim_bridge/reset_task")
+        self._policy_parameters = self.node.create_client(SetParameters, "/policy/set_parameters")
         self._needed = [self.node.create_client(t, n) for t, n in ((Detect, "detect"), (Plan, "plan"),
                                                                     (MakeGravMap, "make_gravmap"))]
         self._execute = ActionClient(self.node, ExecuteKeypose, "execute_keypose", **ACTION_QOS_ARGS)
@@ -72,7 +75,7 @@ class EpisodeClient:
     def wait_ready(self, timeout: float, alive: Callable[[], bool], reset: bool) -> str | None:
         """None once the graph serves everything an episode needs; else what is missing."""
         deadline = time.monotonic() + timeout
-        clients = self._needed + ([self._reset] if reset else [])
+        clients = self._needed + ([self._reset, self._policy_parameters] if reset else [])
         while time.monotonic() < deadline and alive():
             missing = [c.srv_name for c in clients if not c.service_is_ready()]
             if not self._execute.server_is_ready():
@@ -87,6 +90,13 @@ class EpisodeClient:
     def reset(self, task: str, variation: int, seed: int, timeout: float) -> ResetTask.Response:
         """The bridge's answer; CallFailed without one within ``timeout`` s."""
         return call_service(self._reset, ResetTask.Request(task=task, variation=variation, seed=seed), timeout)
+
+    def set_max_steps(self, max_steps: int, timeout: float) -> str | None:
+        """Give the policy this keypose limit: None once set, else the policy's reason;
+        CallFailed without an answer within ``timeout`` s."""
+        request = SetParameters.Request(parameters=[Parameter("max_steps", value=max_steps).to_parameter_msg()])
+        (result,) = call_service(self._policy_parameters, request, timeout).results
+        return None if result.successful else result.reason
 
     def run(self, instruction: str, timeout: float, alive: Callable[[], bool]) -> RunEpisode.Result | None:
         """Publish the instruction; the first episode result that arrives after it (None on timeout)."""
@@ -116,9 +126,10 @@ def report(result: RunEpisode.Result) -> str:
     return "\n".join(lines)
 
 
-def run_one_episode(instruction: str | None, task: str | None, variation: int, seed: int, gif: Path,
-                    timeout: float, alive: Callable[[], bool], say: Callable[[str], None]) -> int:
-    """0 on success, 1 on a failed episode, 2 when the graph could not run it."""
+def run_one_episode(instruction: str | None, task: str | None, variation: int, seed: int, task_max_steps: bool,
+                    gif: Path, timeout: float, alive: Callable[[], bool], say: Callable[[str], None]) -> int:
+    """0 on success, 1 on a failed episode, 2 when the graph could not run it. With ``task_max_steps``
+    the policy gets the task's keypose limit, as the bridge reports it at the reset."""
     client = EpisodeClient()
     try:
         missing = client.wait_ready(180.0, alive, reset=bool(task))
@@ -128,11 +139,15 @@ def run_one_episode(instruction: str | None, task: str | None, variation: int, s
         if task:
             try:
                 reset = client.reset(task, variation, seed, 60.0)
+                refused = client.set_max_steps(reset.max_steps, 60.0) if reset.success and task_max_steps else None
             except CallFailed as e:
                 say(f"[episode] error: {e}")
                 return 2
             if not reset.success:
                 say(f"[episode] error: reset refused: {reset.message}")
+                return 2
+            if refused:
+                say(f"[episode] error: the policy refused max_steps {reset.max_steps}: {refused}")
                 return 2
             instruction = instruction or reset.instruction
         say(f"[episode] instruction: {instruction!r}")

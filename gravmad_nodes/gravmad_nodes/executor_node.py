@@ -36,10 +36,10 @@ from gravmad_core.motion.keypose import KeyposePlanner, PlanningError, TargetRef
 from gravmad_core.motion.scene import RobotShape, SceneConfig, scene_from_obstacles, scene_from_points, target_region
 from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.msg import Keypose
-from sim_bridge.node_main import run_node
 
 from .conversions import markers_to_obstacles, pose_to_arrays, seconds_to_duration, trajectory_to_msg
 from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
+from .node_main import run_node
 from .parameters import check_ranges
 from .qos import ACTION_QOS_ARGS
 from .status import LATCHED, StatusReporter

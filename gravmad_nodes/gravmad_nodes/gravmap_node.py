@@ -28,10 +28,10 @@ from gravmad_core.geometry.workspace import WORKSPACE, WorkspaceBounds
 from gravmad_core.gravmap import GravMapConfig, GravMapError, GravMapGenerator
 from gravmad_core.model.checkpoint import CheckpointError, read_checkpoint_meta
 from gravmad_interfaces.srv import MakeGravMap
-from sim_bridge.node_main import run_node
 
 from .conversions import gravmap_to_cloud, sub_goal_from_msg
 from .inputs import CameraInput, InputTimeout
+from .node_main import run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .status import LATCHED, StatusReporter
 

@@ -18,9 +18,9 @@ from rclpy.node import Node
 
 from gravmad_core.foundation import FoundationSettings, build_foundation
 from gravmad_interfaces.srv import Plan
-from sim_bridge.node_main import run_node
 
 from .conversions import context_from_msg, sub_goal_to_msg
+from .node_main import run_node
 from .status import StatusReporter
 
 class PlannerNode(Node):

@@ -55,10 +55,10 @@ from gravmad_interfaces.action import ExecuteKeypose, RunEpisode
 from gravmad_interfaces.msg import Keypose, StageTiming
 from gravmad_interfaces.srv import CheckSuccess, Detect, MakeGravMap, ResetTask
 from gravmad_interfaces.srv import Plan as PlanSrv
-from sim_bridge.node_main import run_node
 
 from .conversions import joint_arrays, sub_goal_from_msg, sub_goal_to_msg
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
+from .node_main import run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import ACTION_QOS_ARGS
 from .service_call import CallFailed, call_service

@@ -33,9 +33,10 @@ from gravmad_core.motion.collision import Obstacle
 from gravmad_core.motion.trajectory import JointTrajectory
 from gravmad_interfaces.msg import DetectedObject, SceneContext
 from gravmad_interfaces.srv import CheckSuccess, ResetTask
+from gravmad_nodes.conversions import numpy_to_image
+from gravmad_nodes.node_main import run_node
 
 from .foundation_glue import TABLE_HEIGHT
-from .node_main import run_node
 from .tasks import Task, make_task
 from .world.world import CONTROL_DT, World
 
@@ -53,14 +54,6 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 
 class TrajectoryRejected(ValueError):
     """A command that is not executed; the message says why."""
-
-
-def numpy_to_image(array: np.ndarray, encoding: str, header: Header) -> Image:
-    """Image of a contiguous (H, W) or (H, W, C) array (little-endian)."""
-    array = np.ascontiguousarray(array)
-    h, w = array.shape[:2]
-    return Image(header=header, height=h, width=w, encoding=encoding, is_bigendian=0,
-                 step=array.strides[0], data=array.tobytes())
 
 
 def parse_arm_trajectory(msg: JointTrajectoryMsg, q_now: np.ndarray) -> JointTrajectory | None:

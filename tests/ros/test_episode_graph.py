@@ -21,6 +21,7 @@ import pytest
 from action_msgs.msg import GoalStatus
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.srv import GetParameters
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from ros_helpers import Graph, call, make_tiny_checkpoint, wait_for, wait_future
@@ -37,6 +38,7 @@ from gravmad_interfaces.srv import ResetTask
 from gravmad_nodes.bringup import GRAPHS, node_command
 from gravmad_nodes.conversions import joint_arrays
 from gravmad_nodes.episode_client import run_one_episode
+from sim_bridge.tasks import task_class
 
 TASK, VARIATION, SEED = "push_button_light", 0, 3
 INSTRUCTION = "press the button whose color matches the light"  # plans in every scene of the task
@@ -377,11 +379,15 @@ def test_bringup_episode_client_runs_the_task_to_the_end(procs, client, tmp_path
     """What `gravmad-bringup --task` does once its graph is up: reset, instruction, result, GIF."""
     lines: list[str] = []
     gif = tmp_path / "front.gif"
-    code = run_one_episode(None, TASK, VARIATION, SEED, gif, 180.0, lambda: True, lines.append)
+    code = run_one_episode(None, TASK, VARIATION, SEED, True, gif, 180.0, lambda: True, lines.append)
     text = "\n".join(lines)
     assert code in (0, 1), text
     assert "[episode] instruction: '" in text, text
     assert "success: " in text and "policy" in text and gif.stat().st_size > 0, text
+    # The bridge's reset told the task's step limit, and the policy got it.
+    get = client.node.create_client(GetParameters, "/policy/get_parameters")
+    (limit,) = call(get, GetParameters.Request(names=["max_steps"]), 30.0, "the policy's max_steps").values
+    assert limit.integer_value == task_class(TASK).max_steps
     procs.assert_alive()
 
 

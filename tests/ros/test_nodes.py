@@ -132,8 +132,8 @@ def test_parts_stamped_in_the_future_do_not_hide_the_real_frames(graph) -> None:
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo
 
+    from gravmad_nodes.conversions import numpy_to_image
     from gravmad_nodes.inputs import CameraInput
-    from sim_bridge.bridge_node import numpy_to_image
 
     camera = CameraInput(graph.node("reader"), "camera_fuzz", lambda *a, **k: None, ReentrantCallbackGroup(),
                          rgb=False)
