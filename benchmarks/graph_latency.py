@@ -3,11 +3,11 @@ success, with the same checkpoint, tasks, variations and seeds.
 
     .venv/bin/python benchmarks/graph_latency.py --checkpoint models/gravmad_base4 --episodes 10
 
-In-process is `gravmad eval`'s loop (sim_bridge.evaluation.run_episode), its stages timed by
+In-process is `gravmad-sim eval`'s loop (sim_bridge.evaluation.run_episode), its stages timed by
 wrapping the core calls it makes; the graph is `gravmad-bringup --graph sim` (one process per
 node) driven by run_episode goals. Both re-seed the policy per episode the same way (the
 policy node's rule: seed = the episode's seed), so both sample from the same generator state.
-Episode seeds follow `gravmad eval`: 10_000 + i, variation i mod the task's count.
+Episode seeds follow `gravmad-sim eval`: 10_000 + i, variation i mod the task's count.
 
 Stages: detect, plan, policy (inference; it builds its own GravMap, as in training), gravmap
 (in-process: the GravMap inside the policy stage; graph: the GravMap node's call, made in

@@ -3,7 +3,7 @@ front-camera observations of the 8 first tasks, with 1 and 2 torch threads.
 
     .venv/bin/python benchmarks/inference_speed.py --checkpoint models/gravmad_base4 --observations 16
 
-One keypose = what the policy node and `gravmad eval` do per step (KeyposePredictor.predict):
+One keypose = what the policy node and `gravmad-sim eval` do per step (KeyposePredictor.predict):
 the point cloud from RGB-D, its subsample, the GravMap of the sub-goal, the scene and
 language encoding, and the denoising chain. The instruction's token embeddings are cached
 after the first call (the model is frozen), as in an episode. Writes

@@ -1,8 +1,8 @@
 """Success of trained policies in the simulated tasks, side by side as the paper's tables:
-combines `gravmad eval --out DIR` reports made separately on the same episodes.
+combines `gravmad-sim eval --out DIR` reports made separately on the same episodes.
 
-    .venv/bin/gravmad eval --checkpoint models/gravmad_base4 --tasks ... --out runs/eval/gravmad
-    .venv/bin/gravmad eval --checkpoint runs/3dda_base4/checkpoint --tasks ... --out runs/eval/3dda
+    .venv/bin/gravmad-sim eval --checkpoint models/gravmad_base4 --tasks ... --out runs/eval/gravmad
+    .venv/bin/gravmad-sim eval --checkpoint runs/3dda_base4/checkpoint --tasks ... --out runs/eval/3dda
     .venv/bin/python benchmarks/policy_success.py --reports runs/eval/gravmad runs/eval/3dda \
         --labels GravMAD "3D Diffuser Actor" --note "..."
 
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reports", nargs="+", required=True, help="folders written by gravmad eval --out")
+    parser.add_argument("--reports", nargs="+", required=True, help="folders written by gravmad-sim eval --out")
     parser.add_argument("--labels", nargs="+", help="a name for each model, in the reports' order")
     parser.add_argument("--note", default="", help="what the reader must know: machine, load, departures")
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "policy_success"))

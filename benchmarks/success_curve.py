@@ -1,4 +1,4 @@
-"""Success against training steps: one line per run, from `gravmad eval --out DIR` reports made
+"""Success against training steps: one line per run, from `gravmad-sim eval --out DIR` reports made
 on the same episodes, each model of them a checkpoint of a run at some step.
 
     .venv/bin/python benchmarks/success_curve.py --reports runs/eval_a runs/eval_b \\
@@ -23,7 +23,7 @@ from sim_bridge.evaluation import combine_reports
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reports", nargs="+", required=True, help="folders written by gravmad eval --out")
+    parser.add_argument("--reports", nargs="+", required=True, help="folders written by gravmad-sim eval --out")
     parser.add_argument("--runs", nargs="+", required=True, help="the run of each model, in the reports' order")
     parser.add_argument("--steps", nargs="+", type=int, required=True, help="the training step of each model")
     parser.add_argument("--out", required=True)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Set up (if needed) and run the main job headless: the whole node graph in simulation on the
 # shipped default model, one episode from an instruction on /task_instruction to the end.
-# The executor plans with the table as its only obstacle, as `gravmad eval` does (the policy's
+# The executor plans with the table as its only obstacle, as `gravmad-sim eval` does (the policy's
 # keyposes grasp and push objects); -p executor:scene_source:=pointcloud plans around the camera's
 # point cloud instead.
 set -euo pipefail

@@ -9,8 +9,7 @@ from __future__ import annotations
 import argparse
 
 from .command import run_command
-from .foundation.plan_command import add_plan_parser
-from .model.cli import add_eval_parser, add_train_parser
+from .model.cli import add_train_parser
 from .viz.cli import add_viz_parser
 
 
@@ -18,9 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gravmad", description="GravMAD: sub-goals, GravMaps, the policy.")
     subparsers = parser.add_subparsers(dest="command", required=True)
     add_viz_parser(subparsers)
-    add_plan_parser(subparsers)
     add_train_parser(subparsers)
-    add_eval_parser(subparsers)
     return parser
 
 

@@ -1,7 +1,7 @@
 """The policy node: the orchestrator of an episode (`ros2 run gravmad_nodes policy_node`).
 
 An instruction on /task_instruction (std_msgs/String, reliable, transient local) or a
-`run_episode` action goal starts an episode, the same steps as `gravmad eval`
+`run_episode` action goal starts an episode, the same steps as `gravmad-sim eval`
 (sim_bridge.evaluation.run_episode) over DDS:
 
     [reset the simulated task] -> detect -> plan -> until done or the step limit:
@@ -65,7 +65,7 @@ from .service_call import CallFailed, call_service
 from .status import LATCHED, StatusReporter
 
 # Fingers at least this wide (m each) after a close command hold something: the joint-state
-# form of sim_bridge.foundation_glue.is_holding, which `gravmad eval` asks the simulator.
+# form of sim_bridge.foundation_glue.is_holding, which `gravmad-sim eval` asks the simulator.
 HOLD_GAP = 0.002
 OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
 STALE_MARGIN_NS = 1_000_000_000  # clocks of the publisher's and this machine may differ by this much

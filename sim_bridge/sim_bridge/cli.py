@@ -1,4 +1,5 @@
-"""`gravmad-sim`: the simulated world from the command line (tasks, demos, recording)."""
+"""`gravmad-sim`: the simulated world from the command line (tasks, demos, recording, planning in a
+simulated scene, policy evaluation): every command that needs the simulator."""
 
 from __future__ import annotations
 
@@ -14,7 +15,9 @@ from gravmad_core.data.episodes import FolderBusyError
 from gravmad_core.fileio import write_gif
 
 from .collect import CollectConfig, CollectionError, collect
+from .eval_command import add_eval_parser
 from .expert import ExpertFailed, ExpertRunner
+from .plan_command import add_plan_parser
 from .tasks import TASKS, UnknownTaskError, make_task, task_class
 from .world.cameras import default_camera_specs
 from .world.world import World
@@ -129,12 +132,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--image-size", type=int, default=256)
     s.set_defaults(func=cmd_scenes)
+
+    add_plan_parser(sub)
+    add_eval_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> None:
     run_command("gravmad-sim", build_parser().parse_args(argv),
-                (CollectionError, UnknownTaskError, FolderBusyError, ValueError))
+                (CollectionError, UnknownTaskError, FolderBusyError, ValueError, OSError))
 
 
 if __name__ == "__main__":

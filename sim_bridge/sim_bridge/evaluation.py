@@ -303,12 +303,12 @@ def report_table(report: dict) -> str:
 
 
 def eval_command(report: dict, name: str) -> str:
-    """The `gravmad eval` command line that reproduces one model's rows of a report."""
+    """The `gravmad-sim eval` command line that reproduces one model's rows of a report."""
     p, m = report["protocol"], report["models"][name]
     steps = m.get("sampling_steps", p.get("sampling_steps"))
     f = p["foundation"]
-    return (f"gravmad eval --checkpoint {m['checkpoint']} --tasks {' '.join(p['tasks'])} --episodes {p['episodes']} "
-            f"--seeds {p['seeds']}" + (f" --sampling-steps {steps}" if steps else "")
+    return (f"gravmad-sim eval --checkpoint {m['checkpoint']} --tasks {' '.join(p['tasks'])} "
+            f"--episodes {p['episodes']} --seeds {p['seeds']}" + (f" --sampling-steps {steps}" if steps else "")
             + f" --detector {f['detector']} --planner {f['planner']}")
 
 

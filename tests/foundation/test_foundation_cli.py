@@ -1,4 +1,4 @@
-"""`gravmad plan`: the command end to end through the `gravmad` dispatcher (the real
+"""`gravmad-sim plan`: the command end to end through the `gravmad-sim` dispatcher (the real
 simulator), its pictures, and its exit statuses."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import cv2
 import pytest
 
-from gravmad_core.cli import main
+from sim_bridge.cli import main
 
 
 def test_plan_prints_context_subtasks_subgoals_and_writes_pictures(tmp_path, capsys):

@@ -132,7 +132,7 @@ def test_progress_follows_a_real_expert_run(world, name, variation, seed):
 
 
 def test_core_library_does_not_import_the_simulator():
-    code = ("import sys, gravmad_core.foundation.plan_command, gravmad_core.foundation.llm_backend; "
+    code = ("import sys, gravmad_core.cli, gravmad_core.foundation.llm_backend; "
             "assert 'sim_bridge' not in sys.modules and 'rclpy' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
 

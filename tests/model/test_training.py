@@ -101,14 +101,6 @@ def test_checkpoints_roll_out_and_compare(tmp_path, recordings):
     assert len(list((tmp_path / "gifs").glob("gravmad_push_button_light_v0_s10000.gif"))) == 1
 
 
-def test_bad_eval_arguments_are_one_clear_error(tmp_path):
-    for args, message in ((["--checkpoint", str(tmp_path), "--tasks", "no_such_task"], "no_such_task"),
-                          (["--checkpoint", str(tmp_path / "none"), "--tasks", "push_buttons"], "no checkpoint here")):
-        proc = subprocess.run([sys.executable, "-m", "gravmad_core.cli", "eval", *args],
-                              capture_output=True, text=True, timeout=120)
-        assert proc.returncode == 2 and message in proc.stderr, proc.stderr
-
-
 def test_bad_train_config_is_one_clear_error(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("data: [x]\nout: y\nlearning_rat: 3\n")

@@ -87,3 +87,11 @@ def test_list_names_every_task():
     proc = run("list")
     assert proc.returncode == 0
     assert "push_button_light" in proc.stdout and "max_steps=3" in proc.stdout
+
+
+def test_bad_eval_arguments_are_one_clear_error(tmp_path):
+    for args, message in ((["--checkpoint", str(tmp_path), "--tasks", "no_such_task"], "no_such_task"),
+                          (["--checkpoint", str(tmp_path / "none"), "--tasks", "push_buttons"], "no checkpoint here")):
+        proc = run("eval", *args)
+        assert proc.returncode == 2 and len(error_lines(proc)) == 1 and message in error_lines(proc)[0], proc.stderr
+        assert "Traceback" not in proc.stderr

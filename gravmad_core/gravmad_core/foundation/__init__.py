@@ -7,7 +7,8 @@ progress tracker that walks them.
   fused RGB-D; selector.py: the offline mark selector);
 - planner.py + grammar.py + composer.py: the offline planner and composer;
 - llm.py + llm_backend.py + prompts.py: the same over any OpenAI-compatible endpoint;
-- pipeline.py: the backends chosen by name; progress.py, viz.py, plan_command.py (`gravmad plan`).
+- pipeline.py: the backends chosen by name; progress.py, viz.py (`gravmad-sim plan` runs them in a
+  simulated scene).
 """
 
 from .composer import ComposeError, TargetSpec, realize

@@ -1,5 +1,5 @@
 """From an observation to the next keypose, with the inputs built exactly as in training
-(`gravmad_core.data.dataset`): one predictor for `gravmad eval` and the policy node."""
+(`gravmad_core.data.dataset`): one predictor for `gravmad-sim eval` and the policy node."""
 
 from __future__ import annotations
 

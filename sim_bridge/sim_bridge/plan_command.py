@@ -1,12 +1,12 @@
-"""`gravmad plan`: instruction + simulated scene -> context, sub-tasks and sub-goals.
+"""`gravmad-sim plan`: instruction + simulated scene -> context, sub-tasks and sub-goals.
 
-    gravmad plan "open the bottom drawer" --task open_drawer --variation 0 --seed 0 \
+    gravmad-sim plan "open the bottom drawer" --task open_drawer --variation 0 --seed 0 \
         [--detector manual|som] [--selector offline|vlm] [--planner offline|llm] [--viz OUT]
 
-The command builds the scene in the simulator, so it imports sim_bridge, lazily, inside
-`run_plan`: the gravmad_core library itself never imports the simulator. Exit status 0
-with a plan, 1 when the plan is refused (the reason is printed); a usage error raises
-ValueError, which the `gravmad` dispatcher prints as one line with exit status 2.
+The core's detector and planner on a scene the simulator builds (foundation_glue converts
+at the boundary). Exit status 0 with a plan, 1 when the plan is refused (the reason is
+printed); a usage error raises ValueError, which `gravmad-sim` prints as one line with
+exit status 2.
 """
 
 from __future__ import annotations
@@ -19,16 +19,18 @@ import cv2
 import numpy as np
 
 from gravmad_core.fileio import atomic_write_bytes
+from gravmad_core.foundation.detector import DetectionError, SomDetector
+from gravmad_core.foundation.llm import LlmError
+from gravmad_core.foundation.pipeline import FoundationSettings, build_foundation
+from gravmad_core.foundation.som import mosaic
+from gravmad_core.foundation.viz import draw_context, draw_subgoals
 
-from .detector import DetectionError, SomDetector
-from .llm import LlmError
-from .pipeline import FoundationSettings, build_foundation
-from .som import mosaic
-from .viz import draw_context, draw_subgoals
+from . import foundation_glue as glue
+from .tasks import UnknownTaskError, make_task, task_class
 
 
 def add_plan_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add the `plan` subcommand to a `gravmad` argparse dispatcher."""
+    """Add the `plan` subcommand to the `gravmad-sim` argparse dispatcher."""
     p = subparsers.add_parser(
         "plan", help="plan sub-goals for an instruction in a simulated scene",
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -67,10 +69,6 @@ def _png(path: Path, rgb: np.ndarray) -> None:
 
 def run_plan(args: argparse.Namespace) -> int:
     """The `plan` subcommand: 0 with a plan, 1 when refused; ValueError on a usage error."""
-    # Lazy: the simulator is needed only to build the scene for this command.
-    from sim_bridge import foundation_glue as glue
-    from sim_bridge.tasks import UnknownTaskError, make_task, task_class
-
     if not 32 <= args.image_size <= 1024:
         raise ValueError(f"--image-size must be in 32..1024, got {args.image_size}")
     try:

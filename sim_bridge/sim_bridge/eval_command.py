@@ -1,0 +1,39 @@
+"""`gravmad-sim eval`: roll checkpoints out in the simulated tasks and compare them (evaluation.py)."""
+
+from __future__ import annotations
+
+import argparse
+
+from gravmad_core.foundation.pipeline import DETECTORS, PLANNERS, SELECTORS, FoundationSettings
+
+
+def _eval(args: argparse.Namespace) -> None:
+    from .evaluation import EvalSettings, evaluate, report_table, write_report  # torch loads only for this command
+
+    settings = EvalSettings(tuple(args.tasks), args.episodes, args.seeds, args.workers, args.sampling_steps,
+                            FoundationSettings(args.detector, args.selector, args.planner, args.llm_config),
+                            args.gifs)
+    report = evaluate(args.checkpoint, settings)
+    print(report_table(report))
+    if args.out:
+        for path in write_report(report, args.out):
+            print(f"wrote {path}")
+
+
+def add_eval_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Add the `eval` subcommand to the `gravmad-sim` argparse dispatcher."""
+    p = subparsers.add_parser("eval", help="roll checkpoints out in the simulated tasks and compare them")
+    p.add_argument("--checkpoint", nargs="+", required=True, help="one or more checkpoint folders, compared")
+    p.add_argument("--tasks", nargs="+", required=True)
+    p.add_argument("--episodes", type=int, default=25, help="episodes per seed set and task")
+    p.add_argument("--seeds", type=int, default=3, help="seed sets")
+    p.add_argument("--workers", type=int, default=1, help="processes")
+    p.add_argument("--sampling-steps", type=int,
+                   help="DDIM steps (default: the policy's fast_sampling_steps); the diffusion steps or more: DDPM")
+    p.add_argument("--detector", choices=DETECTORS, default="manual")
+    p.add_argument("--selector", choices=SELECTORS, default="offline", help="som mark selector")
+    p.add_argument("--planner", choices=PLANNERS, default="offline")
+    p.add_argument("--llm-config", metavar="YAML", help="LLM settings for --planner llm / --selector vlm")
+    p.add_argument("--gifs", metavar="DIR", help="save a GIF of each task's first episode here")
+    p.add_argument("--out", metavar="DIR", help="write report.json, report.md and success.png here")
+    p.set_defaults(func=_eval)
