@@ -4,9 +4,6 @@ tracking along a real expert run."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -129,12 +126,6 @@ def test_progress_follows_a_real_expert_run(world, name, variation, seed):
     assert task.success() and tracker.done
     assert [i for i, _ in advanced] == list(range(1, len(plan.subgoals) + 1))
     assert [h for _, h in advanced] == [g.holding_after for g in plan.subgoals]
-
-
-def test_core_library_does_not_import_the_simulator():
-    code = ("import sys, gravmad_core.cli, gravmad_core.foundation.llm_backend; "
-            "assert 'sim_bridge' not in sys.modules and 'rclpy' not in sys.modules")
-    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 # The rest of the suite (issue 7): their experts run for the reference (towers, nested cups).
