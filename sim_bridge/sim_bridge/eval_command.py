@@ -6,11 +6,13 @@ import argparse
 
 from gravmad_core.foundation.pipeline import DETECTORS, PLANNERS, SELECTORS, FoundationSettings
 
+from .tasks import TASK_GROUPS, expand_tasks
+
 
 def _eval(args: argparse.Namespace) -> None:
     from .evaluation import EvalSettings, evaluate, report_table, write_report  # torch loads only for this command
 
-    settings = EvalSettings(tuple(args.tasks), args.episodes, args.seeds, args.workers, args.sampling_steps,
+    settings = EvalSettings(expand_tasks(args.tasks), args.episodes, args.seeds, args.workers, args.sampling_steps,
                             FoundationSettings(args.detector, args.selector, args.planner, args.llm_config),
                             args.gifs)
     report = evaluate(args.checkpoint, settings)
@@ -24,7 +26,8 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> None:
     """Add the `eval` subcommand to the `gravmad-sim` argparse dispatcher."""
     p = subparsers.add_parser("eval", help="roll checkpoints out in the simulated tasks and compare them")
     p.add_argument("--checkpoint", nargs="+", required=True, help="one or more checkpoint folders, compared")
-    p.add_argument("--tasks", nargs="+", required=True)
+    p.add_argument("--tasks", nargs="+", required=True,
+                   help=f"task names, or groups of them: {', '.join(f'{g} ({len(t)})' for g, t in TASK_GROUPS.items())}")
     p.add_argument("--episodes", type=int, default=25, help="episodes per seed set and task")
     p.add_argument("--seeds", type=int, default=3, help="seed sets")
     p.add_argument("--workers", type=int, default=1, help="processes")
