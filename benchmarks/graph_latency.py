@@ -117,7 +117,7 @@ def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], samplin
 
     from gravmad_interfaces.action import RunEpisode
     from gravmad_interfaces.srv import Detect, MakeGravMap, Plan, ResetTask
-    from gravmad_nodes.bringup import GRAPHS, Bringup, node_command
+    from gravmad_nodes.bringup import GRAPHS, Bringup, node_command, sim_time_params
 
     params = {"policy": [f"checkpoint:={checkpoint}", "seed:=0"], "gravmap": [f"checkpoint:={checkpoint}"]}
     if sampling_steps:
@@ -125,7 +125,8 @@ def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], samplin
     # 32FC1: the policy sees the depth the in-process loop renders, not millimetres.
     params["sim_bridge"] = ["depth_encoding:=32FC1", f"real_time_factor:={real_time_factor}"]
     params["executor"] = [f"scene_source:={scene_source}"]
-    commands = {n: node_command(n, None, params.get(n, [])) for n in GRAPHS["sim"]}
+    commands = {n: node_command(n, None, [*sim_time_params(n, GRAPHS["sim"]), *params.get(n, [])])
+                for n in GRAPHS["sim"]}
     rows = []
     with open(log, "w") as out:
         graph = Bringup(commands, shutdown_timeout=20.0, out=out)

@@ -15,6 +15,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>gravmad_interfaces</exec_depend>
   <exec_depend>gravmad_nodes</exec_depend>
 

@@ -1,7 +1,8 @@
 """gravmad-bringup: start the node graph without `ros2 launch` (which the wheels lack).
 
-One process per node, each started as `python -m <module> --ros-args --params-file <yaml>`,
-its output prefixed with the node's name; Ctrl-C (or SIGTERM) is forwarded as SIGINT to every
+One process per node, each started as `python -m <module> --ros-args --params-file <yaml>`
+(with the sim bridge, every other node also gets use_sim_time:=true), its output prefixed with
+the node's name; Ctrl-C (or SIGTERM) is forwarded as SIGINT to every
 node, which then has `--shutdown-timeout` seconds before SIGTERM and SIGKILL. Exits 0 when
 every node exited cleanly. The launch files in launch/ start the same graph on a ROS install.
 
@@ -68,6 +69,13 @@ def config_path(package: str, module: str, name: str) -> Path:
     if not source.is_file():
         raise FileNotFoundError(f"no config {name!r} for {package!r} (looked in share/ and {source.parent})")
     return source
+
+
+def sim_time_params(name: str, nodes: list[str]) -> list[str]:
+    """use_sim_time:=true for node ``name`` when the sim bridge is among ``nodes`` and is not
+    ``name``: the world then runs on the bridge's /clock, and the waits on it count simulated
+    time, so that a slow simulation (a loaded machine) is waited for, not failed."""
+    return ["use_sim_time:=true"] if "sim_bridge" in nodes and name != "sim_bridge" else []
 
 
 def node_command(name: str, params_file: Path | None, params: list[str]) -> list[str]:
@@ -188,6 +196,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         args.files[node] = Path(path)
     args.params = {n: list(GRAPH_PARAMS.get(args.graph, {}).get(n, [])) if not args.nodes else []
                    for n in args.node_list}
+    for node in args.node_list:  # first, so that -p can override it
+        args.params[node][:0] = sim_time_params(node, args.node_list)
     if args.checkpoint:
         for node in {"policy", "gravmap"} & set(args.node_list):
             args.params[node].append(f"checkpoint:={Path(args.checkpoint).resolve()}")

@@ -38,6 +38,7 @@ from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput
 from .node_main import run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .status import LATCHED, StatusReporter
+from .world_time import WorldStalled, WorldTimer
 
 class DetectorNode(Node):
     """Answers `detect` from the first camera frame (and ground truth) received after the request."""
@@ -135,14 +136,19 @@ class DetectorNode(Node):
         return msg
 
     def _wait_ground_truth(self, after: float, timeout: float) -> tuple[tuple[GroundTruthObject, ...], float]:
-        deadline = time.monotonic() + timeout
+        """The first ground truth received after ``after`` (monotonic s); ``timeout`` counts the node's
+        clock (simulated time in simulation)."""
+        timer = WorldTimer(self.get_clock())
         with self._gt_cond:
             while self._ground_truth is None or self._ground_truth[0] < after:
-                left = deadline - time.monotonic()
-                if left <= 0:
+                try:
+                    expired = timer.elapsed() >= timeout
+                except WorldStalled as e:
+                    raise InputTimeout(f"{e}, waiting for the ground truth") from None
+                if expired:
                     raise InputTimeout(f"no ground truth on {self.get_parameter('ground_truth_topic').value} within "
                                        f"{timeout} s: the manual backend needs the sim bridge")
-                self._gt_cond.wait(left)
+                self._gt_cond.wait(0.05)
             return self._ground_truth[1:]
 
 

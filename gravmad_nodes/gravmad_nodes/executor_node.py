@@ -5,6 +5,10 @@ taken from the camera's point cloud (or the simulator's ground truth), IK + OMPL
 plan a collision-free path (gravmad_core.motion, the experts' code), which goes to the arm
 controller as a JointTrajectory; the node waits for arrival on /joint_states, then sets the
 gripper. Refusals and failures abort the goal with the reason and go to ~/status.
+
+The waits on the world (fresh inputs, arrival, the gripper settling) count the node's clock:
+simulated time under use_sim_time, so that a slow simulation is waited for; a clock that stands
+still for stall_timeout_s wall seconds ends the goal as "the simulator stalled".
 """
 
 from __future__ import annotations
@@ -43,10 +47,11 @@ from .node_main import run_node
 from .parameters import check_ranges
 from .qos import ACTION_QOS_ARGS
 from .status import LATCHED, StatusReporter
+from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
 
 SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
-POLL_S = 0.02  # arrival polling period
-GRIPPER_SETTLE_S = 0.15  # the fingers must have stopped this long
+POLL_S = 0.02  # arrival polling period (wall s)
+GRIPPER_SETTLE_S = 0.15  # the fingers must have stopped this long (node clock)
 GRIPPER_OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
 GRIPPER_MOVED = 0.002  # m per finger: the fingers have left their start width (or are at the target)
 # (lowest excluded, highest included): a value outside, inf or NaN is refused. The time limits
@@ -54,7 +59,7 @@ GRIPPER_MOVED = 0.002  # m per finger: the fingers have left their start width (
 _RANGES = {"goal_tolerance_rad": (0.0, 0.5), "arrival_timeout_s": (0.0, 60.0), "gripper_timeout_s": (0.0, 30.0),
            "input_timeout_s": (0.0, 30.0), "planning_time_s": (0.0, 60.0), "velocity_scale": (0.0, 1.0),
            "collision_margin": (0.0, 0.1), "voxel_size": (0.0, 0.2), "target_clearance": (0.0, 0.5),
-           "robot_padding": (0.0, 0.2)}
+           "robot_padding": (0.0, 0.2), "stall_timeout_s": (0.0, 300.0)}
 MAX_GOAL_TIMEOUT_S = 60.0  # a goal's own arrival timeout (timeout_s) may not exceed this
 
 
@@ -80,6 +85,7 @@ class ExecutorNode(Node):
         self.declare_parameter("gripper_timeout_s", 2.0)
         self.declare_parameter("input_timeout_s", 2.0)
         self.declare_parameter("planning_time_s", 5.0)
+        self.declare_parameter("stall_timeout_s", STALL_TIMEOUT_S)
         self.declare_parameter("velocity_scale", 1.0)
         self.declare_parameter("collision_margin", 0.005, read_only)
         self.declare_parameter("voxel_size", 0.02, read_only)
@@ -157,7 +163,7 @@ class ExecutorNode(Node):
                 goal_handle.abort()
         except Exception as e:  # a bug must not leave the client without a reason
             self.get_logger().error(f"internal error: {e!r}\n{traceback.format_exc()}")
-            self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))
+            self._hold()
             result.message = f"internal error: {e!r}"
             goal_handle.abort()
         finally:
@@ -222,25 +228,25 @@ class ExecutorNode(Node):
 
         feedback.stage = "moving"
         t0 = time.monotonic()
+        timer = self._timer()  # the trajectory plays out in the world's time: so does its deadline
         self._arm_pub.publish(trajectory_to_msg(trajectory, panda.ARM_JOINT_NAMES))
         q_end = trajectory.positions[-1]
         timeout = request.timeout_s or self.get_parameter("arrival_timeout_s").value
         tolerance = self.get_parameter("goal_tolerance_rad").value
-        deadline = t0 + trajectory.duration + timeout
         while True:
             if goal_handle.is_cancel_requested:
-                self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))  # stop: hold
+                self._hold()
                 raise GoalFailed("canceled: the arm stopped where it was")
             q, _ = self._latest_joints()
             error = float(np.max(np.abs(q[:panda.ARM_DOF] - q_end)))
-            elapsed = time.monotonic() - t0
+            elapsed = self._elapsed(timer, "while the arm moved")
             feedback.progress = float(min(1.0, elapsed / max(trajectory.duration, 1e-6)))
             feedback.joint_error = error
             goal_handle.publish_feedback(feedback)
             if elapsed >= trajectory.duration and error <= tolerance:
                 break
-            if time.monotonic() > deadline:
-                self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))
+            if elapsed > trajectory.duration + timeout:
+                self._hold()
                 raise GoalFailed(f"the arm did not arrive within {trajectory.duration + timeout:.1f} s "
                                  f"(joint error {error:.3f} rad > {tolerance} rad)")
             time.sleep(POLL_S)
@@ -269,35 +275,54 @@ class ExecutorNode(Node):
         self._gripper_pub.publish(JointTrajectoryMsg(
             joint_names=list(panda.FINGER_JOINT_NAMES),
             points=[JointTrajectoryPoint(positions=[width, width], time_from_start=seconds_to_duration(0.5))]))
-        start = time.monotonic()
+        timer = self._timer()
         still_since = None
-        while time.monotonic() - start < self.get_parameter("gripper_timeout_s").value:
+        while self._elapsed(timer, "while the gripper moved") < self.get_parameter("gripper_timeout_s").value:
             time.sleep(POLL_S)
             q, v = self._latest_joints()
-            now = time.monotonic()
+            now = self._elapsed(timer, "while the gripper moved")
             # Fingers that have not left their start yet are not settled: the command may not
             # have reached the arm (seen under load: a close reported done with the gripper open).
             now_width = float(np.mean(q[panda.ARM_DOF:]))
             started = abs(now_width - start_width) > GRIPPER_MOVED or abs(now_width - width) < GRIPPER_MOVED
             moving = np.max(np.abs(v[panda.ARM_DOF:])) > 0.005
-            still_since = None if moving or not started else (still_since or now)
-            if now - start > GRIPPER_SETTLE_S and still_since is not None and now - still_since >= GRIPPER_SETTLE_S:
+            still_since = None if moving or not started else (now if still_since is None else still_since)
+            if now > GRIPPER_SETTLE_S and still_since is not None and now - still_since >= GRIPPER_SETTLE_S:
                 return
         raise GoalFailed(f"the gripper did not settle within {self.get_parameter('gripper_timeout_s').value} s")
 
     # -- helpers ----------------------------------------------------------------------------
+    def _hold(self) -> None:
+        """An empty trajectory: the controller stops the arm where it is."""
+        self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))
+
+    def _timer(self) -> WorldTimer:
+        return WorldTimer(self.get_clock(), self.get_parameter("stall_timeout_s").value)
+
+    def _elapsed(self, timer: WorldTimer, doing: str) -> float:
+        """Seconds on the node's clock since ``timer`` began; GoalFailed when the simulator stalled
+        (the arm told to hold, in case the simulator resumes)."""
+        try:
+            return timer.elapsed()
+        except WorldStalled as e:
+            self._hold()
+            raise GoalFailed(f"{e} {doing}") from None
+
     def _wait_joints(self, after: float) -> tuple[np.ndarray, np.ndarray]:
         try:
-            sample = self._joints.wait(after, self.get_parameter("input_timeout_s").value)
+            sample = self._joints.wait(after, self.get_parameter("input_timeout_s").value,
+                                       stall_timeout_s=self.get_parameter("stall_timeout_s").value)
         except InputTimeout as e:
             raise GoalFailed(str(e)) from None
         return sample.positions.copy(), sample.velocities.copy()
 
     def _latest_joints(self) -> tuple[np.ndarray, np.ndarray]:
-        """The latest joint state; GoalFailed when the stream stopped (the arm is unobserved)."""
+        """The latest joint state; GoalFailed when the stream stopped while the clock went on (the arm
+        is unobserved). A clock that stopped too is the stall guard's to report."""
         sample = self._joints.latest()
-        if time.monotonic() - sample.received > self.get_parameter("input_timeout_s").value:
-            self._arm_pub.publish(JointTrajectoryMsg(joint_names=list(panda.ARM_JOINT_NAMES)))
+        if self.get_clock().now().nanoseconds - sample.received_clock_ns > \
+                self.get_parameter("input_timeout_s").value * 1e9:
+            self._hold()
             raise GoalFailed("joint states stopped arriving on /joint_states")
         return sample.positions.copy(), sample.velocities.copy()
 
@@ -305,7 +330,8 @@ class ExecutorNode(Node):
         """Points (H, W, 3), base frame, of the first depth frame received after the goal: the
         scene now. Back-projected here, not per frame: only goals need it."""
         try:
-            frame = self._camera.wait(after, self.get_parameter("input_timeout_s").value)
+            frame = self._camera.wait(after, self.get_parameter("input_timeout_s").value,
+                                      stall_timeout_s=self.get_parameter("stall_timeout_s").value)
         except InputTimeout as e:
             raise GoalFailed(str(e)) from None
         return depth_to_points(frame.depth, frame.K, frame.T_base_cam)

@@ -4,6 +4,8 @@
 A malformed message is reported on the node's status topic (throttled) and ignored: consumers
 only ever see decoded, checked arrays. ``wait(after=...)`` gives the first input received after
 a moment (a request's arrival): the scene as it is now, not as it was before the arm moved.
+Arrival order is the monotonic clock's; a wait's timeout counts the node's clock (simulated time
+in simulation, gravmad_nodes.world_time), with the wall-clock guard against a stalled simulator.
 """
 
 from __future__ import annotations
@@ -23,13 +25,14 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from gravmad_core.motion import panda
 
 from .conversions import camera_matrix, depth_to_metres, image_to_numpy, joint_arrays, pose_to_matrix
+from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
 
 JOINT_NAMES = (*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES)
 _KEEP_STAMPS = 4  # incomplete frames: the 4 whose first part arrived last are kept
 
 
 class InputTimeout(Exception):
-    """No fresh input within the timeout; the message names the topics."""
+    """No fresh input within the timeout, or the simulator stalled; the message names the topics."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,7 +52,8 @@ class CameraFrame:
 class JointSample:
     """positions and velocities (9,) of panda_joint1..7 and the two fingers (rad, m)."""
 
-    received: float
+    received: float  # time.monotonic() at receipt
+    received_clock_ns: int  # the node's clock at receipt (simulated time in simulation)
     positions: np.ndarray
     velocities: np.ndarray
 
@@ -70,15 +74,15 @@ class _Latest:
         with self._cond:
             return self._value
 
-    def wait(self, fresh: Callable[[object], bool], timeout: float, stop: Callable[[], bool] | None):
-        """The latest value once ``fresh(value)``; None on timeout or stop."""
-        deadline = time.monotonic() + timeout
+    def wait(self, fresh: Callable[[object], bool], timer: WorldTimer, timeout: float,
+             stop: Callable[[], bool] | None):
+        """The latest value once ``fresh(value)``; None after ``timeout`` s on ``timer`` or on stop;
+        WorldStalled from the timer."""
         with self._cond:
             while self._value is None or not fresh(self._value):
-                left = deadline - time.monotonic()
-                if left <= 0 or (stop is not None and stop()):
+                if timer.elapsed() >= timeout or (stop is not None and stop()):
                     return None
-                self._cond.wait(min(left, 0.05))
+                self._cond.wait(0.05)
             return self._value
 
 
@@ -90,6 +94,7 @@ class CameraInput:
                  callback_group: CallbackGroup, rgb: bool = True) -> None:
         self.namespace = namespace
         self._report = report
+        self._clock = node.get_clock()
         self._parts = {"depth": Image, "info": CameraInfo, "pose": PoseStamped} | ({"rgb": Image} if rgb else {})
         # stamp -> (arrival of its first part, parts). Evicted by arrival, not by stamp: parts
         # stamped in the future would otherwise outrank every real frame and never complete.
@@ -142,11 +147,15 @@ class CameraInput:
         return self._latest.get()
 
     def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None,
-             stamp: tuple[int, int] | None = None) -> CameraFrame:
+             stamp: tuple[int, int] | None = None, stall_timeout_s: float = STALL_TIMEOUT_S) -> CameraFrame:
         """The first frame received at or after ``after`` (monotonic s), or already one stamped at or
-        after ``stamp`` (sec, nanosec): the frame a caller has seen, or a newer one."""
-        frame = self._latest.wait(lambda f: f.received >= after or (stamp is not None and f.stamp >= stamp),
-                                  timeout, stop)
+        after ``stamp`` (sec, nanosec): the frame a caller has seen, or a newer one. ``timeout``
+        counts the node's clock."""
+        try:
+            frame = self._latest.wait(lambda f: f.received >= after or (stamp is not None and f.stamp >= stamp),
+                                      WorldTimer(self._clock, stall_timeout_s), timeout, stop)
+        except WorldStalled as e:
+            raise InputTimeout(f"{e}, waiting for a camera frame on /{self.namespace}/...") from None
         if frame is None:
             raise InputTimeout(f"no complete camera frame on /{self.namespace}/... within {timeout} s")
         return frame
@@ -157,6 +166,7 @@ class JointInput:
 
     def __init__(self, node: Node, report: Callable[..., None], callback_group: CallbackGroup) -> None:
         self._report = report
+        self._clock = node.get_clock()
         self._latest = _Latest()
         node.create_subscription(JointState, "/joint_states", self._on_joint_state, qos_profile_sensor_data,
                                  callback_group=callback_group)
@@ -167,14 +177,20 @@ class JointInput:
         except ValueError as e:
             self._report(f"error: ignored a joint state: {e}", throttle=True)
             return
-        self._latest.set(JointSample(time.monotonic(), q, v))
+        self._latest.set(JointSample(time.monotonic(), self._clock.now().nanoseconds, q, v))
 
     def latest(self) -> JointSample | None:
         return self._latest.get()
 
-    def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None) -> JointSample:
-        """The first joint state received at or after ``after`` (monotonic s)."""
-        sample = self._latest.wait(lambda s: s.received >= after, timeout, stop)
+    def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None,
+             stall_timeout_s: float = STALL_TIMEOUT_S) -> JointSample:
+        """The first joint state received at or after ``after`` (monotonic s); ``timeout`` counts the
+        node's clock."""
+        try:
+            sample = self._latest.wait(lambda s: s.received >= after, WorldTimer(self._clock, stall_timeout_s),
+                                       timeout, stop)
+        except WorldStalled as e:
+            raise InputTimeout(f"{e}, waiting for joint states on /joint_states") from None
         if sample is None:
             last = self._latest.get()
             since = "none received yet" if last is None else f"the last {time.monotonic() - last.received:.1f} s ago"

@@ -1,5 +1,8 @@
 """The GravMAD graph in simulation: the PyBullet sim bridge stands in for the camera and the arm.
 
+The bridge publishes the simulated time on /clock; every other node runs with use_sim_time, so
+its waits on the world (arrival, the gripper, fresh frames) count simulated time.
+
     ros2 launch gravmad_nodes sim.launch.py task:=open_drawer variation:=0 seed:=0 checkpoint:=models/gravmad_base4
     ros2 topic pub --once /task_instruction std_msgs/String "data: 'open the bottom drawer'"  (latched QoS)
 
@@ -18,6 +21,8 @@ def generate_launch_description() -> LaunchDescription:
     def config(package: str, name: str) -> PathJoinSubstitution:
         return PathJoinSubstitution([FindPackageShare(package), "config", name])
 
+    sim_time = {"use_sim_time": True}  # the bridge's /clock; the bridge itself keeps the steady clock
+
     return LaunchDescription([
         DeclareLaunchArgument("task", default_value="open_drawer", description="gravmad-sim list names them"),
         DeclareLaunchArgument("variation", default_value="0"),
@@ -34,16 +39,20 @@ def generate_launch_description() -> LaunchDescription:
                           "variation": LaunchConfiguration("variation"),
                           "seed": LaunchConfiguration("seed")}]),
         Node(package="gravmad_nodes", executable="executor_node", name="executor", output="screen",
-             parameters=[config("gravmad_nodes", "executor.yaml"),
+             parameters=[config("gravmad_nodes", "executor.yaml"), sim_time,
                          {"scene_source": LaunchConfiguration("scene_source")}]),
         Node(package="gravmad_nodes", executable="detector_node", name="detector", output="screen",
-             parameters=[config("gravmad_nodes", "detector.yaml"), {"backend": LaunchConfiguration("detector")}]),
+             parameters=[config("gravmad_nodes", "detector.yaml"), sim_time,
+                         {"backend": LaunchConfiguration("detector")}]),
         Node(package="gravmad_nodes", executable="planner_node", name="planner", output="screen",
-             parameters=[config("gravmad_nodes", "planner.yaml")]),
+             parameters=[config("gravmad_nodes", "planner.yaml"), sim_time]),
         Node(package="gravmad_nodes", executable="gravmap_node", name="gravmap", output="screen",
-             parameters=[config("gravmad_nodes", "gravmap.yaml"), {"checkpoint": LaunchConfiguration("checkpoint")}]),
+             parameters=[config("gravmad_nodes", "gravmap.yaml"), sim_time,
+                         {"checkpoint": LaunchConfiguration("checkpoint")}]),
         Node(package="gravmad_nodes", executable="policy_node", name="policy", output="screen",
-             parameters=[config("gravmad_nodes", "policy.yaml"), {"checkpoint": LaunchConfiguration("checkpoint")}]),
+             parameters=[config("gravmad_nodes", "policy.yaml"), sim_time,
+                         {"checkpoint": LaunchConfiguration("checkpoint")}]),
         Node(package="rviz2", executable="rviz2", name="rviz", condition=IfCondition(LaunchConfiguration("rviz")),
+             parameters=[sim_time],
              arguments=["-d", PathJoinSubstitution([FindPackageShare("gravmad_nodes"), "rviz", "gravmad.rviz"])]),
     ])

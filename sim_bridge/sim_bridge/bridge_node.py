@@ -1,5 +1,10 @@
 """The sim bridge node: the PyBullet world on the topics a RealSense camera and a Franka use.
 
+The bridge is the simulation's clock: every control tick it publishes the simulated time on
+/clock (rosgraph_msgs/Clock: ticks x CONTROL_DT since the node started, never reset, so it never
+goes back) and stamps its messages with it. The other nodes run with use_sim_time, so their
+waits on the world count simulated time: a loaded machine slows the simulation, not the rules.
+
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
   <ns>/color/camera_info, <ns>/aligned_depth_to_color/camera_info, <ns>/pose (optical frame in the base frame) for each camera
@@ -18,9 +23,12 @@ import numpy as np
 import pybullet as p
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, qos_profile_sensor_data
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from diagnostic_msgs.msg import KeyValue
@@ -41,6 +49,7 @@ from .tasks import Task, make_task
 from .world.world import CONTROL_DT, World
 
 CONTROL_RATE_HZ = 1.0 / CONTROL_DT
+CONTROL_DT_NS = round(CONTROL_DT * 1e9)
 MIN_RATE_HZ = 0.5  # slower camera or joint states would starve every node's input wait
 # Like a joint_trajectory_controller's checks: a first point at t=0 must be where the arm is,
 # and no segment may ask for more than the joint velocity limits.
@@ -167,8 +176,9 @@ class SimBridgeNode(Node):
         self.task: Task | None = None
         self._trajectory: JointTrajectory | None = None
         self._trajectory_start = 0.0
-        self._tick_count = 0
+        self._tick_count = 0  # ticks since the node started: the simulated clock
 
+        self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
         self._status_pub = self.create_publisher(String, "~/status", LATCHED)
         self._joint_pub = self.create_publisher(JointState, "/joint_states", 10)
         self._obstacle_pub = self.create_publisher(MarkerArray, "~/obstacles", LATCHED)
@@ -194,7 +204,9 @@ class SimBridgeNode(Node):
         task = self.get_parameter("task").value
         if task:
             self._reset(task, self.get_parameter("variation").value, self.get_parameter("seed").value)
-        self.create_timer(CONTROL_DT / rtf, self.on_tick)
+        # Paced by the steady clock, never by the node's own: with use_sim_time the node's clock
+        # would wait for the /clock that this timer publishes.
+        self.create_timer(CONTROL_DT / rtf, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._status(f"ready: task {task or '(empty scene)'}, cameras {cameras}, {rtf}x real time")
 
     # -- parameters -------------------------------------------------------------------------
@@ -219,8 +231,10 @@ class SimBridgeNode(Node):
         self.world.tick(None if trajectory is None else (lambda t: trajectory.sample(t - start)))
         if trajectory is not None and self.world.time - start > trajectory.duration:
             self._trajectory = None  # done: the motors keep the last target
-        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self._base_frame)
         self._tick_count += 1
+        stamp = self._sim_time().to_msg()
+        self._clock_pub.publish(ClockMsg(clock=stamp))
+        header = Header(stamp=stamp, frame_id=self._base_frame)
         if self._tick_count % self._every("joint_state_rate_hz") == 0:
             self._publish_joint_state(header)
         if self._tick_count % self._every("camera_rate_hz") == 0:
@@ -280,6 +294,10 @@ class SimBridgeNode(Node):
         return response
 
     # -- helpers ----------------------------------------------------------------------------
+    def _sim_time(self) -> Time:
+        """The simulated time of the last tick (a reset does not set it back)."""
+        return Time(nanoseconds=self._tick_count * CONTROL_DT_NS)
+
     def _reset(self, task: str, variation: int, seed: int) -> Task | None:
         """Rebuild the world (empty scene for task ''); the arm is home, the gripper open."""
         self._trajectory = None
@@ -288,7 +306,7 @@ class SimBridgeNode(Node):
         else:
             self.task = None
             self.world.reset()
-        header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self._base_frame)
+        header = Header(stamp=self._sim_time().to_msg(), frame_id=self._base_frame)
         self._publish_obstacles(header)
         self._ground_truth_pub.publish(self._ground_truth(header))
         return self.task

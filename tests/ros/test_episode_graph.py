@@ -35,7 +35,7 @@ from gravmad_core.motion import panda
 from gravmad_interfaces.action import RunEpisode
 from gravmad_interfaces.msg import DetectedObject, SceneContext
 from gravmad_interfaces.srv import ResetTask
-from gravmad_nodes.bringup import GRAPHS, node_command
+from gravmad_nodes.bringup import GRAPHS, node_command, sim_time_params
 from gravmad_nodes.conversions import joint_arrays
 from gravmad_nodes.episode_client import run_one_episode
 from sim_bridge.tasks import task_class
@@ -57,7 +57,8 @@ class Processes:
     def start(self, name: str) -> None:
         n = self.restarts.setdefault(name, 0)
         with open(self.logs / f"{name}.{n}.log", "wb") as out:
-            self.procs[name] = subprocess.Popen(node_command(name, None, self.params.get(name, [])), stdout=out,
+            params = [*sim_time_params(name, NODES), *self.params.get(name, [])]
+            self.procs[name] = subprocess.Popen(node_command(name, None, params), stdout=out,
                                                 stderr=subprocess.STDOUT, env={**os.environ, "PYTHONFAULTHANDLER": "1"})
         self.restarts[name] = n + 1
 

@@ -1,0 +1,202 @@
+"""Simulated time: the sim bridge publishes /clock, and the waits on the world count it.
+
+A bridge five times slower than real time (a loaded machine) is waited for: a keypose with a
+gripper change succeeds where its arrival and gripper timeouts in wall seconds would have run
+out. A simulator that stops stepping ends a goal as "the simulator stalled" within the
+wall-clock guard, and the arm holds.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.action import ActionClient
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
+from ros_helpers import call, wait_for, wait_future
+from sensor_msgs.msg import JointState
+
+from gravmad_core.motion import panda
+from gravmad_interfaces.action import ExecuteKeypose
+from gravmad_interfaces.srv import ResetTask
+from gravmad_nodes.bringup import parse_args
+from gravmad_nodes.conversions import joint_arrays
+from gravmad_nodes.executor_node import ExecutorNode
+from gravmad_nodes.inputs import InputTimeout, JointInput
+from gravmad_nodes.world_time import WorldStalled, WorldTimer
+from sim_bridge.bridge_node import SimBridgeNode
+from sim_bridge.tasks.base import top_down
+from sim_bridge.world.world import CONTROL_DT
+
+SIM_TIME = Parameter("use_sim_time", value=True)
+
+
+class FakeClock:
+    """A clock whose reading (ns) the test sets."""
+
+    def __init__(self, ns: int = 0) -> None:
+        self.ns = ns
+
+    def now(self) -> SimpleNamespace:
+        return SimpleNamespace(nanoseconds=self.ns)
+
+
+def test_the_timer_counts_only_the_clock_running_forward() -> None:
+    clock = FakeClock(0)  # use_sim_time before the first /clock reads 0
+    timer = WorldTimer(clock, stall_timeout_s=0.2)
+    clock.ns = 5_000_000_000  # the first /clock: the start, not 5 s gone
+    assert timer.elapsed() == 0.0
+    clock.ns += 1_500_000_000
+    assert timer.elapsed() == pytest.approx(1.5)
+    clock.ns = 50_000_000  # a restarted bridge starts again near 0: no time gone, none owed
+    assert timer.elapsed() == pytest.approx(1.5)
+    clock.ns += 250_000_000
+    assert timer.elapsed() == pytest.approx(1.75)
+    time.sleep(0.3)  # the clock stands still for longer than the guard
+    with pytest.raises(WorldStalled, match="the simulator stalled: its clock has not advanced"):
+        timer.elapsed()
+    with pytest.raises(WorldStalled, match="no /clock message yet"):
+        idle = WorldTimer(FakeClock(0), stall_timeout_s=0.1)
+        time.sleep(0.2)
+        idle.elapsed()
+
+
+def test_an_input_wait_counts_the_clock_and_names_a_stall(graph) -> None:
+    node = graph.add(rclpy.create_node("inputs_under_sim_time", context=graph.context, parameter_overrides=[SIM_TIME]))
+    joints = JointInput(node, lambda *a, **k: None, node.default_callback_group)
+    clock_pub = graph.node("fake_clock").create_publisher(ClockMsg, "/clock", 10)
+    running = threading.Event()
+    running.set()
+    sim_ns = [1_000_000_000]
+
+    def publish_clock() -> None:  # 0.2x real time, as a loaded machine's simulator: 20 ms a 0.1 s
+        while running.is_set():
+            sim_ns[0] += 20_000_000
+            clock_pub.publish(ClockMsg(clock=Time(nanoseconds=sim_ns[0]).to_msg()))
+            time.sleep(0.1)
+
+    thread = threading.Thread(target=publish_clock, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: node.get_clock().now().nanoseconds > 0, 10.0, "the fake /clock")
+        t0 = time.monotonic()
+        with pytest.raises(InputTimeout, match="within 0.3 s"):  # no joint states at all
+            joints.wait(time.monotonic(), timeout=0.3, stall_timeout_s=5.0)
+        assert time.monotonic() - t0 > 1.0, "0.3 s of simulated time took 1.5 s of wall time"
+    finally:
+        running.clear()
+        thread.join()
+    t0 = time.monotonic()
+    with pytest.raises(InputTimeout, match="the simulator stalled: its clock has not advanced .* joint states"):
+        joints.wait(time.monotonic(), timeout=0.3, stall_timeout_s=1.0)
+    assert 0.9 < time.monotonic() - t0 < 3.0
+
+
+def test_bringup_puts_every_node_but_the_bridge_on_simulated_time() -> None:
+    for graph_name in ("sim", "arm"):
+        params = parse_args(["--graph", graph_name, "-p", "executor:use_sim_time:=false"]).params
+        assert "use_sim_time:=true" not in params["sim_bridge"]  # the bridge is the clock
+        for node in set(params) - {"sim_bridge"}:
+            assert params[node][0] == "use_sim_time:=true", (graph_name, node, params[node])
+        assert params["executor"][-1] == "use_sim_time:=false"  # a -p comes later and wins
+    real = parse_args(["--graph", "real"]).params  # a real robot keeps the system time
+    assert not any("use_sim_time:=true" in p for p in real.values()), real
+
+
+def test_the_bridge_clock_stamps_everything_and_a_reset_does_not_set_it_back(graph) -> None:
+    graph.add(SimBridgeNode(context=graph.context, parameter_overrides=[
+        Parameter("real_time_factor", value=4.0), Parameter("camera_rate_hz", value=0.5)]))
+    probe = graph.node("probe")
+    clocks: list[int] = []
+    stamps: list[int] = []
+    probe.create_subscription(ClockMsg, "/clock", lambda m: clocks.append(Time.from_msg(m.clock).nanoseconds), 100)
+    probe.create_subscription(JointState, "/joint_states",
+                              lambda m: stamps.append(Time.from_msg(m.header.stamp).nanoseconds), 100)
+    wait_for(lambda: len(clocks) > 5 and stamps, 20.0, "/clock and joint states")
+    reset = probe.create_client(ResetTask, "/sim_bridge/reset_task")
+    assert call(reset, ResetTask.Request(task="open_drawer"), 30.0, "the reset").success
+    n = len(clocks)
+    wait_for(lambda: len(clocks) > n + 5, 20.0, "/clock after the reset")
+    tick_ns = round(CONTROL_DT * 1e9)
+    assert clocks[0] > 0 and all(b > a for a, b in zip(clocks, clocks[1:])), "the clock went back"
+    # One stamp per tick, the tick's simulated time, the same as the clock's.
+    assert all(t % tick_ns == 0 for t in clocks + stamps) and stamps[-1] <= clocks[-1] + tick_ns
+
+
+def _goal(position, gripper_open: float) -> ExecuteKeypose.Goal:
+    goal = ExecuteKeypose.Goal()
+    p, q = goal.target.pose.position, goal.target.pose.orientation
+    p.x, p.y, p.z = position
+    q.x, q.y, q.z, q.w = top_down()
+    goal.target.gripper_open = gripper_open
+    return goal
+
+
+def _arm(graph, real_time_factor: float, **executor_params):
+    """An empty scene's bridge at ``real_time_factor`` and an executor on its /clock (table only)."""
+    bridge = graph.add(SimBridgeNode(context=graph.context, parameter_overrides=[
+        Parameter("real_time_factor", value=real_time_factor), Parameter("camera_rate_hz", value=0.5),
+        Parameter("publish_obstacles", value=False), Parameter("publish_ground_truth", value=False)]))
+    executor = graph.add(ExecutorNode(context=graph.context, parameter_overrides=[
+        SIM_TIME, Parameter("scene_source", value="none"),
+        *(Parameter(k, value=v) for k, v in executor_params.items())]))
+    probe = graph.node("probe")
+    joints: list[np.ndarray] = []
+    probe.create_subscription(JointState, "/joint_states",
+                              lambda m: joints.append(joint_arrays(m, panda.ARM_JOINT_NAMES)[0]), qos_profile_sensor_data)
+    action = ActionClient(probe, ExecuteKeypose, "execute_keypose")
+    wait_for(lambda: action.server_is_ready() and joints and executor.get_clock().now().nanoseconds > 0, 30.0,
+             "the executor, joint states and /clock")
+    return bridge, action, joints
+
+
+def test_a_slow_simulation_is_waited_for(graph) -> None:
+    arrival_s, gripper_s = 0.5, 1.0  # simulated seconds; five times as many wall seconds pass
+    bridge, action, _ = _arm(graph, 0.2, arrival_timeout_s=arrival_s, gripper_timeout_s=gripper_s)
+    ticks = bridge._tick_count
+    handle = wait_future(action.send_goal_async(_goal((0.45, -0.1, 0.3), gripper_open=0.0)), 10.0, "acceptance")
+    result = wait_future(handle.get_result_async(), 90.0, "the result").result
+    world_s = (bridge._tick_count - ticks) * CONTROL_DT
+    assert result.success, result.message
+    width = np.mean(joint_arrays(result.final_state, panda.FINGER_JOINT_NAMES)[0])
+    assert width < 0.005, f"the gripper did not close: {width} m per finger"
+    # The motion and the gripper took longer on the wall clock than the whole goal took in the
+    # world plus both timeouts: measured in wall seconds, a timeout would have ended the goal.
+    assert result.execution_time_s > world_s + arrival_s + gripper_s, (result.execution_time_s, world_s)
+
+
+def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> None:
+    stall_s = 1.0
+    bridge, action, joints = _arm(graph, 1.0, stall_timeout_s=stall_s)
+    (tick,) = bridge.timers  # the simulator's stepping
+    moving = threading.Event()
+    handle = wait_future(action.send_goal_async(
+        _goal((0.55, 0.2, 0.45), gripper_open=1.0),
+        feedback_callback=lambda f: f.feedback.stage == "moving" and moving.set()), 10.0, "acceptance")
+    wait_for(moving.is_set, 30.0, "the motion")
+    time.sleep(0.3)
+    tick.cancel()  # the simulator freezes mid-motion: its clock stands still
+    stalled = time.monotonic()
+    result = wait_future(handle.get_result_async(), 10.0, "the result").result
+    assert not result.success
+    assert result.message.startswith("the simulator stalled: its clock has not advanced"), result.message
+    assert "while the arm moved" in result.message
+    assert stall_s <= time.monotonic() - stalled < stall_s + 3.0
+    # The executor told the arm to hold: when the simulator resumes, it does not finish the motion.
+    q_stalled = joints[-1].copy()
+    tick.reset()
+    n = len(joints)
+    wait_for(lambda: len(joints) > n + 10, 10.0, "joint states after the resume")
+    assert np.max(np.abs(joints[-1] - q_stalled)) < 0.02, "the arm went on after the stall"
+    # A goal while the simulator stands still: the wait for a fresh joint state names the stall.
+    tick.cancel()
+    handle = wait_future(action.send_goal_async(_goal((0.45, -0.1, 0.3), gripper_open=1.0)), 10.0, "acceptance")
+    result = wait_future(handle.get_result_async(), 10.0, "the result").result
+    assert not result.success and result.message.startswith("the simulator stalled"), result.message
