@@ -8,4 +8,4 @@
     camera_namespaces: [camera]       # colour, aligned depth, camera_info and pose under /<ns>/...; som fuses them all
     ground_truth_topic: /sim_bridge/ground_truth   # manual only
     base_frame: panda_link0
-    input_timeout_s: 2.0              # waiting for a camera frame / ground truth newer than the request
+    input_timeout_s: 2.0              # s (node clock) waiting for a camera frame / ground truth newer than the request

@@ -1,4 +1,8 @@
 # Executor node (gravmad_nodes.executor_node): the execute_keypose action server.
+# The waits on the world (arrival, gripper, input) count the node's clock: in simulation
+# gravmad-bringup and sim.launch.py add use_sim_time:=true (the sim bridge's /clock), so a slow
+# simulation is waited for; on a real robot it is the system time. Not set here: this file
+# serves both.
 /**:
   ros__parameters:
     arm_command_topic: /panda_arm_controller/joint_trajectory
@@ -8,10 +12,11 @@
     base_frame: panda_link0
     scene_source: pointcloud          # pointcloud | ground_truth (simulation) | none (table only)
     goal_tolerance_rad: 0.02          # arrival: every joint this close to the trajectory's end
-    arrival_timeout_s: 3.0            # after the trajectory's duration
-    gripper_timeout_s: 2.0
-    input_timeout_s: 2.0              # waiting for fresh joint states / a fresh depth frame
-    planning_time_s: 5.0              # cap on one RRTConnect search
+    arrival_timeout_s: 3.0            # s (node clock) after the trajectory's duration
+    gripper_timeout_s: 2.0            # s (node clock) for the fingers to settle
+    input_timeout_s: 2.0              # s (node clock) waiting for fresh joint states / a fresh depth frame
+    stall_timeout_s: 10.0             # wall s without the clock advancing: "the simulator stalled"
+    planning_time_s: 5.0              # wall s, cap on one RRTConnect search
     velocity_scale: 1.0               # (0, 1], of the Panda's joint velocity limits
     collision_margin: 0.005           # m, clearance kept from obstacles
     voxel_size: 0.02                  # m, point cloud -> box obstacles

@@ -9,6 +9,6 @@
     base_frame: panda_link0
     reset_service: /sim_bridge/reset_task
     check_success_service: /sim_bridge/check_success   # "" = done when the plan's last sub-goal is reached
-    service_timeout_s: 30.0           # detect, plan, GravMap and reset answers
-    execute_timeout_s: 120.0          # one keypose's execution
-    input_timeout_s: 2.0              # waiting for a fresh camera frame / joint state
+    service_timeout_s: 30.0           # wall s: detect, plan, GravMap and reset answers
+    execute_timeout_s: 120.0          # wall s: one keypose's execution (the executor bounds its own waits)
+    input_timeout_s: 2.0              # s (node clock: simulated in simulation) waiting for a fresh camera frame / joint state

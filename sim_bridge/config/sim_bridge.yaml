@@ -10,7 +10,7 @@
     base_frame: panda_link0
     arm_command_topic: /panda_arm_controller/joint_trajectory
     gripper_command_topic: /panda_gripper_controller/joint_trajectory
-    real_time_factor: 1.0     # > 1 runs the simulation faster than the wall clock
+    real_time_factor: 1.0     # simulated s per wall s (> 1 faster); the bridge publishes /clock either way
     camera_rate_hz: 5.0       # <= 20 (the control rate), simulated time
     joint_state_rate_hz: 20.0 # <= 20
     depth_encoding: 16UC1     # 16UC1 millimetres (RealSense) or 32FC1 metres
