@@ -301,7 +301,9 @@ class ExecutorNode(Node):
 
     def _elapsed(self, timer: WorldTimer, doing: str) -> float:
         """Seconds on the node's clock since ``timer`` began; GoalFailed when the simulator stalled
-        (the arm told to hold, in case the simulator resumes)."""
+        (the arm told to hold, in case the simulator resumes) or the node is shutting down."""
+        if not self.context.ok():  # at once: a graph shut down with it stops the clock too
+            raise GoalFailed("the executor node is shutting down")
         try:
             return timer.elapsed()
         except WorldStalled as e:
@@ -311,6 +313,7 @@ class ExecutorNode(Node):
     def _wait_joints(self, after: float) -> tuple[np.ndarray, np.ndarray]:
         try:
             sample = self._joints.wait(after, self.get_parameter("input_timeout_s").value,
+                                       stop=lambda: not self.context.ok(),
                                        stall_timeout_s=self.get_parameter("stall_timeout_s").value)
         except InputTimeout as e:
             raise GoalFailed(str(e)) from None
@@ -331,6 +334,7 @@ class ExecutorNode(Node):
         scene now. Back-projected here, not per frame: only goals need it."""
         try:
             frame = self._camera.wait(after, self.get_parameter("input_timeout_s").value,
+                                      stop=lambda: not self.context.ok(),
                                       stall_timeout_s=self.get_parameter("stall_timeout_s").value)
         except InputTimeout as e:
             raise GoalFailed(str(e)) from None
