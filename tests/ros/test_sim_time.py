@@ -188,7 +188,8 @@ def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> N
     assert not result.success
     assert result.message.startswith("the simulator stalled: its clock has not advanced"), result.message
     assert "while the arm moved" in result.message
-    assert stall_s <= time.monotonic() - stalled < stall_s + 3.0
+    # The guard counts from the clock's last step, up to a tick before the freeze.
+    assert stall_s - 0.2 <= time.monotonic() - stalled < stall_s + 3.0
     # The executor told the arm to hold: when the simulator resumes, it does not finish the motion.
     q_stalled = joints[-1].copy()
     tick.reset()
