@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+import threading
 from collections.abc import Callable
 
 import rclpy
@@ -18,12 +20,26 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     shuts the context down, so the constructor fails with RCLError or ValueError, and the
     KeyboardInterrupt itself may only be raised later, while that failure is handled. The
     nested try catches it wherever it lands.
+
+    While the node spins, Ctrl-C raises nothing: rclpy's handler (installed by init, ahead of
+    this one) shuts the context down, and that ends the spin. A KeyboardInterrupt raised inside
+    the executor can land between a lock's acquire and its ``with`` block (the thread pool's
+    semaphore, seen under load): the lock stays held, the pool's workers block for ever, and the
+    process never exits.
     """
+    spinning = threading.Event()
+
+    def on_sigint(signum: int, frame: object) -> None:
+        if not spinning.is_set():
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_sigint)  # before init, which chains rclpy's handler to it
     rclpy.init(args=args)
     node = None
     try:
         try:
             node = make_node()
+            spinning.set()
             if executor is None:
                 rclpy.spin(node)
             else:
@@ -36,6 +52,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        spinning.clear()
         if node is not None:
             node.destroy_node()
         try:

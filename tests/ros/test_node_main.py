@@ -1,0 +1,52 @@
+"""The node runner (gravmad_nodes.node_main.run_node): Ctrl-C while a node spins is a clean exit
+and raises nothing inside the executor. Raised there, the KeyboardInterrupt once left the thread
+pool's semaphore lock held (it landed between the lock's acquire and its ``with`` block): the
+pool's workers blocked for ever, and the node ignored SIGINT and SIGTERM until it was killed
+(2 of 32 runs of the main job on a loaded machine). That race cannot be forced in a test;
+its cause can: a callback running when Ctrl-C comes runs to its end, and the process exits (with
+a MultiThreadedExecutor the old runner hung at exit here every time)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+SCRIPT = textwrap.dedent("""
+    import os, signal, sys, time
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+    from gravmad_nodes.node_main import run_node
+
+    def make():
+        node = rclpy.create_node("run_node_probe")
+
+        def on_tick():
+            timer.cancel()
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C in the middle of a callback
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 0.3:
+                pass
+            print("the callback ran to its end", flush=True)
+
+        timer = node.create_timer(0.05, on_tick)
+        return node
+
+    run_node(make, [], executor=MultiThreadedExecutor if sys.argv[1] == "multi" else None)
+    print("clean exit", flush=True)
+""")
+
+
+@pytest.mark.parametrize("kind", ["single", "multi"])  # rclpy.spin (the bridge) and a MultiThreadedExecutor
+def test_ctrl_c_during_a_callback_lets_it_finish_and_exits_cleanly(kind: str) -> None:
+    try:
+        proc = subprocess.run([sys.executable, "-c", SCRIPT, kind], capture_output=True, text=True, timeout=30,
+                              env=os.environ)
+    except subprocess.TimeoutExpired:
+        pytest.fail("the node did not exit within 30 s of Ctrl-C")
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stdout + proc.stderr
+    # In that order with rclpy.spin; a MultiThreadedExecutor's spin may end before its worker does.
+    assert sorted(proc.stdout.splitlines()) == ["clean exit", "the callback ran to its end"], proc.stdout
