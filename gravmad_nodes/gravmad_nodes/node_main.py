@@ -7,9 +7,11 @@ import threading
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
+
+SPIN_POLL_S = 0.1  # s: how often the spin looks whether the context was shut down
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
@@ -25,7 +27,9 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     this one) shuts the context down, and that ends the spin. A KeyboardInterrupt raised inside
     the executor can land between a lock's acquire and its ``with`` block (the thread pool's
     semaphore, seen under load): the lock stays held, the pool's workers block for ever, and the
-    process never exits.
+    process never exits. The spin polls the context every SPIN_POLL_S: a shutdown that lands
+    just before the executor's wait starts does not wake it (seen: a node that ignored Ctrl-C
+    for 30 s, blocked in the wait with its context already shut down).
     """
     spinning = threading.Event()
 
@@ -40,12 +44,10 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         try:
             node = make_node()
             spinning.set()
-            if executor is None:
-                rclpy.spin(node)
-            else:
-                spinner = executor()
-                spinner.add_node(node)
-                spinner.spin()
+            spinner = (executor or SingleThreadedExecutor)()
+            spinner.add_node(node)
+            while rclpy.ok():
+                spinner.spin_once(timeout_sec=SPIN_POLL_S)
         except (RCLError, ValueError):
             if rclpy.ok():
                 raise
