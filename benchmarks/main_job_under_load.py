@@ -51,7 +51,8 @@ def cpu_model() -> str:
 
 
 def running(program: str, verb: str) -> dict[int, str]:
-    """pid -> command line of the ``program verb ...`` processes (e.g. gravmad train); only looked at."""
+    """pid -> command line of the ``program verb ...`` processes (e.g. gravmad train); only looked at.
+    Paths inside this checkout are written relative to it: the results name no machine's folders."""
     found = {}
     for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
         try:
@@ -59,7 +60,7 @@ def running(program: str, verb: str) -> dict[int, str]:
         except OSError:
             continue
         if any(Path(a).name == program and b == verb for a, b in zip(argv, argv[1:])):
-            found[int(cmdline.parent.name)] = " ".join(argv)
+            found[int(cmdline.parent.name)] = " ".join(a.removeprefix(f"{ROOT}/") for a in argv)
     return dict(sorted(found.items()))
 
 
