@@ -11,7 +11,6 @@ answer also goes out as ~/context (SceneContext), ~/context_markers (MarkerArray
 from __future__ import annotations
 
 import math
-import threading
 import time
 from typing import Any
 
@@ -34,7 +33,7 @@ from gravmad_interfaces.msg import SceneContext
 from gravmad_interfaces.srv import Detect
 
 from .conversions import context_markers, context_to_msg, ground_truth_from_msg, numpy_to_image
-from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput
+from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput, Latest
 from .node_main import run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .status import LATCHED, StatusReporter
@@ -75,8 +74,7 @@ class DetectorNode(Node):
         self._cameras = [CameraInput(self, ns, self._report, inputs)
                          for ns in self.get_parameter("camera_namespaces").value]
         self._joints = JointInput(self, self._report, inputs)
-        self._ground_truth: tuple[float, tuple[GroundTruthObject, ...], float] | None = None  # receipt, objects, table z
-        self._gt_cond = threading.Condition()
+        self._ground_truth = Latest()  # (receipt, objects, table z)
         self.create_subscription(SceneContext, self.get_parameter("ground_truth_topic").value, self.on_ground_truth,
                                  LATCHED, callback_group=inputs)
         self._context_pub = self.create_publisher(SceneContext, "~/context", LATCHED)
@@ -97,9 +95,7 @@ class DetectorNode(Node):
         except ValueError as e:
             self._report(f"error: ignored the ground truth: {e}", throttle=True)
             return
-        with self._gt_cond:
-            self._ground_truth = (time.monotonic(), objects, msg.table_height)
-            self._gt_cond.notify_all()
+        self._ground_truth.set((time.monotonic(), objects, msg.table_height))
 
     def on_detect(self, request: Detect.Request, response: Detect.Response) -> Detect.Response:
         asked = time.monotonic()
@@ -138,18 +134,14 @@ class DetectorNode(Node):
     def _wait_ground_truth(self, after: float, timeout: float) -> tuple[tuple[GroundTruthObject, ...], float]:
         """The first ground truth received after ``after`` (monotonic s); ``timeout`` counts the node's
         clock (simulated time in simulation)."""
-        timer = WorldTimer(self.get_clock())
-        with self._gt_cond:
-            while self._ground_truth is None or self._ground_truth[0] < after:
-                try:
-                    expired = timer.elapsed() >= timeout
-                except WorldStalled as e:
-                    raise InputTimeout(f"{e}, waiting for the ground truth") from None
-                if expired:
-                    raise InputTimeout(f"no ground truth on {self.get_parameter('ground_truth_topic').value} within "
-                                       f"{timeout} s: the manual backend needs the sim bridge")
-                self._gt_cond.wait(0.05)
-            return self._ground_truth[1:]
+        try:
+            latest = self._ground_truth.wait(lambda g: g[0] >= after, WorldTimer(self.get_clock()), timeout, None)
+        except WorldStalled as e:
+            raise InputTimeout(f"{e}, waiting for the ground truth") from None
+        if latest is None:
+            raise InputTimeout(f"no ground truth on {self.get_parameter('ground_truth_topic').value} within "
+                               f"{timeout} s: the manual backend needs the sim bridge")
+        return latest[1:]
 
 
 def _view(name: str, frame: CameraFrame) -> CameraView:

@@ -58,7 +58,7 @@ class JointSample:
     velocities: np.ndarray
 
 
-class _Latest:
+class Latest:
     """The latest value with its receipt time, and a bounded wait for a fresh one."""
 
     def __init__(self) -> None:
@@ -100,7 +100,7 @@ class CameraInput:
         # stamped in the future would otherwise outrank every real frame and never complete.
         self._pending: dict[tuple[int, int], tuple[float, dict[str, object]]] = {}
         self._lock = threading.Lock()
-        self._latest = _Latest()
+        self._latest = Latest()
         topics = {"rgb": "color/image_raw", "depth": "aligned_depth_to_color/image_raw",
                   "info": "aligned_depth_to_color/camera_info", "pose": "pose"}
         for part, msg_type in self._parts.items():
@@ -167,7 +167,7 @@ class JointInput:
     def __init__(self, node: Node, report: Callable[..., None], callback_group: CallbackGroup) -> None:
         self._report = report
         self._clock = node.get_clock()
-        self._latest = _Latest()
+        self._latest = Latest()
         node.create_subscription(JointState, "/joint_states", self._on_joint_state, qos_profile_sensor_data,
                                  callback_group=callback_group)
 
