@@ -59,15 +59,10 @@ def expand_tasks(names: list[str] | tuple[str, ...]) -> tuple[str, ...]:
     return tuple(out)
 
 
-def task_group(name: str) -> str:
-    """The group a task belongs to (TASK_GROUPS)."""
-    return next(g for g, ts in TASK_GROUPS.items() if task_class(name).name in ts)
-
-
 def make_task(name: str, world: World, variation: int, seed: int) -> Task:
     """Build task `name` (variation, seed) in `world` (which is reset first)."""
     return task_class(name)(world, variation, seed)
 
 
-__all__ = ["CORE_TASKS", "TASKS", "TASK_GROUPS", "LayoutError", "ObjectInfo", "Task", "TaskKind", "UnknownTaskError", "Waypoint", "expand_tasks", "make_task",
-           "task_class", "task_group"]
+__all__ = ["CORE_TASKS", "TASKS", "TASK_GROUPS", "LayoutError", "ObjectInfo", "Task", "TaskKind", "UnknownTaskError",
+           "Waypoint", "expand_tasks", "make_task", "task_class"]
