@@ -13,7 +13,6 @@ from gravmad_core.geometry.rotations import matrix_to_rot6d
 from gravmad_core.geometry.workspace import WORKSPACE
 from gravmad_core.model import PRESETS, GravMADPolicy, preset
 from gravmad_core.data import dataset as K
-from gravmad_core.model.modeling_gravmad import GRAVMAP_NEGATIVES
 from gravmad_core.model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
 TINY = dict(token_dim=60, num_heads=2, fps_tokens=16, num_layers=1, contrastive_negatives=3)
@@ -33,7 +32,7 @@ def make_batch(b: int = 2, p: int = 128, seed: int = 0, gravmap_points: int = 25
         K.SUBGOAL_POSITION: rand_xyz(b), K.SUBGOAL_OPEN: torch.randint(0, 2, (b, 1), generator=g).float(),
         K.ACTION_POSITION: rand_xyz(b), K.ACTION_ROT6D: matrix_to_rot6d(torch.eye(3).expand(b, 3, 3)),
         K.ACTION_OPEN: torch.tensor([[1.0], [0.0], [1.0], [0.0]])[:b],
-        GRAVMAP_NEGATIVES: torch.cat([rand_xyz(b, 3, gravmap_points), torch.rand(b, 3, gravmap_points, 2, generator=g)],
+        K.GRAVMAP_NEGATIVES: torch.cat([rand_xyz(b, 3, gravmap_points), torch.rand(b, 3, gravmap_points, 2, generator=g)],
                                      dim=-1),
     }
 

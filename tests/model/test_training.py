@@ -64,7 +64,7 @@ def _checkpoint_step(run) -> int:
 
 
 def test_a_killed_run_resumes_with_the_uninterrupted_losses(tmp_path, recordings):
-    sizes = dict(steps=20, val_every=100)
+    sizes = dict(steps=20, val_every=100, augment={"shift_m": 0.03, "yaw_deg": 10, "proprio_noise_m": 0.01})
     train(load_train_config(write_config(tmp_path / "whole.yaml", recordings, tmp_path / "whole", **sizes)))
     config = write_config(tmp_path / "killed.yaml", recordings, tmp_path / "killed", **sizes)
     proc = subprocess.Popen([sys.executable, "-m", "gravmad_core.cli", "train", "--config", str(config)],
@@ -110,6 +110,9 @@ def test_bad_train_config_is_one_clear_error(tmp_path):
     for gravmap, message in (({"offset_rang": 1}, "unknown gravmap keys"), ({"maps": "no_cost"}, "policy preset")):
         with pytest.raises(ValueError, match=message):
             TrainConfig(data=["x"], out="y", gravmap=gravmap)
+    for augment, message in (({"shift": 0.1}, "unknown augment keys"), ({"yaw_deg": -5}, "yaw_deg must be finite")):
+        with pytest.raises(ValueError, match=message):
+            TrainConfig(data=["x"], out="y", augment=augment)
 
 
 def test_two_processes_with_torchrun(tmp_path, recordings):

@@ -20,6 +20,8 @@ constants are the schema; the policy and the nodes use them, never string litera
   SUBGOAL_INITIAL   (1,) float32    the gripper open now (the GravMap's initial openness)
   GRAVMAP           (N_p, 5) float32  its GravMap (x, y, z, cost, gripper), gravmap.COLUMNS
   TASK, EPISODE     str; FRAME int  where the sample comes from
+  GRAVMAP_NEGATIVES (N-1, N_p, 5)   training only: random GravMaps of the same scene, for
+                                    the contrastive loss (added by the training workspace)
 
 Quaternions are xyzw everywhere (PyBullet, scipy, the recordings): the only conversion is
 to the 6D form (geometry.rotations), and signs are made w >= 0 so each rotation has one
@@ -71,6 +73,7 @@ GRAVMAP = "subgoal.gravmap"
 TASK = "meta.task"
 EPISODE = "meta.episode"
 FRAME = "meta.frame"
+GRAVMAP_NEGATIVES = "train.gravmap_negatives"
 STATS_KEYS = (ACTION_POSITION, ACTION_QUAT, ACTION_ROT6D, SUBGOAL_POSITION, PROPRIO)
 STATS_VERSION = 1
 _CACHE_VERSION = 1

@@ -4,7 +4,7 @@ model, with openness, auxiliary sub-goal and contrastive objectives (paper Secti
 
 Verbs (diffusion_policy / lerobot style): `compute_loss(batch)` for training and
 `predict_action(obs)` for inference. The batch / observation keys are the dataset's schema
-(`gravmad_core.data.dataset`), plus GRAVMAP_NEGATIVES for the contrastive loss. Positions
+(`gravmad_core.data.dataset`), GRAVMAP_NEGATIVES included for the contrastive loss. Positions
 are normalized to [-1, 1] with the workspace bounds held by the policy (saved with the
 weights); the diffused keypose position is that, or (config.position_frame 'gravmap') its
 offset from the GravMap's lowest-cost point over config.offset_scale.
@@ -24,7 +24,6 @@ from .language import EMBEDDING_DIM, LanguageEncoder
 from .layers import Attention, Block, DP3Encoder, PointNetEncoder, Rotary3D, farthest_point_indices, sinusoidal_embedding
 
 PROPRIO_DIM = 10  # position (3, normalized) + 6D rotation + openness
-GRAVMAP_NEGATIVES = "train.gravmap_negatives"  # (N-1, N_p, 5) random GravMaps of the same scene
 GRAVMAP_DIM = 5  # x, y, z (normalized), cost, gripper
 
 
@@ -202,7 +201,7 @@ class GravMADPolicy(nn.Module):
             terms["aux_open"] = F.binary_cross_entropy_with_logits(out["aux_open_logit"],
                                                                    batch[K.SUBGOAL_OPEN].view(-1).float())
         if c.contrastive:
-            terms["contrastive"] = self._contrastive(out["state"], ctx["guidance"][:, 0], batch[GRAVMAP_NEGATIVES])
+            terms["contrastive"] = self._contrastive(out["state"], ctx["guidance"][:, 0], batch[K.GRAVMAP_NEGATIVES])
         loss = sum(w[k] * v for k, v in terms.items())
         return loss, {k: float(v.detach()) for k, v in terms.items()}
 

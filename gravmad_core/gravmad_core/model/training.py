@@ -29,13 +29,14 @@ from torch.utils.data import DataLoader, Dataset, default_collate
 from tqdm import tqdm
 
 from ..data import dataset as K
+from ..data.augmentation import Augmentation
 from ..data.dataset import DatasetConfig, KeyposeDataset
 from ..fileio import atomic_write_bytes
 from ..geometry.rotations import rot6d_to_matrix
 from ..gravmap import GravMapConfig
 from .checkpoint import load_checkpoint, save_checkpoint
 from .configuration_gravmad import preset
-from .modeling_gravmad import GRAVMAP_NEGATIVES, GravMADPolicy
+from .modeling_gravmad import GravMADPolicy
 
 
 @dataclass
@@ -47,6 +48,7 @@ class TrainConfig:
     policy_preset: str = "gravmad"
     policy: dict[str, Any] = field(default_factory=dict)  # GravMADConfig overrides
     gravmap: dict[str, Any] = field(default_factory=dict)  # GravMapConfig overrides (not 'maps': the preset's)
+    augment: dict[str, float] = field(default_factory=dict)  # Augmentation fields (data/augmentation.py); none by default
     num_points: int = 2048
     batch_size: int = 8
     steps: int = 2000
@@ -73,6 +75,10 @@ class TrainConfig:
         unknown = set(self.gravmap) - {f.name for f in dataclasses.fields(GravMapConfig)}
         if unknown:
             raise ValueError(f"train config: unknown gravmap keys {sorted(unknown)}")
+        unknown = set(self.augment) - {f.name for f in dataclasses.fields(Augmentation)}
+        if unknown:
+            raise ValueError(f"train config: unknown augment keys {sorted(unknown)}")
+        Augmentation(**self.augment)  # its own checks
 
 
 def load_train_config(path: str | os.PathLike, **overrides: Any) -> TrainConfig:
@@ -90,10 +96,12 @@ def load_train_config(path: str | os.PathLike, **overrides: Any) -> TrainConfig:
 
 
 class WithNegatives(Dataset):
-    """Adds N-1 random GravMaps of the same scene to each sample, for the contrastive loss."""
+    """Adds N-1 random GravMaps of the same scene to each sample, for the contrastive loss,
+    then the augmentation (after the negatives, so that it moves them with the rest)."""
 
-    def __init__(self, base: KeyposeDataset, negatives: int, seed: int) -> None:
-        self.base, self.negatives, self.seed = base, negatives, seed
+    def __init__(self, base: KeyposeDataset, negatives: int, seed: int,
+                 augment: Augmentation = Augmentation()) -> None:
+        self.base, self.negatives, self.seed, self.augment = base, negatives, seed, augment
         self.epoch = 0
 
     def __len__(self) -> int:
@@ -106,10 +114,13 @@ class WithNegatives(Dataset):
             generator = self.base.gravmap_generator(sample[K.TASK])
             scene = self.base.scene(i)
             lo, hi = np.asarray(generator.bounds.lower), np.asarray(generator.bounds.upper)
-            sample[GRAVMAP_NEGATIVES] = np.stack([
+            sample[K.GRAVMAP_NEGATIVES] = np.stack([
                 generator.generate(scene, rng.uniform(lo, hi), float(rng.integers(0, 2)), float(rng.integers(0, 2)))
                 for _ in range(self.negatives)
             ])
+        if self.augment.active:
+            # Its own stream: a run without negatives draws the same motions.
+            sample = self.augment(sample, np.random.default_rng([self.seed, self.epoch, i, 1]))
         return sample
 
 
@@ -195,7 +206,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     train_set = KeyposeDataset(train_eps, data_cfg, train=True)
     val_set = KeyposeDataset(val_eps, data_cfg, train=False)
     negatives = policy_cfg.contrastive_negatives if policy_cfg.contrastive else 0
-    train_data = WithNegatives(train_set, negatives, cfg.seed)
+    train_data = WithNegatives(train_set, negatives, cfg.seed, Augmentation(**cfg.augment))
 
     start_step = 0
     if resume and ckpt_dir.exists():
