@@ -15,7 +15,7 @@ from gravmad_core.data import dataset as D
 from gravmad_core.data.episodes import EpisodeReader, write_episode
 from gravmad_core.geometry.rotations import rot6d_to_matrix
 from gravmad_core.geometry.workspace import WORKSPACE, WorkspaceBounds
-from gravmad_core.gravmap.config import world_to_voxel
+from gravmad_core.gravmap.config import voxel_size, world_to_voxel
 from gravmad_core.keyposes import segment_episode
 from sim_bridge.expert import ExpertRunner
 from sim_bridge.recording import record_episode
@@ -50,7 +50,8 @@ def test_sample_schema(dataset):
     cfg = dataset.config
     shapes = {D.POINTS: (cfg.num_points, 3), D.COLORS: (cfg.num_points, 3), D.PROPRIO: (cfg.history, 8),
               D.ACTION_POSITION: (3,), D.ACTION_QUAT: (4,), D.ACTION_ROT6D: (6,), D.ACTION_OPEN: (1,),
-              D.SUBGOAL_POSITION: (3,), D.SUBGOAL_OPEN: (1,), D.SUBGOAL_INITIAL: (1,), D.GRAVMAP: (1024, 5)}
+              D.SUBGOAL_POSITION: (3,), D.SUBGOAL_OPEN: (1,), D.SUBGOAL_INITIAL: (1,), D.GRAVMAP: (1024, 5),
+              D.GRAVMAP_TARGET: (3,)}
     for i in (0, len(dataset) - 1):
         s = dataset[i]
         assert set(s) == set(shapes) | {D.INSTRUCTION, D.TASK, D.EPISODE, D.FRAME}
@@ -110,12 +111,23 @@ def test_gravmap_offsets_only_in_training(recordings):
     np.testing.assert_array_equal(world_to_voxel(lowest, WORKSPACE, evaluation.config.gravmap),
                                   world_to_voxel(s[D.SUBGOAL_POSITION], WORKSPACE, evaluation.config.gravmap))
     np.testing.assert_array_equal(evaluation[0][D.GRAVMAP], s[D.GRAVMAP])
-    maps = []
+    np.testing.assert_array_equal(s[D.GRAVMAP_TARGET], s[D.SUBGOAL_POSITION])  # no offset in evaluation
+    cfg = evaluation.config.gravmap
+    maps, moved = [], []
     for epoch in (0, 0, 1, 2, 3):
         train.set_epoch(epoch)
-        maps.append(train[0][D.GRAVMAP])
+        sample = train[0]
+        maps.append(sample[D.GRAVMAP])
+        # The map's target: the sub-goal moved by whole voxels, at the map's lowest-cost voxel.
+        steps = (sample[D.GRAVMAP_TARGET] - sample[D.SUBGOAL_POSITION]) / voxel_size(WORKSPACE, cfg)
+        np.testing.assert_allclose(steps, np.round(steps), atol=1e-3)
+        assert np.abs(steps).max() <= cfg.offset_range + 1e-3
+        lowest = sample[D.GRAVMAP][np.argmin(sample[D.GRAVMAP][:, 3]), :3]
+        np.testing.assert_array_equal(world_to_voxel(lowest, WORKSPACE, cfg),
+                                      world_to_voxel(sample[D.GRAVMAP_TARGET], WORKSPACE, cfg))
+        moved.append(np.abs(steps).max() > 0.5)
     np.testing.assert_array_equal(maps[0], maps[1])  # (seed, epoch, index) decides
-    assert len({m.tobytes() for m in maps[1:]}) > 1  # and epochs differ
+    assert len({m.tobytes() for m in maps[1:]}) > 1 and any(moved)  # and epochs differ
 
 
 def test_transforms_run_in_training_only(recordings):

@@ -34,6 +34,7 @@ def make_batch(b: int = 2, p: int = 128, seed: int = 0, gravmap_points: int = 25
         K.ACTION_OPEN: torch.tensor([[1.0], [0.0], [1.0], [0.0]])[:b],
         K.GRAVMAP_NEGATIVES: torch.cat([rand_xyz(b, 3, gravmap_points), torch.rand(b, 3, gravmap_points, 2, generator=g)],
                                      dim=-1),
+        K.GRAVMAP_TARGET: rand_xyz(b),
     }
 
 
@@ -178,12 +179,28 @@ def test_gravmap_frame_positions_round_trip_around_the_lowest_cost_point():
                           atol=1e-6)
 
 
-def test_gravmap_frame_trains_and_overfits():
-    policy = policy_for("gravmad", position_frame="gravmap", diffusion_steps=50, contrastive_negatives=1)
+def test_target_frame_positions_round_trip_around_the_gravmap_target():
+    policy = policy_for("gravmad", position_frame="target")
+    batch = make_batch(b=3, seed=2)
+    anchor = policy.position_anchor(batch)
+    assert torch.equal(anchor, batch[K.GRAVMAP_TARGET])
+    xyz = batch[K.ACTION_POSITION][:3]
+    encoded = policy.encode_action_position(xyz, anchor)
+    assert torch.allclose(encoded, (xyz - anchor) / policy.config.offset_scale)
+    assert torch.allclose(policy.decode_action_position(encoded, anchor), xyz, atol=1e-6)
+    assert policy_for("wo_gravmap", position_frame="target").position_anchor(batch) is batch[K.GRAVMAP_TARGET]
+    with pytest.raises(ValueError, match="needs a sub-goal"):
+        preset("3d_diffuser_actor", position_frame="target")
+
+
+@pytest.mark.parametrize("frame", ["gravmap", "target"])
+def test_anchored_frames_train_and_overfit(frame):
+    policy = policy_for("gravmad", position_frame=frame, diffusion_steps=50, contrastive_negatives=1)
     batch = make_batch(b=2, seed=1)
     gravmap = batch[K.GRAVMAP]
     gravmap[:, 0, :3] = batch[K.ACTION_POSITION] + torch.tensor([0.05, -0.03, 0.02])  # the anchor, near the target
     gravmap[:, 0, 3] = -1.0
+    batch[K.GRAVMAP_TARGET] = gravmap[:, 0, :3] + torch.tensor([0.004, -0.003, 0.002])
     opt = torch.optim.AdamW(policy.parameters(), lr=2e-3)
     for _ in range(150):
         loss, terms = policy.compute_loss(batch)

@@ -66,6 +66,8 @@ class Augmentation:
         # The 6D form is the first two matrix columns: the yaw turns each column.
         out[K.ACTION_ROT6D] = (sample[K.ACTION_ROT6D].reshape(2, 3) @ matrix.T).reshape(6).astype(np.float32)
         out[K.SUBGOAL_POSITION] = move(sample[K.SUBGOAL_POSITION])
+        if K.GRAVMAP_TARGET in sample:
+            out[K.GRAVMAP_TARGET] = move(sample[K.GRAVMAP_TARGET])
         for key in (K.GRAVMAP, K.GRAVMAP_NEGATIVES):
             if key in sample:
                 maps = np.array(sample[key], dtype=np.float32)

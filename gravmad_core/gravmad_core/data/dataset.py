@@ -19,6 +19,8 @@ constants are the schema; the policy and the nodes use them, never string litera
   SUBGOAL_OPEN      (1,) float32    g_open: gripper open there
   SUBGOAL_INITIAL   (1,) float32    the gripper open now (the GravMap's initial openness)
   GRAVMAP           (N_p, 5) float32  its GravMap (x, y, z, cost, gripper), gravmap.COLUMNS
+  GRAVMAP_TARGET    (3,) float32    the position the GravMap was built around: g_pos, moved by
+                                    the training offset (whole voxels) in training
   TASK, EPISODE     str; FRAME int  where the sample comes from
   GRAVMAP_NEGATIVES (N-1, N_p, 5)   training only: random GravMaps of the same scene, for
                                     the contrastive loss (added by the training workspace)
@@ -55,6 +57,7 @@ from ..geometry.pointcloud import depth_to_points
 from ..geometry.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix, quat_xyzw_to_rot6d
 from ..geometry.workspace import WORKSPACE, WorkspaceBounds
 from ..gravmap import GravMapConfig, GravMapGenerator, SceneField
+from ..gravmap.config import offset_target
 from ..keyposes import Segmentation, SubgoalParams, segment_episode
 from .episodes import EpisodeReader, episode_paths
 
@@ -70,6 +73,7 @@ SUBGOAL_POSITION = "subgoal.position"
 SUBGOAL_OPEN = "subgoal.gripper_open"
 SUBGOAL_INITIAL = "subgoal.initial_open"
 GRAVMAP = "subgoal.gravmap"
+GRAVMAP_TARGET = "subgoal.gravmap_target"
 TASK = "meta.task"
 EPISODE = "meta.episode"
 FRAME = "meta.frame"
@@ -308,8 +312,10 @@ class KeyposeDataset:
         rng = np.random.default_rng([self.config.seed, self.epoch, i]) if self.train else None
         sample[POINTS] = obs.points
         sample[COLORS] = obs.colors.astype(np.float32) / 255.0
-        sample[GRAVMAP] = self.gravmap_generator(ep.task).generate(
-            obs.scene, ep.pose[s, :3], float(ep.pose[s, 7]), float(ep.pose[t, 7]), rng)
+        generator = self.gravmap_generator(ep.task)
+        target = offset_target(ep.pose[s, :3], generator.bounds, generator.cfg, rng)
+        sample[GRAVMAP] = generator.generate(obs.scene, target, float(ep.pose[s, 7]), float(ep.pose[t, 7]))
+        sample[GRAVMAP_TARGET] = target.astype(np.float32)
         if rng is not None:
             for transform in self.transforms:
                 sample = transform(sample, rng)

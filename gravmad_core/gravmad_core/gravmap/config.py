@@ -145,14 +145,22 @@ def check_subgoal(position: np.ndarray, open_: float, initial_open: float, bound
     return g
 
 
+def offset_target(position: np.ndarray, bounds: WorkspaceBounds, cfg: GravMapConfig,
+                  rng: np.random.Generator | None) -> np.ndarray:
+    """(3,) metres: the sub-goal moved by U{-beta_o..beta_o} whole voxels per axis when `rng` is
+    given (training only), clamped to the bounds (an offset may not leave the grid). Its voxel
+    is the map's target; the position itself keeps what voxelizing drops (the 'target' frame)."""
+    p = np.asarray(position, dtype=np.float64)
+    if rng is None:
+        return p
+    k = rng.integers(-cfg.offset_range, cfg.offset_range + 1, size=3)
+    return np.clip(p + k * voxel_size(bounds, cfg), bounds.lower, bounds.upper)
+
+
 def target_voxel(position: np.ndarray, bounds: WorkspaceBounds, cfg: GravMapConfig,
                  rng: np.random.Generator | None) -> np.ndarray:
-    """(3,) int64 (i', j', k'): the sub-goal's voxel, offset by U{-beta_o..beta_o} per axis when
-    `rng` is given (training only), clamped to the grid (an offset may not leave it)."""
-    v = world_to_voxel(position, bounds, cfg)
-    if rng is not None:
-        v = v + rng.integers(-cfg.offset_range, cfg.offset_range + 1, size=3)
-    return np.clip(v, 0, cfg.map_size - 1)
+    """(3,) int64 (i', j', k'): the voxel of offset_target, on the grid."""
+    return np.clip(world_to_voxel(offset_target(position, bounds, cfg, rng), bounds, cfg), 0, cfg.map_size - 1)
 
 
 def finish_columns(points_xyz: np.ndarray, cost: np.ndarray, gripper: np.ndarray, cfg: GravMapConfig) -> np.ndarray:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 GUIDANCE = ("gravmap", "raw_subgoal", "none")
-POSITION_FRAMES = ("workspace", "gravmap")
+POSITION_FRAMES = ("workspace", "gravmap", "target")
 
 
 @dataclass
@@ -24,6 +24,9 @@ class GravMADConfig:
       'gravmap' - the keypose relative to the GravMap's lowest-cost point (the sub-goal it was
         built around), divided by offset_scale (m): the map tells where the target is, the
         network how far from it the next keypose lies.
+      'target' - the same offset, from the position the GravMap was built around rather than
+        from its voxel: the lowest-cost voxel is up to half a voxel (5 mm) from the sub-goal on
+        each axis, an error the network cannot see in the voxelized map.
     """
 
     name: str = "gravmad"
@@ -67,6 +70,9 @@ class GravMADConfig:
         if self.position_frame == "gravmap" and (self.guidance != "gravmap" or self.gravmap_variant == "no_cost"):
             raise ValueError("position_frame 'gravmap' needs a GravMap with its cost map (guidance 'gravmap', "
                              "gravmap_variant 'full' or 'no_gripper'): its lowest-cost point is the anchor")
+        if self.position_frame == "target" and self.guidance == "none":
+            raise ValueError("position_frame 'target' needs a sub-goal (guidance 'gravmap' or 'raw_subgoal'): "
+                             "without one the policy has no target to be relative to")
         if not self.offset_scale > 0:
             raise ValueError(f"offset_scale must be positive, got {self.offset_scale}")
         if self.guidance == "none" and self.aux_losses:

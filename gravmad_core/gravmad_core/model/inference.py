@@ -71,6 +71,7 @@ class KeyposePredictor:
             K.POINTS: torch.as_tensor(points)[None], K.COLORS: torch.as_tensor(colors / 255.0, dtype=torch.float32)[None],
             K.INSTRUCTION: [instruction], K.PROPRIO: torch.as_tensor(proprio, dtype=torch.float32)[None],
             K.GRAVMAP: torch.as_tensor(gravmap)[None],
+            K.GRAVMAP_TARGET: torch.as_tensor(subgoal_position, dtype=torch.float32)[None],
             K.SUBGOAL_POSITION: torch.as_tensor(subgoal_position, dtype=torch.float32)[None],
             K.SUBGOAL_OPEN: torch.tensor([[float(subgoal_open)]]),
         }

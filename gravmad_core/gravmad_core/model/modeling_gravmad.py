@@ -6,8 +6,9 @@ Verbs (diffusion_policy / lerobot style): `compute_loss(batch)` for training and
 `predict_action(obs)` for inference. The batch / observation keys are the dataset's schema
 (`gravmad_core.data.dataset`), GRAVMAP_NEGATIVES included for the contrastive loss. Positions
 are normalized to [-1, 1] with the workspace bounds held by the policy (saved with the
-weights); the diffused keypose position is that, or (config.position_frame 'gravmap') its
-offset from the GravMap's lowest-cost point over config.offset_scale.
+weights); the diffused keypose position is that, or its offset over config.offset_scale from
+the GravMap's lowest-cost point (position_frame 'gravmap') or from the position the GravMap
+was built around (position_frame 'target').
 """
 
 from __future__ import annotations
@@ -103,6 +104,14 @@ class GravMADPolicy(nn.Module):
             return self.denormalize_position(pos)
         return anchor + pos * self.config.offset_scale
 
+    def position_anchor(self, obs: dict) -> torch.Tensor | None:
+        """(B, 3) base-frame point the diffused position is an offset from; None in the workspace frame."""
+        if self.config.position_frame == "gravmap":
+            return gravmap_anchor(obs[K.GRAVMAP])
+        if self.config.position_frame == "target":
+            return obs[K.GRAVMAP_TARGET]
+        return None
+
     # -- encoders --------------------------------------------------------------------------
     def encode_context(self, obs: dict) -> dict[str, torch.Tensor]:
         """Scene tokens, language tokens, guidance token and conditioning, from an observation."""
@@ -127,7 +136,7 @@ class GravMADPolicy(nn.Module):
         scene_kv = [cross.attn.context_kv(scene, scene_rot) for cross in self.cross]
         out = {"scene_kv": scene_kv, "fps": scene[rows, fps], "fps_rot": self.rotary(fps_xyz),
                "language": language, "language_mask": mask, "proprio": cond0}
-        out["anchor"] = gravmap_anchor(obs[K.GRAVMAP]) if c.position_frame == "gravmap" else None
+        out["anchor"] = self.position_anchor(obs)
         if c.guidance == "gravmap":
             out["guidance"] = self.encode_gravmap(obs[K.GRAVMAP])[:, None]  # (B, 1, D)
         elif c.guidance == "raw_subgoal":
