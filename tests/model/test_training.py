@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -12,7 +14,10 @@ import time
 import pytest
 import yaml
 
-from gravmad_core.model.checkpoint import load_checkpoint
+from gravmad_core.data.episodes import episode_paths
+from gravmad_core.geometry.workspace import WORKSPACE
+from gravmad_core.model import GravMADPolicy, preset
+from gravmad_core.model.checkpoint import load_checkpoint, save_checkpoint
 from gravmad_core.model.training import TrainConfig, load_train_config, train
 from sim_bridge.collect import CollectConfig, collect
 
@@ -35,9 +40,10 @@ def write_config(path, recordings, out, steps, **overrides):
     return path
 
 
-def test_train_validate_checkpoint_resume(tmp_path, recordings):
+def test_train_validate_checkpoint_resume(tmp_path, recordings, capsys):
     config = write_config(tmp_path / "train.yaml", recordings, tmp_path / "run", steps=3, gravmap={"offset_range": 1})
     ckpt = train(load_train_config(config))
+    assert f"starting clean in {tmp_path / 'run'}\n" in capsys.readouterr().out
     policy, meta = load_checkpoint(ckpt)
     assert meta["step"] == 3 and meta["train_config"]["steps"] == 3
     assert meta["gravmap"]["offset_range"] == 1 and meta["gravmap"]["maps"] == "full"
@@ -45,7 +51,12 @@ def test_train_validate_checkpoint_resume(tmp_path, recordings):
     rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
     assert [int(r["step"]) for r in rows] == [1, 2, 3]
     assert rows[1]["val_pos_lt_1cm"] != "" and 0.0 <= float(rows[1]["val_open_acc"]) <= 1.0
+    weights = (ckpt / "model.safetensors").read_bytes()
+    with pytest.raises(ValueError, match=r"already holds a checkpoint \(step 3\): --resume continues it"):
+        train(load_train_config(config, steps=5))  # without --resume: never overwrites a run
+    assert (ckpt / "model.safetensors").read_bytes() == weights
     ckpt = train(load_train_config(config, steps=5), resume=True)
+    assert f"resuming {tmp_path / 'run'} from its checkpoint at step 3 of 5\n" in capsys.readouterr().out
     _, meta = load_checkpoint(ckpt)
     assert meta["step"] == 5
     rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
@@ -78,6 +89,46 @@ def test_a_killed_run_resumes_with_the_uninterrupted_losses(tmp_path, recordings
     assert 4 <= killed_at < 20
     train(load_train_config(config), resume=True)
     assert _losses(tmp_path / "killed") == _losses(tmp_path / "whole")
+
+
+def test_a_run_killed_inside_a_checkpoint_save_resumes_from_the_previous_checkpoint(tmp_path, recordings, capsys):
+    run = tmp_path / "run"
+    config = write_config(tmp_path / "train.yaml", recordings, run, steps=2)
+    train(load_train_config(config))
+    # What a kill between save_checkpoint's renames leaves (tests/data/test_fileio.py kills one
+    # there): the step-2 checkpoint moved aside, the next one in its temporary folder; and a
+    # temporary of the log.
+    os.replace(run / "checkpoint", run / ".checkpoint.old")
+    shutil.copytree(run / ".checkpoint.old", run / ".checkpoint.k1ll3d.tmp")
+    (run / ".log.csv.k1ll3d.tmp").write_text("step,lo")
+    capsys.readouterr()
+    train(load_train_config(config, steps=4), resume=True)
+    said = capsys.readouterr().out
+    assert f"resuming {run} from its checkpoint at step 2 of 4; put back the checkpoint" in said
+    assert "removed the temporary files ['.checkpoint.k1ll3d.tmp', '.log.csv.k1ll3d.tmp']" in said
+    assert sorted(p.name for p in run.iterdir()) == ["checkpoint", "log.csv", "tensorboard"]
+    assert load_checkpoint(run / "checkpoint")[1]["step"] == 4
+    assert [int(r["step"]) for r in csv.DictReader(open(run / "log.csv"))] == [1, 2, 3, 4]
+
+
+def test_a_save_after_a_kill_while_the_old_checkpoint_was_being_removed(tmp_path):
+    policy = GravMADPolicy(preset("gravmad", **TINY_POLICY), WORKSPACE.lower, WORKSPACE.upper)
+    save_checkpoint(tmp_path / "checkpoint", policy, extra={"step": 1})
+    # Killed inside the removal of the checkpoint it replaced: part of that one is still there.
+    (tmp_path / ".checkpoint.old").mkdir()
+    (tmp_path / ".checkpoint.old" / "optimizer.pt").write_bytes(b"part of the step-0 optimizer")
+    save_checkpoint(tmp_path / "checkpoint", policy, extra={"step": 2})
+    assert load_checkpoint(tmp_path / "checkpoint")[1]["step"] == 2
+    assert os.listdir(tmp_path) == ["checkpoint"]
+
+
+def test_an_interrupted_recording_is_not_trained_on(tmp_path, recordings):
+    partial = tmp_path / "partial"  # what a killed gravmad-sim collect leaves: episodes, no dataset.json
+    partial.mkdir()
+    for path in episode_paths(recordings):
+        shutil.copy(path, partial)
+    with pytest.raises(ValueError, match="no dataset.json, not a complete recording"):
+        train(load_train_config(write_config(tmp_path / "train.yaml", partial, tmp_path / "run", steps=1)))
 
 
 def test_checkpoints_roll_out_and_compare(tmp_path, recordings):

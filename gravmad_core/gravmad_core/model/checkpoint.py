@@ -6,8 +6,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +13,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from ..fileio import replace_folder
 from .configuration_gravmad import GravMADConfig
 from .modeling_gravmad import GravMADPolicy
 
@@ -27,11 +26,9 @@ class CheckpointError(ValueError):
 
 def save_checkpoint(folder: str | os.PathLike, policy: GravMADPolicy, extra: dict[str, Any] | None = None,
                     optimizer: torch.optim.Optimizer | None = None) -> Path:
-    """Write the policy (and optionally the optimizer) to `folder`, replacing it atomically."""
-    folder = Path(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
-    try:
+    """Write the policy (and optionally the optimizer) to `folder`, replacing it atomically: the
+    weights, config.json and optimizer.pt of one save are never mixed with another's."""
+    def fill(tmp: Path) -> None:
         state = {k: v.detach().contiguous() for k, v in policy.state_dict().items()}
         save_file(state, str(tmp / "model.safetensors"))
         meta = {"version": CHECKPOINT_VERSION, "policy": policy.config.to_dict(),
@@ -40,15 +37,9 @@ def save_checkpoint(folder: str | os.PathLike, policy: GravMADPolicy, extra: dic
         (tmp / "config.json").write_text(json.dumps(meta, indent=1))
         if optimizer is not None:
             torch.save(optimizer.state_dict(), tmp / "optimizer.pt")
-        old = folder.with_name(f".{folder.name}.old")
-        if folder.exists():
-            os.replace(folder, old)
-        os.replace(tmp, folder)
-        shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return folder
+
+    replace_folder(folder, fill)
+    return Path(folder)
 
 
 def _sha256(path: Path) -> str:

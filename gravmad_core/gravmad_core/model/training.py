@@ -31,10 +31,10 @@ from tqdm import tqdm
 from ..data import dataset as K
 from ..data.augmentation import Augmentation
 from ..data.dataset import DatasetConfig, KeyposeDataset
-from ..fileio import atomic_write_bytes
+from ..fileio import atomic_write_bytes, recover_folder, remove_temp_files
 from ..geometry.rotations import rot6d_to_matrix
 from ..gravmap import GravMapConfig
-from .checkpoint import load_checkpoint, save_checkpoint
+from .checkpoint import load_checkpoint, read_checkpoint_meta, save_checkpoint
 from .configuration_gravmad import preset
 from .modeling_gravmad import GravMADPolicy
 
@@ -128,6 +128,9 @@ def _split(cfg: TrainConfig) -> tuple[list[Path], list[Path]]:
     """Episodes for training and validation: the last `val_episodes` of each folder are held out."""
     train, val = [], []
     for folder in cfg.data:
+        if Path(folder).is_dir() and not (Path(folder) / "dataset.json").exists():  # written last, when complete
+            raise ValueError(f"{folder}: no dataset.json, not a complete recording (gravmad-sim collect --resume "
+                             "finishes an interrupted one)")
         paths = sorted(Path(folder).glob("episode_*.npz"))
         if len(paths) <= cfg.val_episodes:
             raise ValueError(f"{folder}: {len(paths)} episodes, need more than val_episodes={cfg.val_episodes}")
@@ -161,6 +164,22 @@ def _trim_log(path: Path, last_step: int) -> None:
         buffer = io.StringIO()
         csv.writer(buffer).writerows(kept)
         atomic_write_bytes(path, buffer.getvalue().encode())
+
+
+def _tidy_run_folder(out: Path, ckpt_dir: Path, resume: bool) -> list[str]:
+    """Undo what a killed run left in its folder and refuse to overwrite a checkpoint without
+    `resume`; notes on what was tidied."""
+    notes = []
+    if recover_folder(ckpt_dir):
+        notes.append("put back the checkpoint that an interrupted save had moved aside")
+    removed = remove_temp_files(out)
+    if removed:
+        notes.append(f"removed the temporary files {removed} of an interrupted write")
+    if ckpt_dir.exists() and not resume:
+        step = read_checkpoint_meta(ckpt_dir).get("step")
+        raise ValueError(f"{out} already holds a checkpoint (step {step}): --resume continues it, "
+                         "another --out starts clean")
+    return notes
 
 
 def _to_torch(batch: dict[str, Any]) -> dict[str, Any]:
@@ -197,6 +216,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     torch.manual_seed(cfg.seed + rank)  # the weights' initialization
     out = Path(cfg.out)
     ckpt_dir = out / "checkpoint"
+    if rank == 0:
+        notes = _tidy_run_folder(out, ckpt_dir, resume)
+    if distributed:
+        dist.barrier()  # the other ranks read the checkpoint that rank 0 may have put back
     policy_cfg = preset(cfg.policy_preset, **cfg.policy)
     # The ablations without the cost or the gripper map change the GravMaps the data carry.
     gravmap_cfg = GravMapConfig(**{**cfg.gravmap, "maps": policy_cfg.gravmap_variant})
@@ -215,6 +238,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     else:
         bounds = data_cfg.bounds_for("")
         policy = GravMADPolicy(policy_cfg, bounds.lower, bounds.upper)
+    if rank == 0:  # say which: the next run of a killed one resumes or starts clean
+        what = (f"resuming {out} from its checkpoint at step {start_step} of {cfg.steps}" if start_step
+                else f"starting clean in {out}" + (" (no checkpoint to resume from)" if resume else ""))
+        print("; ".join([what, *notes]), flush=True)
     policy.train()
     model = torch.nn.parallel.DistributedDataParallel(policy) if distributed else policy
     optimizer = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -232,7 +259,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         out.mkdir(parents=True, exist_ok=True)
         from torch.utils.tensorboard import SummaryWriter
 
-        writer = SummaryWriter(str(out / "tensorboard"), purge_step=start_step + 1 if start_step else None)
+        # purge_step also hides the events of a run killed before its first checkpoint on a clean start.
+        writer = SummaryWriter(str(out / "tensorboard"), purge_step=start_step + 1)
         log_path = out / "log.csv"
         if resume:
             _trim_log(log_path, start_step)
