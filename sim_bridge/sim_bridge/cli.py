@@ -48,12 +48,13 @@ def cmd_collect(args: argparse.Namespace) -> None:
     cfg = CollectConfig(
         task=args.task, episodes=args.episodes, out=Path(args.out), variations=args.variations,
         seed_start=args.seed_start, cameras=args.cameras, image_size=args.image_size, workers=args.workers,
+        resume=args.resume,
     )
     start = time.perf_counter()
     report = collect(cfg)
     minutes = (time.perf_counter() - start) / 60
     print(f"kept {report.kept} demos of {args.task} in {args.out} "
-          f"({report.failed} failed attempts, {report.kept / minutes:.1f} demos/min)")
+          f"({report.failed} failed attempts, {(report.kept - report.kept_before) / minutes:.1f} demos/min)")
 
 
 def cmd_demo(args: argparse.Namespace) -> None:
@@ -117,6 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--cameras", type=_cameras, default=("front",), help="comma-separated, e.g. front,wrist")
     c.add_argument("--image-size", type=int, default=256)
     c.add_argument("--workers", type=int, default=1)
+    c.add_argument("--resume", action="store_true",
+                   help="finish the interrupted recording in --out (the same request); without it --out must be empty")
     c.set_defaults(func=cmd_collect)
 
     d = sub.add_parser("demo", help="run one expert demo and save a GIF of the front camera")

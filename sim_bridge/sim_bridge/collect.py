@@ -1,4 +1,10 @@
-"""Parallel demo collection into a recording folder: only successful demos are kept."""
+"""Parallel demo collection into a recording folder: only successful demos are kept.
+
+A recording killed part-way leaves whole episodes only (each is renamed into place) and no
+dataset.json; `resume` finishes it: the request (in `.request.json`) must be the same, and the
+candidates after the last kept episode's are recorded, so the folder ends as an uninterrupted
+recording would have.
+"""
 
 from __future__ import annotations
 
@@ -7,16 +13,16 @@ import multiprocessing as mp
 import os
 import resource
 import shutil
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
 
 from gravmad_core.data.episodes import (
-    FORMAT_VERSION, episode_path, episode_paths, exclusive_folder, write_episode,
+    FORMAT_VERSION, EpisodeReader, episode_path, episode_paths, exclusive_folder, write_episode,
 )
-from gravmad_core.fileio import atomic_write_bytes
+from gravmad_core.fileio import atomic_write_bytes, remove_temp_files
 
 from .expert import ExpertRunner
 from .recording import record_episode
@@ -39,12 +45,14 @@ class CollectConfig:
     image_size: int = 256
     workers: int = 1
     max_attempts: int = 0  # 0 = 2 * episodes + 10
+    resume: bool = False  # finish the interrupted recording of the same request in `out`
 
 
 @dataclass
 class CollectReport:
     kept: int = 0
     failed: int = 0
+    kept_before: int = 0  # of `kept`, those an interrupted run had recorded
     failures: list[str] = field(default_factory=list)
     peak_rss_mb: float = 0.0  # the largest peak resident memory of a recording process
 
@@ -80,10 +88,29 @@ def _attempt(job: tuple[str, int, int, int, str]) -> tuple[str | None, str, floa
     return path, why, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def _candidates(cfg: CollectConfig, variations: Sequence[int], incoming: Path) -> Iterator[tuple]:
-    attempts = cfg.max_attempts or 2 * cfg.episodes + 10
-    for k in range(attempts):
-        yield cfg.task, k, variations[k % len(variations)], cfg.seed_start + k // len(variations), str(incoming)
+def _attempts(cfg: CollectConfig) -> int:
+    return cfg.max_attempts or 2 * cfg.episodes + 10
+
+
+def _candidate(cfg: CollectConfig, variations: Sequence[int], k: int) -> tuple[int, int]:
+    """(variation, seed) of candidate k: the variations in turn, seeds counting up."""
+    return variations[k % len(variations)], cfg.seed_start + k // len(variations)
+
+
+def _candidates(cfg: CollectConfig, variations: Sequence[int], incoming: Path, start: int) -> Iterator[tuple]:
+    for k in range(start, _attempts(cfg)):
+        yield cfg.task, k, *_candidate(cfg, variations, k), str(incoming)
+
+
+def _request(cfg: CollectConfig, variations: Sequence[int]) -> dict:
+    """What decides a recording's contents (not the number of workers)."""
+    return {"task": cfg.task, "episodes": cfg.episodes, "variations": list(variations),
+            "seed_start": cfg.seed_start, "cameras": list(cfg.cameras), "image_size": cfg.image_size,
+            "attempts": _attempts(cfg)}
+
+
+def _differences(recorded: dict, request: dict, keys: Iterable[str]) -> list[str]:
+    return sorted(k for k in keys if recorded.get(k) != request[k])
 
 
 def validate(cfg: CollectConfig) -> tuple[int, ...]:
@@ -101,7 +128,8 @@ def validate(cfg: CollectConfig) -> tuple[int, ...]:
 
 
 def collect(cfg: CollectConfig) -> CollectReport:
-    """Record cfg.episodes successful demos into cfg.out (an empty or new folder)."""
+    """Record cfg.episodes successful demos into cfg.out (an empty or new folder, or with
+    cfg.resume the folder of an interrupted recording of the same request)."""
     variations = validate(cfg)
     try:
         cfg.out.mkdir(parents=True, exist_ok=True)
@@ -110,16 +138,19 @@ def collect(cfg: CollectConfig) -> CollectReport:
     if not os.access(cfg.out, os.W_OK | os.X_OK):
         raise CollectionError(f"{cfg.out} is not writable")
     with exclusive_folder(cfg.out):
-        if episode_paths(cfg.out):
-            raise CollectionError(f"{cfg.out} already holds episodes; record into an empty folder")
+        report, start, what = _starting_point(cfg, variations)
         incoming = cfg.out / ".incoming"
-        shutil.rmtree(incoming, ignore_errors=True)
-        incoming.mkdir()
-        report = CollectReport()
-        try:
-            _collect_into(cfg, variations, incoming, report)
-        finally:
-            shutil.rmtree(incoming, ignore_errors=True)
+        shutil.rmtree(incoming, ignore_errors=True)  # a killed run's candidates, never renamed into place
+        removed = remove_temp_files(cfg.out)
+        if removed:
+            what += f"; removed the temporary files {removed} of an interrupted write"
+        print(what, flush=True)
+        if report.kept < cfg.episodes:
+            incoming.mkdir()
+            try:
+                _collect_into(cfg, variations, incoming, start, report)
+            finally:
+                shutil.rmtree(incoming, ignore_errors=True)
         if report.kept < cfg.episodes:
             raise CollectionError(
                 f"only {report.kept} of {cfg.episodes} demos succeeded in {report.kept + report.failed} attempts; "
@@ -134,9 +165,59 @@ def collect(cfg: CollectConfig) -> CollectReport:
     return report
 
 
-def _collect_into(cfg: CollectConfig, variations: Sequence[int], incoming: Path, report: CollectReport) -> None:
-    jobs = _candidates(cfg, variations, incoming)
-    bar = tqdm(total=cfg.episodes, desc=f"collect {cfg.task}", unit="demo", dynamic_ncols=True)
+def _starting_point(cfg: CollectConfig, variations: Sequence[int]) -> tuple[CollectReport, int, str]:
+    """Where recording into cfg.out starts: (the report so far, the next candidate, a line that
+    says whether it resumes or starts clean). Refuses a folder it must not add to."""
+    request = _request(cfg, variations)
+    manifest_path, request_path = cfg.out / "dataset.json", cfg.out / ".request.json"
+    paths = episode_paths(cfg.out)
+    if manifest_path.exists():
+        try:
+            manifest = json.loads(manifest_path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise CollectionError(f"{manifest_path}: unreadable ({e})") from None
+        if not cfg.resume:
+            raise CollectionError(f"{cfg.out} already holds episodes (a complete recording of "
+                                  f"{manifest.get('episodes')} demos); record into an empty folder")
+        differ = _differences(manifest, request, set(request) - {"attempts"})  # dataset.json omits it
+        if differ:
+            raise CollectionError(f"{cfg.out} holds a complete recording of another request (differs in {differ})")
+        report = CollectReport(kept=len(paths), failed=manifest.get("failed_attempts", 0), kept_before=len(paths))
+        return report, 0, f"nothing to record: {cfg.out} already holds the complete recording ({len(paths)} demos)"
+    if not paths:
+        atomic_write_bytes(request_path, json.dumps(request, indent=2).encode())
+        return CollectReport(), 0, f"starting clean in {cfg.out}" + (" (nothing to resume)" if cfg.resume else "")
+    if not cfg.resume:
+        raise CollectionError(f"{cfg.out} already holds episodes of an interrupted recording ({len(paths)} of "
+                              f"{cfg.episodes}, no dataset.json): --resume finishes it; or record into an empty folder")
+    try:
+        recorded = json.loads(request_path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise CollectionError(f"{cfg.out}: cannot tell which request recorded its episodes ({e})") from None
+    differ = _differences(recorded, request, request)
+    if differ:
+        raise CollectionError(f"{cfg.out} holds an interrupted recording of another request (differs in {differ})")
+    # Each kept episode is the next successful candidate: find its index, the next starts after.
+    k = 0
+    for i, path in enumerate(paths):
+        if path != episode_path(cfg.out, i):
+            raise CollectionError(f"{cfg.out}: episode files are not numbered 0..{len(paths) - 1} ({path.name})")
+        with EpisodeReader(path) as r:
+            found = r.meta["task"], (r.meta["variation"], r.meta["seed"])
+        while k < request["attempts"] and (cfg.task, _candidate(cfg, variations, k)) != found:
+            k += 1
+        if k == request["attempts"]:
+            raise CollectionError(f"{path}: {found} is not a candidate of this request after the previous episode")
+        k += 1
+    report = CollectReport(kept=len(paths), failed=k - len(paths), kept_before=len(paths))
+    return report, k, (f"resuming {cfg.out}: {report.kept} of {cfg.episodes} demos already recorded "
+                       f"({k} candidates tried); recording the rest")
+
+
+def _collect_into(cfg: CollectConfig, variations: Sequence[int], incoming: Path, start: int,
+                  report: CollectReport) -> None:
+    jobs = _candidates(cfg, variations, incoming, start)
+    bar = tqdm(total=cfg.episodes, initial=report.kept, desc=f"collect {cfg.task}", unit="demo", dynamic_ncols=True)
     pool = None
     if cfg.workers > 1:
         pool = mp.get_context("forkserver").Pool(cfg.workers, _init_worker, (cfg.cameras, cfg.image_size))

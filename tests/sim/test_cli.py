@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -81,6 +83,34 @@ def test_folder_with_episodes_is_not_overwritten(tmp_path):
     proc = run("collect", "--task", "push_buttons", "--episodes", "1", "--out", str(out))
     assert proc.returncode == 2 and "already holds episodes" in error_lines(proc)[0]
     assert (out / "episode_00000.npz").read_bytes() == before
+
+
+def test_a_killed_recording_is_refused_then_resumed_to_the_bytes_of_an_uninterrupted_one(tmp_path):
+    args = ["collect", "--task", "push_buttons", "--episodes", "5", "--image-size", "64"]
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    assert run(*args, "--out", str(whole)).returncode == 0
+    proc = subprocess.Popen([*CLI, *args, "--out", str(killed)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and time.monotonic() < deadline and not (killed / "episode_00001.npz").exists():
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL, "the recording ended before it could be killed"
+    kept = len(episode_paths(killed))
+    assert 2 <= kept < 5 and not (killed / "dataset.json").exists()
+    (killed / ".dataset.json.k1ll3d.tmp").write_text('{"format_')  # as a kill inside the manifest's write leaves
+    proc = run(*args, "--out", str(killed))
+    assert proc.returncode == 2 and "already holds episodes of an interrupted recording" in error_lines(proc)[0]
+    proc = run(*args, "--out", str(killed), "--resume")
+    assert proc.returncode == 0, proc.stderr
+    assert f"resuming {killed}: {kept} of 5 demos already recorded" in proc.stdout
+    assert "removed the temporary files ['.dataset.json.k1ll3d.tmp']" in proc.stdout
+    assert [p.read_bytes() for p in episode_paths(killed)] == [p.read_bytes() for p in episode_paths(whole)]
+    assert (killed / "dataset.json").read_text() == (whole / "dataset.json").read_text()
+    assert sorted(os.listdir(killed)) == sorted(os.listdir(whole))  # no .incoming, no temporaries
+    proc = run(*args, "--out", str(killed), "--resume")
+    assert proc.returncode == 0 and f"nothing to record: {killed} already holds the complete recording" in proc.stdout
+    proc = run(*args, "--episodes", "6", "--out", str(killed), "--resume")
+    assert proc.returncode == 2 and "another request (differs in ['episodes'])" in error_lines(proc)[0]
 
 
 def test_list_names_every_task():
