@@ -16,13 +16,16 @@ from gravmad_core.motion import (
     JOINT_UPPER,
     VELOCITY_LIMITS,
     CollisionChecker,
+    LimitViolation,
     MotionPlanner,
     Obstacle,
     PlannerConfig,
     PlanningError,
+    check_limits,
     panda_urdf_path,
     time_parameterize,
 )
+from gravmad_core.motion.keypose import TargetRefused, check_trajectory
 from gravmad_core.motion.planner import LINEAR_SPLITS
 
 TABLE = Obstacle("table", "box", (0.6, 0.6, 0.02), (0.4, 0.0, -0.025))
@@ -30,6 +33,10 @@ TABLE = Obstacle("table", "box", (0.6, 0.6, 0.02), (0.4, 0.0, -0.025))
 WALL = Obstacle("wall", "box", (0.15, 0.02, 0.3), (0.45, 0.0, 0.3))
 Q_LEFT = HOME_Q + np.array([0.9, 0, 0, 0, 0, 0, 0])
 Q_RIGHT = HOME_Q + np.array([-0.9, 0, 0, 0, 0, 0, 0])
+# The Franka Panda datasheet's limits, rad and rad/s (pybullet_data's URDF is wider).
+DATASHEET_Q_MIN = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
+DATASHEET_Q_MAX = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
+DATASHEET_DQ_MAX = [2.175] * 4 + [2.61] * 3
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +81,61 @@ def test_urdf_uses_collision_meshes_and_loads() -> None:
         assert files and all("meshes/collision" in f for f in files if f)
     finally:
         pybullet.disconnect(physicsClientId=cid)
+
+
+def test_the_limits_are_the_panda_datasheets_in_the_urdf_and_the_physics_too() -> None:
+    np.testing.assert_array_equal(JOINT_LOWER, DATASHEET_Q_MIN)
+    np.testing.assert_array_equal(JOINT_UPPER, DATASHEET_Q_MAX)
+    np.testing.assert_array_equal(VELOCITY_LIMITS, DATASHEET_DQ_MAX)
+    assert np.all((JOINT_LOWER < HOME_Q) & (HOME_Q < JOINT_UPPER))
+    cid = pybullet.connect(pybullet.DIRECT)
+    try:
+        robot = pybullet.loadURDF(panda_urdf_path(), useFixedBase=True, physicsClientId=cid)
+        info = [pybullet.getJointInfo(robot, j, physicsClientId=cid) for j in range(7)]
+        np.testing.assert_allclose([i[8] for i in info], DATASHEET_Q_MIN)
+        np.testing.assert_allclose([i[9] for i in info], DATASHEET_Q_MAX)
+        np.testing.assert_allclose([i[11] for i in info], DATASHEET_DQ_MAX)
+        # Driven past joints 4 and 6's limits (targets inside pybullet_data's URDF), the simulated
+        # arm stops at the Panda's.
+        for j, q in enumerate(HOME_Q):
+            pybullet.resetJointState(robot, j, float(q), physicsClientId=cid)
+        target = HOME_Q.copy()
+        target[3], target[5] = -0.01, -0.08
+        pybullet.setJointMotorControlArray(robot, list(range(7)), pybullet.POSITION_CONTROL,
+                                           targetPositions=target.tolist(), forces=[i[10] for i in info],
+                                           positionGains=[0.3] * 7, physicsClientId=cid)
+        for _ in range(1200):
+            pybullet.stepSimulation(physicsClientId=cid)
+        q = np.array([s[0] for s in pybullet.getJointStates(robot, range(7), physicsClientId=cid)])
+        assert q[3] < DATASHEET_Q_MAX[3] + 2e-3 and q[5] > DATASHEET_Q_MIN[5] - 2e-3, q
+    finally:
+        pybullet.disconnect(cid)
+
+
+def test_check_limits_refuses_what_a_panda_refuses(checker: CollisionChecker) -> None:
+    """Points past the datasheet's joint limits (inside pybullet_data's URDF) and segments over
+    its velocity limits are refused; a planned, timed trajectory passes; bad arrays are no limit
+    violation but a clear error."""
+    planned = time_parameterize(MotionPlanner(checker).plan_joints(HOME_Q, Q_LEFT, seed=0))
+    check_limits(planned.times, planned.positions)
+    check_trajectory(planned)
+    at_limit = np.array([JOINT_LOWER, JOINT_UPPER])
+    check_limits(np.array([0.0, 60.0]), at_limit)
+    for joint, value in ((3, -0.03), (5, -0.05)):
+        q = HOME_Q.copy()
+        q[joint] = value
+        with pytest.raises(LimitViolation, match=f"point 1: panda_joint{joint + 1} = {value:.4f} rad outside"):
+            check_limits(np.array([0.0, 3.0]), np.array([HOME_Q, q]))
+        with pytest.raises(LimitViolation):
+            check_trajectory(type(planned)(np.array([0.0, 3.0]), np.array([HOME_Q, q]), np.zeros((2, 7))))
+    fast = HOME_Q + np.array([1.1 * VELOCITY_LIMITS[0] * 0.05, 0, 0, 0, 0, 0, 0])
+    with pytest.raises(LimitViolation, match="segment 0 moves panda_joint1 at 2.39. rad/s, over the Panda.s limit 2.175"):
+        check_limits(np.array([0.0, 0.05]), np.array([HOME_Q, fast]))
+    with pytest.raises(ValueError, match="finite") as e:
+        check_limits(np.array([0.0]), np.array([HOME_Q + np.nan]))
+    assert not isinstance(e.value, LimitViolation)
+    with pytest.raises(TargetRefused, match="finite"):
+        check_trajectory(type(planned)(np.zeros(1), np.zeros((1, 3)), np.zeros((1, 3))))
 
 
 def test_obstacle_validates_sizes() -> None:
@@ -125,8 +187,8 @@ def test_is_valid(checker: CollisionChecker) -> None:
     assert "box" in checker.why_invalid(HOME_Q)
     assert checker.is_valid(HOME_Q, allowed=("box",))
     outside = HOME_Q.copy()
-    outside[3] = 0.1  # joint 4's upper limit is 0 rad
-    assert not checker.is_valid(outside, allowed=("box",))
+    outside[3] = -0.03  # inside the URDF's 0 rad, past the Panda's -0.0698 rad
+    assert "outside" in checker.why_invalid(outside, allowed=("box",))
     checker.set_obstacles([])
 
 

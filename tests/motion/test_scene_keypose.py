@@ -7,7 +7,8 @@ import pytest
 
 from gravmad_core.motion import HOME_Q, panda
 from gravmad_core.motion.collision import Obstacle
-from gravmad_core.motion.keypose import KeyposePlanner, TargetRefused, check_target, check_trajectory
+from gravmad_core.motion.keypose import (KeyposePlanner, LimitViolation, OutsideWorkspace, TargetRefused, check_target,
+                                        check_trajectory)
 from gravmad_core.motion.scene import (RobotShape, SceneConfig, near_segment, scene_from_obstacles, scene_from_points,
                                        target_region, voxel_boxes)
 from gravmad_core.motion.trajectory import JointTrajectory
@@ -76,8 +77,10 @@ def test_scene_from_obstacles_keeps_table_and_drops_target(robot_shape) -> None:
     ((0.4, 0.0), DOWN, 1.0, "needs 3 position"),
 ])
 def test_check_target_refuses(position, orientation, gripper, reason) -> None:
-    with pytest.raises(TargetRefused, match=reason):
+    with pytest.raises(TargetRefused, match=reason) as refused:
         check_target(position, orientation, gripper)
+    # The workspace is one of the limits the executor counts; the other refusals are not.
+    assert isinstance(refused.value, OutsideWorkspace) == (reason == "outside the workspace")
 
 
 def test_check_target_normalises_and_trajectory_limits() -> None:
@@ -85,8 +88,8 @@ def test_check_target_normalises_and_trajectory_limits() -> None:
     assert np.linalg.norm(target.orientation) == pytest.approx(1.0)
     q = np.tile(HOME_Q, (3, 1))
     check_trajectory(JointTrajectory(np.arange(3.0), q, np.zeros_like(q)))
-    q[1, 3] = 0.2  # joint 4's upper limit is 0
-    with pytest.raises(TargetRefused, match="joint 3"):
+    q[1, 3] = -0.03  # inside the URDF's upper limit 0, past the Panda's -0.0698 rad
+    with pytest.raises(LimitViolation, match="point 1: panda_joint4"):
         check_trajectory(JointTrajectory(np.arange(3.0), q, np.zeros_like(q)))
 
 

@@ -13,6 +13,8 @@ from gravmad_core.motion.panda import (
     JOINT_LOWER,
     JOINT_UPPER,
     VELOCITY_LIMITS,
+    LimitViolation,
+    check_limits,
     panda_urdf_path,
 )
 from gravmad_core.motion.planner import MotionPlanner, PlannerConfig, PlanningError
@@ -30,11 +32,13 @@ __all__ = [
     "JOINT_UPPER",
     "VELOCITY_LIMITS",
     "CollisionChecker",
+    "LimitViolation",
     "JointTrajectory",
     "MotionPlanner",
     "Obstacle",
     "PlannerConfig",
     "PlanningError",
+    "check_limits",
     "panda_urdf_path",
     "time_parameterize",
 ]

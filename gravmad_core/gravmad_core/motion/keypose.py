@@ -13,7 +13,7 @@ import numpy as np
 
 from gravmad_core.geometry.workspace import WORKSPACE, WorkspaceBounds
 from gravmad_core.motion.collision import CollisionChecker, Obstacle
-from gravmad_core.motion.panda import ARM_DOF, JOINT_LOWER, JOINT_UPPER
+from gravmad_core.motion.panda import LimitViolation, check_limits
 from gravmad_core.motion.planner import MotionPlanner, PlannerConfig, PlanningError
 from gravmad_core.motion.trajectory import JointTrajectory, time_parameterize
 
@@ -23,6 +23,10 @@ QUATERNION_NORM_TOLERANCE = 0.05
 
 class TargetRefused(ValueError):
     """The keypose is not acceptable (non-finite, outside the workspace, ...); the arm stays."""
+
+
+class OutsideWorkspace(TargetRefused):
+    """The keypose lies outside the workspace bounds: a limit, like the joints' (executor counts)."""
 
 
 @dataclass(frozen=True)
@@ -48,7 +52,7 @@ def check_target(position: np.ndarray, orientation: np.ndarray, gripper_open: fl
         raise TargetRefused(
             f"non-finite keypose: position {pos.tolist()}, orientation {quat.tolist()}, gripper {gripper_open}")
     if not bool(workspace.contains(pos)):
-        raise TargetRefused(
+        raise OutsideWorkspace(
             f"position {np.round(pos, 4).tolist()} m is outside the workspace "
             f"{list(workspace.lower)} .. {list(workspace.upper)} m (base frame)")
     norm = float(np.linalg.norm(quat))
@@ -62,15 +66,14 @@ def check_target(position: np.ndarray, orientation: np.ndarray, gripper_open: fl
 
 
 def check_trajectory(trajectory: JointTrajectory) -> None:
-    """Refuse (TargetRefused) a trajectory with a non-finite value or a point outside the limits."""
-    q = trajectory.positions
-    if q.ndim != 2 or q.shape[1] != ARM_DOF or not np.all(np.isfinite(q)):
-        raise TargetRefused(f"trajectory positions must be finite (M, {ARM_DOF}), got shape {q.shape}")
-    out = (q < JOINT_LOWER - 1e-9) | (q > JOINT_UPPER + 1e-9)
-    if out.any():
-        i, j = (int(v[0]) for v in np.nonzero(out))
-        raise TargetRefused(f"trajectory point {i}: joint {j} = {q[i, j]:.4f} rad outside "
-                            f"[{JOINT_LOWER[j]}, {JOINT_UPPER[j]}]")
+    """Refuse a trajectory outside the Panda's joint or velocity limits (LimitViolation) or with a
+    non-finite value or a wrong shape (TargetRefused): the last check before the arm moves."""
+    try:
+        check_limits(trajectory.times, trajectory.positions)
+    except LimitViolation:
+        raise
+    except ValueError as e:
+        raise TargetRefused(str(e)) from None
 
 
 class KeyposePlanner:
@@ -85,7 +88,7 @@ class KeyposePlanner:
     def plan(self, q_now: np.ndarray, finger_width: float, target: KeyposeTarget,
              obstacles: list[Obstacle], seed: int, dt: float = 0.05) -> JointTrajectory:
         """Trajectory (dt samples) from the measured ``q_now`` (7,) rad; PlanningError when
-        there is none, TargetRefused if the result would leave the joint limits."""
+        there is none, LimitViolation if the result would leave the Panda's limits."""
         self.checker.set_obstacles(obstacles)
         self.checker.set_gripper(finger_width)
         self.checker.detach()
@@ -101,4 +104,5 @@ class KeyposePlanner:
         self.checker.close()
 
 
-__all__ = ["KeyposePlanner", "KeyposeTarget", "PlanningError", "TargetRefused", "check_target", "check_trajectory"]
+__all__ = ["KeyposePlanner", "KeyposeTarget", "LimitViolation", "OutsideWorkspace", "PlanningError", "TargetRefused",
+           "check_target", "check_trajectory"]

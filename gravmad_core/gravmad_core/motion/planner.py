@@ -220,7 +220,8 @@ class MotionPlanner:
         out = [vertices[:1]]
         for qa, qb in zip(vertices[:-1], vertices[1:]):
             n = max(1, math.ceil(float(np.linalg.norm(qb - qa)) / step))
-            out.append(qa + (qb - qa) * (np.arange(1, n + 1) / n)[:, None])
+            # The vertex itself, not qa + (qb - qa), which float rounding can move off it (and off a limit).
+            out += [qa + (qb - qa) * (np.arange(1, n) / n)[:, None], qb[None]]
         return np.concatenate(out)
 
     def _rrt_connect(
