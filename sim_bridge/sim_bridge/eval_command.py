@@ -17,6 +17,8 @@ def _eval(args: argparse.Namespace) -> None:
                             args.gifs)
     report = evaluate(args.checkpoint, settings)
     print(report_table(report))
+    for name, m in report["models"].items():
+        print(f"{name}: arm trajectories refused for the Panda's limits: {m['limit_refusals']}")
     if args.out:
         for path in write_report(report, args.out):
             print(f"wrote {path}")

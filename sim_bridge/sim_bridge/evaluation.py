@@ -49,6 +49,7 @@ class EpisodeResult:
     keypose_ms: list[float] = field(default_factory=list)  # policy inference per keypose
     context_ms: float = 0.0  # detect + plan
     episode_s: float = 0.0
+    limit_refusals: int = 0  # arm trajectories the world refused for the Panda's limits (0 expected)
 
 
 def run_episode(predictor: KeyposePredictor, world: World, runner: ExpertRunner, task_name: str,
@@ -57,6 +58,7 @@ def run_episode(predictor: KeyposePredictor, world: World, runner: ExpertRunner,
     """One episode of `task_name` (variation, seed) driven by the policy (manual context and
     the offline planner unless given); `on_tick` runs after each control period."""
     start = time.perf_counter()
+    refusals_before = world.limit_refusals
     detector = detector or ManualDetector()
     planner = planner or OfflinePlanner()
     task = make_task(task_name, world, variation, seed)
@@ -103,6 +105,7 @@ def run_episode(predictor: KeyposePredictor, world: World, runner: ExpertRunner,
             break
     result.success = task.success()
     result.reason = "success" if result.success else (result.reason or "step limit")
+    result.limit_refusals = world.limit_refusals - refusals_before
     result.episode_s = time.perf_counter() - start
     return result
 
@@ -208,9 +211,10 @@ def _summary(results: list[EpisodeResult], settings: EvalSettings) -> dict:
             "episode_s_median": float(np.median([r.episode_s for r in mine])),
             "steps_mean": float(np.mean([r.steps for r in mine])),
             "reasons": {k: reasons.count(k) for k in sorted(set(reasons))},
+            "limit_refusals": sum(r.limit_refusals for r in mine),
         }
     return {"tasks": per_task, "average_success": float(np.mean([v["success_mean"] for v in per_task.values()])),
-            "episodes": [asdict(r) for r in results]}
+            "limit_refusals": sum(r.limit_refusals for r in results), "episodes": [asdict(r) for r in results]}
 
 
 def model_name(checkpoint: str, taken: set[str]) -> str:

@@ -10,7 +10,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 import pybullet as p
 
-from gravmad_core.motion import CollisionChecker, MotionPlanner, PlanningError, time_parameterize
+from gravmad_core.motion import CollisionChecker, LimitViolation, MotionPlanner, PlanningError, time_parameterize
 
 from .tasks.base import Task, Waypoint
 
@@ -21,7 +21,7 @@ GRIPPER_TICKS = 1
 
 
 class ExpertFailed(RuntimeError):
-    """The expert could not reach a waypoint (planning failed)."""
+    """The expert could not reach a waypoint (planning failed, or the world refused the motion)."""
 
 
 class ExpertRunner:
@@ -59,7 +59,10 @@ class ExpertRunner:
             want_open = waypoint.gripper == "open"
             actuate = want_open != bool(world.robot.state().gripper_open)
             # Actuating right on arrival makes arrival and gripper change one keypose.
-            world.follow(time_parameterize(path), on_tick, settle_ticks=0 if actuate else 1)
+            try:
+                world.follow(time_parameterize(path), on_tick, settle_ticks=0 if actuate else 1)
+            except LimitViolation as e:
+                raise ExpertFailed(f"{task.name} waypoint {k}: refused by the arm: {e}") from e
             if actuate:
                 world.robot.command_gripper(want_open)
                 for _ in range(GRIPPER_TICKS):

@@ -6,6 +6,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from gravmad_core.motion import panda
+from gravmad_core.motion.trajectory import JointTrajectory
 from sim_bridge.tasks import TASKS, make_task
 from sim_bridge.world.world import World
 
@@ -73,3 +75,21 @@ def test_gripper_closes_and_reports_touch(world):
     state = world.robot.state()
     assert state.finger_positions.max() < 0.005
     assert np.all(state.touch_force == 0.0)  # nothing between the fingers
+
+
+def test_tasks_start_inside_the_pandas_limits_and_the_world_refuses_what_a_panda_refuses(world):
+    for name in TASKS:
+        make_task(name, world, 0, 0)
+        q = world.robot.state().joint_positions
+        assert np.all((panda.JOINT_LOWER <= q) & (q <= panda.JOINT_UPPER)), (name, q)
+    q0, t0, refused = world.robot.state().joint_positions, world.time, world.limit_refusals
+    for joint, value in ((3, -0.03), (5, -0.05)):  # inside pybullet_data's URDF limits, past the Panda's
+        goal = q0.copy()
+        goal[joint] = value
+        with pytest.raises(panda.LimitViolation, match=f"panda_joint{joint + 1}"):
+            world.follow(JointTrajectory(np.array([0.0, 4.0]), np.array([q0, goal]), np.zeros((2, 7))))
+    assert world.limit_refusals == refused + 2 and world.time == t0  # counted, and nothing moved
+    goal = q0 + np.array([0.2, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+    world.follow(JointTrajectory(np.array([0.0, 1.0]), np.array([q0, goal]), np.zeros((2, 7))), settle_ticks=20)
+    assert np.max(np.abs(world.robot.state().joint_positions - goal)) < 0.02
+    assert world.limit_refusals == refused + 2

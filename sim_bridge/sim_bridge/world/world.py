@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterable, Sequence
 import numpy as np
 import pybullet as p
 
+from gravmad_core.motion import panda
 from gravmad_core.motion.collision import Obstacle
 from gravmad_core.motion.trajectory import JointTrajectory
 
@@ -38,6 +39,9 @@ class World:
         self.camera_specs: dict[str, CameraSpec] = {c: specs[c] for c in cameras}
         self.client = p.connect(p.DIRECT)
         self._tick_callbacks: list[Callable[[], None]] = []
+        # Arm trajectories refused for the Panda's joint or velocity limits since the world was
+        # made (a task reset keeps the count: it measures a whole run).
+        self.limit_refusals = 0
         self.reset()
 
     def reset(self) -> None:
@@ -102,9 +106,20 @@ class World:
         for callback in self._tick_callbacks:
             callback()
 
+    def check_arm_command(self, trajectory: JointTrajectory) -> None:
+        """panda.LimitViolation, counted in limit_refusals, for a trajectory a real Panda refuses
+        (outside its joint or velocity limits); such a trajectory must not be executed."""
+        try:
+            panda.check_limits(trajectory.times, trajectory.positions)
+        except panda.LimitViolation:
+            self.limit_refusals += 1
+            raise
+
     def follow(self, trajectory: JointTrajectory, on_tick: Callable[[], None] | None = None,
                settle_ticks: int = 1) -> None:
-        """Track a joint trajectory like a ros2_control trajectory controller, then hold."""
+        """Track a joint trajectory like a ros2_control trajectory controller, then hold.
+        panda.LimitViolation (nothing moves) for one outside the Panda's limits."""
+        self.check_arm_command(trajectory)
         start = self.time
         n = int(np.ceil(trajectory.duration / CONTROL_DT)) + settle_ticks
         for _ in range(n):
