@@ -4,7 +4,9 @@ A goal's keypose is checked (finite, unit quaternion, inside the workspace), the
 taken from the camera's point cloud (or the simulator's ground truth), IK + OMPL RRTConnect
 plan a collision-free path (gravmad_core.motion, the experts' code), which goes to the arm
 controller as a JointTrajectory; the node waits for arrival on /joint_states, then sets the
-gripper. Refusals and failures abort the goal with the reason and go to ~/status.
+gripper. Refusals and failures abort the goal with the reason and go to ~/status. A keypose
+outside the workspace and a planned trajectory outside the Panda's joint or velocity limits (the
+last check before the arm moves) are counted: every status line ends with the count.
 
 The waits on the world (fresh inputs, arrival, the gripper settling) count the node's clock:
 simulated time under use_sim_time, so that a slow simulation is waited for; a clock that stands
@@ -36,7 +38,8 @@ from visualization_msgs.msg import MarkerArray
 from gravmad_core.geometry.pointcloud import depth_to_points
 from gravmad_core.motion import panda
 from gravmad_core.motion.collision import Obstacle
-from gravmad_core.motion.keypose import KeyposePlanner, PlanningError, TargetRefused, check_target
+from gravmad_core.motion.keypose import (KeyposePlanner, LimitViolation, OutsideWorkspace, PlanningError,
+                                        TargetRefused, check_target)
 from gravmad_core.motion.scene import RobotShape, SceneConfig, scene_from_obstacles, scene_from_points, target_region
 from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.msg import Keypose
@@ -46,7 +49,7 @@ from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
 from .node_main import run_node
 from .parameters import check_ranges
 from .qos import ACTION_QOS_ARGS
-from .status import LATCHED, StatusReporter
+from .status import LATCHED, StatusReporter, limit_refusals_text
 from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
 
 SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
@@ -106,9 +109,10 @@ class ExecutorNode(Node):
         self._obstacles: list[Obstacle] | None = None  # the last good ground-truth obstacles
         self._busy = False
         self._goals = 0
+        self._limit_refusals = 0  # goals refused for the workspace or the Panda's limits
 
         inputs = MutuallyExclusiveCallbackGroup()
-        self._status = StatusReporter(self)
+        self._status = StatusReporter(self, lambda: limit_refusals_text(self._limit_refusals))
         self._arm_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("arm_command_topic").value, 10)
         self._gripper_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("gripper_command_topic").value, 10)
         self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._status, inputs, rgb=False)
@@ -190,6 +194,8 @@ class ExecutorNode(Node):
                 raise TargetRefused(f"timeout_s must be in 0..{MAX_GOAL_TIMEOUT_S:g} s (0: the node's "
                                     f"arrival_timeout_s), got {request.timeout_s}")
         except TargetRefused as e:
+            if isinstance(e, OutsideWorkspace):
+                self._limit_refusals += 1
             raise GoalFailed(f"refused: {e}") from e
 
         feedback.stage = "perceiving"
@@ -220,6 +226,9 @@ class ExecutorNode(Node):
             trajectory = self._planner.plan(q_now, width, target, obstacles, seed=self.get_parameter("seed").value + self._goals)
         except (PlanningError, TargetRefused) as e:
             raise GoalFailed(f"no motion ({len(obstacles)} obstacles): {e}") from e
+        except LimitViolation as e:
+            self._limit_refusals += 1
+            raise GoalFailed(f"refused: the planned trajectory leaves the Panda's limits: {e}") from e
         finally:
             self._goals += 1
             result.planning_time_s = time.monotonic() - t0

@@ -11,8 +11,9 @@ Publishes, with one stamp per control tick shared by everything taken at that ti
   (ns "camera" for the first by default), /joint_states, ~/obstacles (ground truth: collision
   shapes) and ~/ground_truth (the task's objects: the "Manual" scene context).
 Executes trajectory_msgs/JointTrajectory on the arm and gripper controller topics like a
-ros2_control trajectory controller. Services ~/reset_task and ~/check_success.
-Errors go to ~/status (latched) and the node keeps running.
+ros2_control trajectory controller, and refuses, as a real Panda does, arm trajectories outside
+its joint or velocity limits (counted: every ~/status line ends with the count). Services
+~/reset_task and ~/check_success. Errors go to ~/status (latched) and the node keeps running.
 """
 
 from __future__ import annotations
@@ -26,13 +27,13 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from diagnostic_msgs.msg import KeyValue
-from std_msgs.msg import Header, String
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -43,6 +44,7 @@ from gravmad_interfaces.msg import DetectedObject, SceneContext
 from gravmad_interfaces.srv import CheckSuccess, ResetTask
 from gravmad_nodes.conversions import numpy_to_image
 from gravmad_nodes.node_main import run_node
+from gravmad_nodes.status import LATCHED, StatusReporter, limit_refusals_text
 
 from .foundation_glue import TABLE_HEIGHT
 from .tasks import Task, make_task
@@ -51,14 +53,10 @@ from .world.world import CONTROL_DT, World
 CONTROL_RATE_HZ = 1.0 / CONTROL_DT
 CONTROL_DT_NS = round(CONTROL_DT * 1e9)
 MIN_RATE_HZ = 0.5  # slower camera or joint states would starve every node's input wait
-# Like a joint_trajectory_controller's checks: a first point at t=0 must be where the arm is,
-# and no segment may ask for more than the joint velocity limits.
+# Like a joint_trajectory_controller's checks: a first point at t=0 must be where the arm is.
 START_TOLERANCE = 0.05  # rad
-VELOCITY_SLACK = 1.2
 MAX_TRAJECTORY_S = 300.0
 DEPTH_ENCODINGS = ("16UC1", "32FC1")
-
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class TrajectoryRejected(ValueError):
@@ -69,6 +67,7 @@ def parse_arm_trajectory(msg: JointTrajectoryMsg, q_now: np.ndarray) -> JointTra
     """The commanded trajectory from the measured ``q_now`` (7,) rad; None for an empty one (stop).
 
     Points are reordered to panda_joint1..7; a first point later than t=0 is reached from q_now.
+    TrajectoryRejected for a malformed message; the Panda's limits are World.check_arm_command's.
     """
     if not msg.points:
         return None
@@ -87,28 +86,19 @@ def parse_arm_trajectory(msg: JointTrajectoryMsg, q_now: np.ndarray) -> JointTra
     t = np.array(times)
     if not np.all(np.isfinite(q)):
         raise TrajectoryRejected("trajectory has non-finite positions")
-    out = (q < panda.JOINT_LOWER - 1e-6) | (q > panda.JOINT_UPPER + 1e-6)
-    if out.any():
-        k, j = (int(v[0]) for v in np.nonzero(out))
-        raise TrajectoryRejected(f"point {k}: {panda.ARM_JOINT_NAMES[j]} = {q[k, j]:.4f} rad outside "
-                                 f"[{panda.JOINT_LOWER[j]}, {panda.JOINT_UPPER[j]}]")
     if t[0] <= 0.0:
         if np.max(np.abs(q[0] - q_now)) > START_TOLERANCE:
             raise TrajectoryRejected(f"the first point (t=0) is {np.max(np.abs(q[0] - q_now)):.3f} rad from the "
                                      f"current state (tolerance {START_TOLERANCE} rad)")
         t[0] = 0.0
     else:
-        t, q = np.concatenate([[0.0], t]), np.vstack([q_now, q])
+        # The arm may stand a hair past a limit (position control): the motion from there is
+        # timed from the nearest point inside, which is what the limits check sees.
+        t, q = np.concatenate([[0.0], t]), np.vstack([np.clip(q_now, panda.JOINT_LOWER, panda.JOINT_UPPER), q])
     if np.any(np.diff(t) <= 0.0):
         raise TrajectoryRejected("time_from_start must increase strictly from point to point")
     if t[-1] > MAX_TRAJECTORY_S:
         raise TrajectoryRejected(f"trajectory lasts {t[-1]:.1f} s > {MAX_TRAJECTORY_S} s")
-    speed = np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None]
-    too_fast = speed > panda.VELOCITY_LIMITS * VELOCITY_SLACK + 1e-3
-    if too_fast.any():
-        k, j = (int(v[0]) for v in np.nonzero(too_fast))
-        raise TrajectoryRejected(f"segment {k} moves {panda.ARM_JOINT_NAMES[j]} at {speed[k, j]:.2f} rad/s, "
-                                 f"limit {panda.VELOCITY_LIMITS[j]} rad/s")
     return JointTrajectory(t, q, np.zeros_like(q))
 
 
@@ -179,7 +169,7 @@ class SimBridgeNode(Node):
         self._tick_count = 0  # ticks since the node started: the simulated clock
 
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
-        self._status_pub = self.create_publisher(String, "~/status", LATCHED)
+        self._status = StatusReporter(self, lambda: limit_refusals_text(self.world.limit_refusals))
         self._joint_pub = self.create_publisher(JointState, "/joint_states", 10)
         self._obstacle_pub = self.create_publisher(MarkerArray, "~/obstacles", LATCHED)
         self._ground_truth_pub = self.create_publisher(SceneContext, "~/ground_truth", LATCHED)
@@ -248,8 +238,13 @@ class SimBridgeNode(Node):
         q_now = self.world.robot.state().joint_positions
         try:
             trajectory = parse_arm_trajectory(msg, q_now)
+            if trajectory is not None:
+                self.world.check_arm_command(trajectory)
         except TrajectoryRejected as e:
             self._status(f"error: arm trajectory rejected, the arm holds: {e}")
+            return
+        except panda.LimitViolation as e:
+            self._status(f"error: arm trajectory refused, outside the Panda's limits; the arm holds: {e}")
             return
         if trajectory is None:
             self.world.robot.command_arm(q_now)
@@ -360,14 +355,6 @@ class SimBridgeNode(Node):
         markers = MarkerArray(markers=[Marker(header=header, action=Marker.DELETEALL)])
         markers.markers += [obstacle_marker(o, i, header) for i, o in enumerate(self.world.obstacles())]
         self._obstacle_pub.publish(markers)
-
-    def _status(self, text: str) -> None:
-        # rclpy's logger fixes one severity per call site: two calls, not one chosen call.
-        if text.startswith("error"):
-            self.get_logger().error(text)
-        else:
-            self.get_logger().info(text)
-        self._status_pub.publish(String(data=text))
 
     def destroy_node(self) -> None:
         self.world.close()
