@@ -2,8 +2,8 @@
 
 A recording folder holds `dataset.json` (format version, task, cameras; written last, so a
 folder without it is a recording that was interrupted) and `episode_NNNNN.npz` files, plus
-the writer's `.writer.lock` and `.request.json` (what `gravmad-sim collect --resume` checks). Each episode file has these members (T = control steps,
-K = frames with images):
+the writer's `.writer.lock` and `.request.json` (what `gravmad-sim collect --resume` checks).
+Each episode file has these members (T = control steps, K = frames with images):
 
 - `meta`: (1,) a JSON string: task, variation, seed, instruction, kind, max_steps, success,
   control_dt, cameras (name -> width, height, K), objects (the ground truth at the start).
