@@ -223,14 +223,9 @@ def handle_boxes(task: Task) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Ground-truth AABB (lower, upper) of every drawer handle of a drawer task, by name."""
     if not isinstance(task, _DrawerTask):
         return {}
-    out = {}
     half = np.array([0.0075, task.size.handle_length / 2, 0.0075])
-    for j, name in enumerate(DRAWERS):
-        link_pos, link_orn = p.getLinkState(task.body, j, physicsClientId=task.world.client)[4:6]
-        centre = np.asarray(p.multiplyTransforms(link_pos, link_orn, task.spec.links[j].boxes[5].center,
-                                                 (0, 0, 0, 1))[0])
-        out[f"cabinet/drawer_{name}/handle"] = (centre - half, centre + half)
-    return out
+    return {f"cabinet/drawer_{name}/handle": (task.handle_position(j) - half, task.handle_position(j) + half)
+            for j, name in enumerate(DRAWERS)}
 
 
 def segment_labels(task: Task, frames: dict[str, CameraFrame], segmentation: Segmentation) -> dict[int, str | None]:

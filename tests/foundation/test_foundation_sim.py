@@ -158,3 +158,18 @@ def test_manual_and_som_plans_of_the_other_tasks_match_their_expert(world, runne
     # the camera-measured geometry is within 2 cm of the ground truth's, sub-goal by sub-goal
     for g, m, r in zip(som.subgoals, plans[task.instruction].subgoals, ref):
         assert np.linalg.norm(g.position - r.position) <= np.linalg.norm(m.position - r.position) + 0.02, g.text
+
+
+@pytest.mark.parametrize("name", ["open_drawer", "close_drawer", "open_drawer_small", "put_item_in_drawer"])
+def test_ground_truth_lists_every_handle_of_the_cabinet(world, name):
+    task = make_task(name, world, 0, 3)
+    obs, _ = glue.observe(task)
+    handles = {g.name: g for g in obs.ground_truth if g.attributes.get("kind") == "handle"}
+    assert sorted(handles) == [f"cabinet/drawer_{d}/handle" for d in ("bottom", "middle", "top")]
+    for name_, (lo, hi) in glue.handle_boxes(task).items():
+        np.testing.assert_allclose(handles[name_].position, (lo + hi) / 2, atol=1e-9)
+    # a drawer the variation does not name is planned with the manual detector, as with som
+    context = ManualDetector().detect("open the top drawer", obs)
+    plan = OfflinePlanner().plan("open the top drawer", context)
+    assert plan.ok, plan.error
+    assert [g.object for g in plan.subgoals] == ["cabinet/drawer_top/handle"] * 2

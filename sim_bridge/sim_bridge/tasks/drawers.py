@@ -100,10 +100,11 @@ class _DrawerTask(Task):
         """How far the target drawer is out, m."""
         return p.getJointState(self.body, self.variation, physicsClientId=self.world.client)[0]
 
-    def handle_position(self) -> np.ndarray:
-        """Centre of the target drawer's handle bar in the base frame, now."""
-        link_pos, link_orn = p.getLinkState(self.body, self.variation, physicsClientId=self.world.client)[4:6]
-        handle = self.spec.links[self.variation].boxes[5].center
+    def handle_position(self, drawer: int | None = None) -> np.ndarray:
+        """Centre of a drawer's handle bar (the target drawer's by default) in the base frame, now."""
+        j = self.variation if drawer is None else drawer
+        link_pos, link_orn = p.getLinkState(self.body, j, physicsClientId=self.world.client)[4:6]
+        handle = self.spec.links[j].boxes[5].center
         return np.asarray(p.multiplyTransforms(link_pos, link_orn, handle, (0, 0, 0, 1))[0])
 
     def outward(self) -> np.ndarray:
@@ -111,17 +112,16 @@ class _DrawerTask(Task):
         return Rotation.from_euler("z", self.yaw).apply([-1.0, 0.0, 0.0])
 
     def objects(self) -> list[ObjectInfo]:
-        handle_lo = self.handle_position() - np.array([0.0075, self.size.handle_length / 2, 0.0075])
-        handle_hi = self.handle_position() + np.array([0.0075, self.size.handle_length / 2, 0.0075])
+        # Every drawer and every handle, whichever the variation names: the manual detector's
+        # context is the whole scene, as the som detector's is.
+        half = np.array([0.0075, self.size.handle_length / 2, 0.0075])
+        handles = [ObjectInfo(name=f"cabinet/drawer_{name}/handle", position=tuple(self.handle_position(j).tolist()),
+                              extent=tuple((2 * half).tolist()), attributes={"placement": name, "kind": "handle"})
+                   for j, name in enumerate(DRAWERS)]
         return [
             self.object_info("cabinet", kind="cabinet"),
             *(self.object_info("cabinet", link=j, placement=name) for j, name in enumerate(DRAWERS)),
-            ObjectInfo(
-                name=f"cabinet/drawer_{self.drawer}/handle",
-                position=tuple(((handle_lo + handle_hi) / 2).tolist()),
-                extent=tuple((handle_hi - handle_lo).tolist()),
-                attributes={"placement": self.drawer, "kind": "handle"},
-            ),
+            *handles,
         ]
 
 
