@@ -190,3 +190,64 @@ def test_a_bottle_goes_into_its_slot_not_onto_it():
     _, place = plan.subgoals
     # its bottom 1 cm above the slot's floor, held 1.8 cm below its top
     assert abs(place.position[2] - (0.008 + 0.22 - 0.018 + 0.01)) < 1e-6
+
+
+@pytest.fixture
+def three_drawers():
+    """A cabinet known by its three handles (as the som detector sees it), all closed."""
+    handles = [obj(f"handle_{p}", "handle", (0.48, 0.23, z), (0.1, 0.015, 0.015), placement=p)
+               for p, z in (("bottom", 0.13), ("middle", 0.26), ("top", 0.39))]
+    return context(*handles, obj("cabinet_1", "cabinet", (0.48, 0.37, 0.26), (0.36, 0.25, 0.4)))
+
+
+@pytest.mark.parametrize("text", ["open and close the top drawer", "open the top drawer, then close it",
+                                  "open the top drawer and after that shut it again"])
+def test_coordinated_actions_are_planned_in_order(three_drawers, text):
+    plan = PLANNER.plan(text, three_drawers)
+    assert [(g.action, g.object) for g in plan.subgoals] == [
+        ("grasp", "handle_top"), ("pull_open", "handle_top"), ("push_shut", "handle_top")], plan.error
+    # the push starts from where the pull left the drawer and ends near the closed handle
+    closed = three_drawers.get("handle_top").position
+    assert plan.subgoals[1].position[1] == pytest.approx(closed[1] - PULL_DISTANCE)
+    assert abs(plan.subgoals[2].position[1] - closed[1]) < 0.03
+
+
+@pytest.mark.parametrize("text, reason", [
+    ("close and open the top drawer", "closed already"),
+    ("open and close the top drawer at the same time", "contradictory: 2 actions cannot be done at the same time"),
+    ("open or close the top drawer", "'or' leaves the choice open"),
+    ("open the top drawer shut", "contradictory"),
+])
+def test_contradictory_or_impossible_coordination_is_refused(three_drawers, text, reason):
+    plan = PLANNER.plan(text, three_drawers)
+    assert not plan.ok and not plan.subgoals and reason in plan.error, plan.error
+
+
+
+@pytest.mark.parametrize("text", [
+    "could you please press the green button for me?", "hey robot, kindly hit the green one, thanks",
+    "would you mind pressing the green button", "press down on the green coloured button now",
+    "I'd like you to push the button that is green",
+])
+def test_fillers_and_synonyms_plan_as_the_template(buttons, text):
+    template = PLANNER.plan("press the green button", buttons)
+    plan = PLANNER.plan(text, buttons)
+    assert plan.ok, plan.error
+    assert [(g.action, g.object) for g in plan.subgoals] == [(g.action, g.object) for g in template.subgoals]
+
+
+def test_listed_objects_are_pressed_in_order(buttons):
+    plan = PLANNER.plan("press the green, red and blue buttons", buttons)
+    assert objects_of(plan) == ["button_green", "button_red", "button_blue"]
+
+
+def test_fixed_objects_are_not_carried(kitchen):
+    plan = PLANNER.plan("put the grill on the steak", kitchen)
+    assert not plan.ok and "fixed in place" in plan.error
+
+
+def test_an_ambiguous_object_on_a_support_is_refused(kitchen):
+    two = context(*kitchen.objects, obj("chicken", "chicken", (0.55, 0.15, 0.12), (0.07, 0.06, 0.04),
+                                        category="meat"))
+    plan = PLANNER.plan("take the meat off the grill", two)
+    assert not plan.ok and "ambiguous" in plan.error

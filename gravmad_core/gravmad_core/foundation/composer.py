@@ -245,8 +245,10 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
     if a in ("place_on", "place_in") and ref.kind in COMPARTMENT_KINDS:
         return TargetSpec(ref.name, "bottom", offset=(0.0, 0.0, grasp_height(obj) + PLACE_CLEARANCE), **g)
     if a == "place_in" and ref.kind == "handle":
-        # into the (pulled out) drawer of that handle, level with the handle
-        return TargetSpec(ref.name, "center", direction="outward", distance=DRAWER_DROP_OUT, **g)
+        # into the (pulled out) drawer of that handle, level with the handle, DRAWER_DROP_OUT
+        # out from where the handle is when the drawer is closed
+        _, opening = drawer_state(ref, ctx)
+        return TargetSpec(ref.name, "center", direction="outward", distance=DRAWER_DROP_OUT - opening, **g)
     if a in ("place_on", "place_in"):
         return TargetSpec(ref.name, "top", offset=(0.0, 0.0, grasp_height(obj) + PLACE_CLEARANCE), **g)
     if a == "pour":
@@ -266,6 +268,20 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
         return TargetSpec(ref.name, "center", direction="toward", toward=obj.name,
                           distance=_extent_along(obj, u) + FINGER_HALF_THICKNESS, z=float(obj.position[2]), **g)
     raise ComposeError(f"no skill for {a!r}")
+
+
+def drawer_moved(ctx: SceneContext, handle: SceneObject, action: str) -> SceneContext:
+    """The scene after a 'pull_open' or 'push_shut' of a handle: the handle and its drawer
+    moved along the drawer's outward normal (out by PULL_DISTANCE, or in to SHUT_MARGIN from
+    closed), so that a later sub-goal on that drawer ('open and then close it') sees it so."""
+    out, opening = drawer_state(handle, ctx)
+    distance = PULL_DISTANCE if action == "pull_open" else SHUT_MARGIN - opening
+    placement = handle.attributes.get("placement")
+    moving = {handle.name} | {d.name for d in ctx.of_kind("drawer")
+                              if placement and d.attributes.get("placement") == placement}
+    return dataclasses.replace(ctx, objects=tuple(
+        dataclasses.replace(o, position=o.position + distance * out) if o.name in moving else o
+        for o in ctx.objects))
 
 
 def placed_object(obj: SceneObject, support: SceneObject, goal: np.ndarray, action: str) -> SceneObject:

@@ -16,9 +16,10 @@ What is meant by each word against a scene is the resolver's business (planner.p
 from __future__ import annotations
 
 import re
+import dataclasses
 from dataclasses import dataclass, field
 
-from .vocabulary import KNOWN_NOUN_WORDS, color_word, noun_for_word
+from .vocabulary import COLOR_PHRASES, KNOWN_NOUN_WORDS, color_word, noun_for_word, word_forms
 
 
 class GrammarError(ValueError):
@@ -31,7 +32,7 @@ PLACEMENTS = {
     "bottom": "bottom", "bottommost": "bottom", "lowest": "bottom", "lower": "bottom",
 }
 SIZES = {"small": "small", "smaller": "small", "smallest": "small", "little": "small", "tiny": "small",
-         "medium": "medium",
+         "tiniest": "small", "littlest": "small", "medium": "medium", "mid": "medium", "huge": "large",
          "big": "large", "bigger": "large", "biggest": "large", "large": "large", "larger": "large",
          "largest": "large"}
 SIDES = {"left": "left", "leftmost": "left", "right": "right", "rightmost": "right"}
@@ -41,6 +42,7 @@ NEGATIONS = {"not", "never", "don't", "dont", "without", "nothing", "no"}
 FILLERS = {"please", "now", "first", "firstly", "finally", "next", "then", "and", "also", "just", "carefully",
            "robot", "gently", "quickly", "slowly", "you", "can", "could", "after"}
 ADJECTIVES = {"tall", "high", "vertical", "single", "neat", "big", "small"}  # of a tower: they change nothing
+ORDINAL_ADVERBS = {"first", "last", "next", "second", "third", "afterwards", "after", "before"}
 POSTURES = {"sitting", "lying", "resting", "standing", "placed", "located"}
 
 # verb word -> verb class; a class with particles may change by its particle
@@ -62,7 +64,21 @@ VERBS: dict[str, str] = {
     "pour": "pour", "empty": "pour",
     "use": "use",
     "identify": "note", "find": "note",
+    # other words people use for these (issue 16)
+    "click": "press", "punch": "press", "poke": "press", "activate": "press",
+    "nudge": "slide", "scoot": "slide", "shift": "slide", "guide": "slide",
+    "seize": "grasp", "collect": "grasp",
+    "position": "place", "rest": "place", "deposit": "place", "stand": "place", "store": "place", "stow": "place",
+    "pop": "place", "lower": "place", "transfer": "place", "bring": "place", "carry": "place", "fit": "place",
+    "thread": "place", "slot": "place", "return": "place",
+    "pile": "stack", "nest": "stack",
+    "cap": "close",
+    "install": "screw", "twist": "screw",
+    "tip": "pour", "decant": "pour",
+    "figure": "note", "determine": "note", "look": "note",
 }
+PLACING = ("place", "stack", "move", "slide", "push", "screw", "pour")  # verbs that take the object along
+_SIMULTANEOUS = re.compile(r"\b(at the same time|simultaneously|at once|in parallel)\b")
 PARTICLES = {"up", "down", "open", "shut", "closed", "in", "out", "off", "away", "aside", "over"}
 
 
@@ -86,6 +102,7 @@ class NounPhrase:
     owner_kind: str | None = None  # 'jar' in 'the red jar lid', 'rack' in 'the left slot of the rack'
     other: bool = False  # 'the other cups', 'the remaining two cups': not the destination
     by_size: str | None = None  # 'ascending' / 'descending': 'in order of their size, from smallest to largest'
+    state: str | None = None  # 'open': 'the open drawer', 'the drawer that is open'
 
 
 @dataclass
@@ -103,15 +120,56 @@ class Command:
     stack: bool = False  # 'on top of each other', 'in a vertical stack': the objects make one tower
 
 
+# Politeness, address, hedges and manner: removed wherever they stand, longest first.
+FILLER_PHRASES: tuple[tuple[str, ...], ...] = tuple(sorted((tuple(f.split()) for f in (
+    "would you be so kind as to", "be so kind as to", "would you mind", "do you mind", "i would like you to",
+    "i want you to", "i need you to", "we need you to", "could you please", "can you please", "could you",
+    "can you", "would you", "will you", "you should", "you need to", "you must", "you have to", "go ahead and",
+    "go and", "if you can", "if you could", "if you would", "if you do not mind", "when you are ready",
+    "for me", "for us", "thank you", "thanks", "please", "kindly", "pls", "hey", "hi", "hello", "okay", "ok",
+    "alright", "just", "simply", "carefully", "gently", "quickly", "slowly", "softly", "again", "robot",
+    "now", "also", "try to", "make sure to", "be sure to", "one by one", "one at a time", "one after another",
+    "one after the other", "as well", "back", "all the way", "right away", "in that order", "in this order",
+    "lastly", "afterwards", "afterward", "too", "the piece of", "a piece of", "piece of", "for cooking",
+    "to cook", "to one side", "up off",
+)), key=len, reverse=True))
+_CONTRACTIONS = ((r"\blet's\b", "let us"), (r"\b(it|that|there|what|here)'s\b", r"\1 is"), (r"'d\b", " would"),
+                 (r"'ll\b", " will"), (r"'re\b", " are"), (r"'m\b", " am"), (r"'ve\b", " have"),
+                 (r"\bdon't mind\b", "do not mind"))
+
+
 def tokenize(text: str) -> list[str]:
-    """Lower-case words, "'s" and sentence punctuation (',' ';' '.') as tokens."""
+    """Lower-case words, "'s" and sentence punctuation (',' ';' '.') as tokens; contractions
+    expanded, filler phrases removed, two-word colour names made one."""
     text = text.lower().replace("colour", "color").replace("’", "'")
-    text = re.sub(r"\bcolor(ed)?\b", "color", text)
+    for pattern, repl in _CONTRACTIONS:
+        text = re.sub(pattern, repl, text)
+    text = re.sub(r"\bcolor(ed|s)?\b", "color", text)
     tokens = re.findall(r"[a-z]+(?:'t)?|\d+|'s|[,;.]", text)
     leftover = re.sub(r"[a-z]+(?:'t)?|\d+|'s|[,;.!?:\-\"()]|\s", "", text)
     if leftover:
         raise GrammarError(f"cannot read the characters {leftover[:20]!r}")
-    return tokens
+    out: list[str] = []
+    i = 0
+    while i < len(tokens):
+        filler = next((f for f in FILLER_PHRASES if tuple(tokens[i:i + len(f)]) == f), None)
+        if filler is not None:
+            i += len(filler)
+        elif tuple(tokens[i:i + 2]) in COLOR_PHRASES:
+            out.append(COLOR_PHRASES[tuple(tokens[i:i + 2])])
+            i += 2
+        else:
+            out.append(_canonical(tokens[i]))
+            i += 1
+    return out
+
+
+def _canonical(token: str) -> str:
+    """A verb's inflection as the verb ('pressing' -> 'press', 'opened' -> 'open'); other
+    tokens unchanged (nouns are matched by vocabulary.noun_for_word)."""
+    if token in VERBS or token in PARTICLES or noun_for_word(token) is not None or color_word(token):
+        return token
+    return next((f for f in word_forms(token)[1:] if f in VERBS), token)
 
 
 def split_clauses(tokens: list[str]) -> list[list[str]]:
@@ -132,12 +190,42 @@ def split_clauses(tokens: list[str]) -> list[list[str]]:
             i += 1
             continue
         if t == ",":
+            if clauses[-1] and clauses[-1][0] in VERBS and VERBS[clauses[-1][0]] in LISTABLE \
+                    and nxt not in (None, "and", "if"):
+                clauses[-1].append("and")  # 'press the red, the green and the blue button'
             i += 1
             continue
         clauses[-1].append(t)
         i += 1
     clauses = [c[:-1] if c and c[-1] == "and" else c for c in clauses]  # 'X and, if ..., Y'
-    return [c for c in clauses if c]
+    return [part for c in clauses if c for part in _coordinated(c)]
+
+
+LISTABLE = ("press", "push", "open", "close", "pull")  # verbs with no destination: their objects may be listed
+
+
+def _coordinated(clause: list[str]) -> list[list[str]]:
+    """'press the red, green and blue buttons' -> one clause a button, in order; 'open the top
+    and the bottom drawer' likewise; a part without its noun takes the last part's ('the red',
+    'green', 'blue buttons'). Only for verbs without a destination, which could not be shared."""
+    if clause[0] not in VERBS or VERBS[clause[0]] not in LISTABLE or "and" not in clause:
+        return [clause]
+    j = 1
+    while j < len(clause) and clause[j] in PARTICLES and clause[j] != "open":
+        j += 1
+    head, parts, part = clause[:j], [], []
+    for t in clause[j:]:
+        if t == "and" and part:
+            parts.append(part)
+            part = []
+        elif t != "and":
+            part.append(t)
+    parts.append(part)
+    nouns = [t for t in parts[-1] if noun_for_word(t) is not None]
+    if len(parts) < 2 or not nouns:
+        return [clause]
+    noun = noun_for_word(nouns[-1]).words[0]
+    return [head + (p if any(noun_for_word(t) for t in p) else p + [noun]) for p in parts]
 
 
 def _tail_condition(tokens: list[str], i: int) -> bool:
@@ -179,18 +267,33 @@ class _Cursor:
 def parse(text: str) -> list[Command]:
     """Commands of an instruction, in order (GrammarError when it is outside the grammar)."""
     tokens = tokenize(text)
+    if "or" in tokens or "either" in tokens:
+        raise GrammarError("'or' leaves the choice open: say which one to act on")
     negated = [t for t in tokens if t in NEGATIONS]
     if negated:
         raise GrammarError(f"negations ({negated[0]!r}) are not supported: say what to do, not what not to do")
     commands: list[Command] = []
     clauses = split_clauses(tokens)
+    together = _SIMULTANEOUS.search(" ".join(tokens))
+    if together:
+        if len(clauses) > 1:
+            raise GrammarError(f"contradictory: {len(clauses)} actions cannot be done {together.group(0)}; "
+                               "say them in order")
+        clauses = split_clauses(_SIMULTANEOUS.sub("", " ".join(tokens)).split())
     for k in range(len(clauses) - 1):
         if clauses[k][0] == "if" and not any(t in VERBS for t in clauses[k]):
             clauses[k], clauses[k + 1] = [], clauses[k] + clauses[k + 1]  # 'if X exists, add it ...'
     clauses = [c for c in clauses if c]
     for k, clause in enumerate(clauses):
         if k + 1 < len(clauses) and clause[0] in VERBS and all(t in PARTICLES for t in clause[1:]):
-            continue  # 'pick up and set down two red blocks ...': the last verb says it
+            nxt = clauses[k + 1]
+            if VERBS[clause[0]] in ("grasp", "take") and nxt[0] in VERBS and VERBS[nxt[0]] in PLACING:
+                continue  # 'pick up and set down two red blocks ...': the placing grasps them
+            # 'open and close the top drawer': the bare verb acts on the next clause's object
+            j = 1
+            while j < len(nxt) and nxt[j] in PARTICLES and nxt[j] not in ("in", "open"):
+                j += 1
+            clause = clause + nxt[j:] if nxt[0] in VERBS else clause + nxt
         commands.append(_parse_clause(clause, commands[-1] if commands else None))
     if not commands:
         raise GrammarError("no action found in the instruction")
@@ -270,8 +373,12 @@ def _parse_verb_clause(c: _Cursor, tokens: list[str], previous: Command | None) 
         cmd.particles.append(c.next())  # 'screw in the bulb', 'screw on the jar lid'
 
     # Particles may come before the object ('pick up the chicken', 'push down the button').
-    while c.peek() in PARTICLES and c.peek() not in ("in", "open") and c.peek(1) is not None:
+    while c.peek() in PARTICLES and (c.peek() not in ("in", "open") or c.peek(1) in DETERMINERS) \
+            and c.peek(1) is not None:
         cmd.particles.append(c.next())
+    if cmd.verb in ("press", "push"):
+        c.take("on")  # 'press (down) on the red button'
+
     if verb_word == "cover":
         # 'cover the green target with the block (by pushing the block ...)'
         cmd.destination, cmd.relation = _noun_phrase(c), "on"
@@ -311,8 +418,8 @@ def _clause_tail(c: _Cursor, cmd: Command) -> None:
         if c.take("on", "top", "of", "each", "other") or c.take("on", "each", "other") \
                 or c.take("in", "a", "vertical", "stack") or c.take("in", "a", "stack") or c.take("into", "a", "stack"):
             cmd.stack = True
-        elif c.take("in", "order", "of", "their", "size") or c.take("by", "size"):
-            cmd.object.by_size = cmd.object.by_size or "ascending"
+        elif (order := _size_order(c)) is not None:
+            cmd.object.by_size = order
         elif t == "from" and c.peek(1) in ("smallest", "largest", "the") and \
                 (c.peek(1) in ("smallest", "largest") or c.peek(2) in ("smallest", "largest")):
             c.next()
@@ -325,7 +432,7 @@ def _clause_tail(c: _Cursor, cmd: Command) -> None:
             c.next()
             c.take("one")
             cmd.object.by_size = "ascending" if first == "small" else "descending"
-        elif t in ("first", "last", "next") or (t in ("in", "on") and c.peek(1) is None):
+        elif t in ORDINAL_ADVERBS and not (t == "next" and c.peek(1) == "to") or (t in ("in", "on") and c.peek(1) is None and cmd.verb != "place"):
             c.next()  # 'press the smallest button first', 'screw it in'
 
         elif c.take("with") and cmd.verb == "stack":
@@ -339,12 +446,12 @@ def _clause_tail(c: _Cursor, cmd: Command) -> None:
         elif t == "of" and cmd.object.kind == "liquid":
             c.next()  # 'the contents of the red cup'
             cmd.source = _noun_phrase(c)
-        elif t == "by" and (c.peek(1) or "").endswith("ing"):
+        elif t == "by" and c.peek(1) in VERBS:
             c.next()
-            gerund = c.next()
-            if gerund[:-3] not in VERBS and gerund[:-3] + "e" not in VERBS:
-                raise GrammarError(f"cannot read 'by {gerund}' in {cmd.text!r}")
-            c.i = len(c.tokens)  # the manner ('by pushing the block in its direction') adds nothing
+            manner = VERBS[c.next()]
+            if manner in ("slide", "push") and cmd.verb in ("place", "move", "take", "cover"):
+                cmd.verb = "slide"  # 'get the block onto the target by sliding it': a push, not a carry
+            c.i = len(c.tokens)  # the rest of the manner ('the block in its direction') adds nothing
         elif c.take("in", "its", "direction") or c.take("towards", "it") or c.take("in", "place"):
             pass
         elif c.take("if", "it", "exists") or c.take("if", "there", "is", "one") or c.take("if", "present") \
@@ -361,22 +468,50 @@ def _clause_tail(c: _Cursor, cmd: Command) -> None:
             c.next()
             c.take("to")
             _set_destination(cmd, "beside", _noun_phrase(c))
-        elif c.take("until"):
-            # 'until it is (sitting) on (top of) the X'
+        elif c.take("until") or c.take("till") or c.take("so", "that") or c.take("so"):
+            # 'until it is (sitting) on (top of) the X', 'so that it ends up on the X', 'until it covers the X'
             c.take("it")
             c.take("is")
-            while c.peek() in POSTURES:
+            while c.peek() in POSTURES or c.peek() in ("sits", "lands", "ends", "up", "rests", "stands"):
                 c.next()
-            rel = _relation_word(c)
+            rel = "on" if c.take("cover") or c.take("covers") else ("to" if c.take("reaches") else _relation_word(c))
             if rel is None:
                 raise GrammarError(f"cannot read 'until {c.rest()}' in {cmd.text!r}")
             _set_destination(cmd, rel, _noun_phrase(c))
         elif (rel := _relation_word(c)) is not None:
-            _set_destination(cmd, rel, _noun_phrase(c, destination=True))
+            # 'open the drawer and put the block inside': inside what was named before
+            _set_destination(cmd, rel, NounPhrase(text="it", pronoun=True) if c.done()
+                             else _noun_phrase(c, destination=True))
         elif t in PARTICLES:
             cmd.particles.append(c.next())
         else:
             raise GrammarError(f"cannot read {c.rest()!r} in {cmd.text!r}")
+
+
+_SMALL = {"small", "smallest", "little", "littlest", "tiny", "tiniest"}
+_LARGE = {"large", "largest", "big", "biggest", "huge"}
+_ORDER_WORDS = _SMALL | _LARGE | {"from", "going", "to", "the", "in", "of", "by", "order", "size", "their", "its",
+                                  "starting", "start", "with", "first", "last", "up", "one", "ascending", "increasing",
+                                  "descending", "decreasing", "and", "then", "ending"}
+
+
+def _size_order(c: _Cursor) -> str | None:
+    """'in order of their size', 'from smallest to largest', 'by size, starting with the
+    smallest', 'in increasing order of size' ...: 'ascending' or 'descending'; None (cursor
+    unmoved) when the words there do not say an order by size."""
+    start, words = c.i, []
+    while c.peek() in _ORDER_WORDS:
+        words.append(c.next())
+    sized = [w for w in words if w in _SMALL | _LARGE | {"ascending", "increasing", "descending", "decreasing"}]
+    if "size" not in words and not (len(sized) >= 2 or (sized and sized[0] in ("ascending", "increasing",
+                                                                              "descending", "decreasing"))):
+        c.i = start
+        return None
+    if words[-1] == "and":
+        c.i -= 1
+    first = next((w for w in words if w in _SMALL | _LARGE | {"ascending", "increasing", "descending", "decreasing"}),
+                 "ascending")
+    return "descending" if first in _LARGE | {"descending", "decreasing"} else "ascending"
 
 
 def _set_destination(cmd: Command, relation: str, np: NounPhrase | None) -> None:
@@ -387,8 +522,11 @@ def _set_destination(cmd: Command, relation: str, np: NounPhrase | None) -> None
 
 def _relation_word(c: _Cursor) -> str | None:
     """'on', 'onto', 'on top of', 'in', 'into', 'inside', 'to', 'towards', 'over' -> relation."""
-    if c.take("on", "top", "of") or c.take("onto", "the", "top", "of") or c.take("onto") or c.take("on") \
-            or c.take("over") or c.take("atop"):
+    if c.take("over", "to") or c.take("across", "to") or c.take("up", "to") or c.take("in", "the", "direction", "of"):
+        return "to"
+    if c.take("on", "top", "of") or c.take("onto", "the", "top", "of") or c.take("on", "the", "top", "of") \
+            or c.take("onto") or c.take("on", "to") or c.take("on") or c.take("over") or c.take("atop") \
+            or c.take("upon") or c.take("around"):
         return "on"
     if c.take("into") or c.take("inside", "of") or c.take("inside") or c.take("in"):
         return "in"
@@ -443,6 +581,8 @@ def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False
             np.sides.append(SIDES[c.next()])
         elif t in ("most", "more") and c.peek(1) in PLACEMENTS | SIDES:
             c.next()
+        elif t in ("sized", "size") and np.sizes:
+            c.next()  # 'the medium-sized one'
         elif t == "sized" and np.placements and np.placements[-1] == "middle":
             c.next()  # 'the middle-sized one'
             np.placements.pop()
@@ -457,6 +597,9 @@ def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False
             c.next()
             np.kind = "one"
             break
+        elif t == "open" and noun_for_word(c.peek(1) or "") is not None:
+            c.next()
+            np.state = "open"  # 'the open drawer'
         elif t == "color" and np.colors:
             c.next()  # 'the red colored button'
         elif t in (None, "if", "first", "then") or (t in (",", ";") and np.sizes):
@@ -476,6 +619,13 @@ def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False
                 np.owner_kind, np.kind = np.kind, n.kind
             if np.owner_kind == np.kind:
                 np.owner_kind = None  # 'the wine bottle'
+            if c.peek() == "'s" and noun_for_word(c.peek(1) or "") is not None:
+                c.next()  # "the cabinet's middle drawer", "the middle drawer's handle"
+                owner = dataclasses.replace(np, placements=list(np.placements), colors=list(np.colors))
+                part = _noun_phrase(c, possessive=True)
+                if not _own(part, owner):
+                    raise GrammarError(f"cannot read {owner.text or owner.kind!r}'s {part.kind} in {' '.join(c.tokens)!r}")
+                np = part
             break
     if np.kind is None and (np.sizes or np.colors):
         np.kind = "one"  # 'then the largest': the kind carries over
@@ -492,6 +642,23 @@ def _post_modifiers(c: _Cursor, np: NounPhrase, destination: bool = False) -> No
     while True:
         if c.take("of", "wine"):
             pass  # 'the bottle of wine'
+        elif c.take("that", "is", "open") or c.take("which", "is", "open"):
+            np.state = "open"
+        elif c.peek() in ("that", "which") and c.peek(1) == "is" and \
+                _is_attribute(c.peek(4) if c.peek(2) == "in" and c.peek(3) == "the" else c.peek(2)):
+            # 'the jar that is maroon', 'the drawer that is in the middle'
+            c.i += 2
+            c.take("in", "the")
+            _attribute(c, np)
+        elif c.peek() in ("of", "'s") and c.peek(1) not in ("that", "the", "wine") | COUNTS.keys() \
+                or (c.peek() == "of" and c.peek(1) in ("the",) | COUNTS.keys() and _owner_follows(c)):
+            start = c.i
+            c.next()
+            c.take("the")
+            owner = _noun_phrase(c, possessive=True)
+            if not _own(np, owner):
+                c.i = start
+                return
         elif np.kind == "slot" and c.take("of"):
             c.take("the")
             np.owner_kind = _noun_phrase(c, possessive=True).kind
@@ -503,15 +670,29 @@ def _post_modifiers(c: _Cursor, np: NounPhrase, destination: bool = False) -> No
         elif c.take("of", "that", "color") or c.take("that", "matches", "that", "color") \
                 or c.take("matching", "that", "color"):
             np.same_color_as = NounPhrase(text="that color", kind="noted_color")
+        elif any(c.take(rel, verb, *near) for rel in ("that", "which") for verb in ("is", "sits", "stands")
+                 for near in (("next", "to"), ("nearest", "to"), ("closest", "to"), ("closer", "to"), ("near",),
+                              ("by",), ("beside",), ("nearest",), ("closest",))):
+            np.closer_to = _noun_phrase(c)  # 'the jar that is next to the banana': the nearer one
         elif destination and (c.take("next", "to") or c.take("that", "is", "nearest", "to")
                               or c.take("that", "is", "closest", "to") or c.take("that", "is", "next", "to")
                               or c.take("beside")):
             np.closer_to = _noun_phrase(c)
+        elif c.take("matching", "the", "color", "of") or c.take("that", "matches", "the", "color", "of") \
+                or c.take("with", "the", "color", "of") or c.take("in", "the", "color", "of") \
+                or c.take("which", "has", "the", "same", "color", "as") or c.take("that", "has", "the", "same", "color", "as") \
+                or c.take("which", "is", "the", "same", "color", "as") or c.take("whose", "color", "is", "the", "same", "as") \
+                or c.take("color", "like") or c.take("that", "is", "color", "like") or c.take("color", "the", "same", "as") \
+                or c.take("that", "shares") or c.take("which", "shares") or c.take("sharing") \
+                or c.take("that", "is", "the", "same", "color", "as"):
+            np.same_color_as = _noun_phrase(c, possessive=True)
+            c.take("'s", "color") or c.take("'s")
         elif c.take("with", "the", "same", "color", "as") or c.take("of", "the", "same", "color", "as") \
                 or c.take("in", "the", "same", "color", "as") or c.take("that", "is", "the", "same", "color", "as") \
                 or c.take("whose", "color", "matches") or c.take("that", "matches") or c.take("matching") \
                 or c.take("which", "matches") or c.take("the", "same", "color", "as"):
-            np.same_color_as = _noun_phrase(c)
+            np.same_color_as = _noun_phrase(c, possessive=True)
+            c.take("'s", "color") or c.take("'s")
         elif any(c.take(w, "the", "most", "common", "color") for w in ("of", "with", "in")):
             np.most_common_color = True
         elif any(c.take(w, "to") for w in ("closer", "closest", "nearer", "nearest")) \
@@ -521,6 +702,54 @@ def _post_modifiers(c: _Cursor, np: NounPhrase, destination: bool = False) -> No
             np.same_color_as = ref
         else:
             return
+
+
+def _is_attribute(t: str | None) -> bool:
+    return t is not None and (t in PLACEMENTS or t in SIZES or t in SIDES or color_word(t) is not None)
+
+
+def _attribute(c: _Cursor, np: NounPhrase) -> bool:
+    """A colour, placement, size or side word after 'that is': added to np."""
+    t = c.peek()
+    for table, values in ((PLACEMENTS, np.placements), (SIZES, np.sizes), (SIDES, np.sides)):
+        if t in table:
+            values.append(table[c.next()])
+            return True
+    if t is not None and color_word(t):
+        np.colors.append(color_word(c.next()))
+        return True
+    return False
+
+
+def _owner_follows(c: _Cursor) -> bool:
+    """Whether 'of the X' after a noun phrase names its owner (a known noun follows)."""
+    j = c.i + 1
+    while j < len(c.tokens) and (c.tokens[j] in DETERMINERS | COUNTS.keys() or color_word(c.tokens[j])
+                                 or c.tokens[j] in PLACEMENTS or c.tokens[j] in SIZES or c.tokens[j] in SIDES):
+        j += 1
+    return j < len(c.tokens) and noun_for_word(c.tokens[j]) is not None
+
+
+def _own(np: NounPhrase, owner: NounPhrase) -> bool:
+    """Fold an owner ('of the cabinet', "the middle drawer's") into np; False when the
+    ownership means nothing the planner knows."""
+    if np.kind in ("one", owner.kind):
+        np.kind = owner.kind  # 'the middle one of the drawers'
+        np.colors += owner.colors
+        return True
+    if np.kind in ("drawer", "handle") and owner.kind == "cabinet":
+        return True  # every drawer is the cabinet's
+    if np.kind == "handle" and owner.kind == "drawer":
+        np.placements += owner.placements  # 'the handle of the middle drawer'
+        return True
+    if np.kind == "lid" and owner.kind == "jar":
+        np.colors += owner.colors  # 'the lid of the red jar': as 'the red jar lid'
+        np.owner_kind = "jar"
+        return True
+    if np.kind in ("slot", "one") and owner.kind == "rack":
+        np.kind, np.owner_kind = "slot", "rack"
+        return True
+    return False
 
 
 def _possessive_color(c: _Cursor) -> NounPhrase | None:

@@ -18,10 +18,11 @@ import numpy as np
 
 from gravmad_core.geometry.workspace import TABLE_MIDDLE_XY
 
-from .composer import ComposeError, offline_spec, placed_object, realize
+from .composer import CLOSED_OPENING, ComposeError, drawer_moved, drawer_state, offline_spec, placed_object, realize
 from .context import Plan, SceneContext, SceneObject, SubTask
 from .grammar import Command, GrammarError, NounPhrase, parse
 from .instruction import InstructionError, check_instruction
+from .vocabulary import noun
 
 
 class PlanningError(ValueError):
@@ -63,11 +64,13 @@ class Resolver:
                 raise PlanningError(f"{np_.text!r} refers to nothing mentioned before")
             return list(previous)
         kind = previous_kind if np_.kind == "one" else np_.kind
-        if kind is None:
-            raise PlanningError(f"{np_.text!r} does not say what kind of object")
         if kind == "table":
             raise PlanningError("the table is not an object to act on")
-        everything = self.ctx.of_kind(kind)
+        # 'the navy one' with nothing named before: whatever in the scene fits the words
+        everything = self.ctx.of_kind(kind) if kind is not None else list(self.ctx.objects)
+        if kind is None and not (np_.colors or np_.placements or np_.sizes or np_.sides or np_.same_color_as):
+            raise PlanningError(f"{np_.text!r} does not say what kind of object")
+        kind = kind or "object"
         if kind == "drawer" and not everything:
             everything = self.ctx.of_kind("handle")  # a detected scene knows drawers by their handles
         candidates = list(everything)
@@ -78,6 +81,12 @@ class Resolver:
                 raise PlanningError(f"contradictory: {np_.text!r} cannot be both {' and '.join(sorted(set(values)))}")
             if values:
                 candidates = [o for o in candidates if self._attr(o, attr) == values[0]]
+        if np_.state == "open":
+            candidates = [o for o in candidates if self._is_open(o)]
+        if kind in ("drawer", "handle") and len(candidates) > 1 and previous and not np_.placements \
+                and previous[0].kind in ("drawer", "handle") and "placement" in previous[0].attributes:
+            # 'grab the middle handle and pull the drawer open': that handle's drawer
+            candidates = [o for o in candidates if o.attributes.get("placement") == previous[0].attributes["placement"]]
         if np_.same_color_as is not None:
             color = self.color_of(np_.same_color_as, previous, kind)
             candidates = [o for o in candidates if o.color == color and o.kind != "noted_color"]
@@ -150,6 +159,15 @@ class Resolver:
             raise PlanningError(f"{np_.text!r} must name one object, found {len(found)}")
         return found[0]
 
+    def _is_open(self, o: SceneObject) -> bool:
+        """Whether a drawer (or its handle) is out (composer.drawer_state)."""
+        if o.kind not in ("drawer", "handle"):
+            return False
+        try:
+            return drawer_state(self.handle_of(o), self.ctx)[1] >= CLOSED_OPENING
+        except (PlanningError, ComposeError):
+            return False
+
     @staticmethod
     def _attr(o: SceneObject, attr: str) -> str | None:
         return o.color if attr == "color" else o.attributes.get(attr)
@@ -194,7 +212,7 @@ class OfflinePlanner:
                 continue
             after = commands[k + 1] if k + 1 < len(commands) else None
             objects, dest = self._ground(cmd, after, resolver, previous, previous_kind, state)
-            if cmd.verb == "grasp" and len(objects) > 1 and after is not None and after.object.pronoun \
+            if cmd.verb in ("grasp", "take") and len(objects) > 1 and after is not None and after.object.pronoun \
                     and after.destination is not None:
                 previous, previous_kind = objects, objects[0].kind  # 'pick up 3 cups and place them ...':
                 continue  # one at a time, by the placing
@@ -206,7 +224,12 @@ class OfflinePlanner:
                 for o in objects:
                     support[o.name] = src
             for o in objects:
-                for action, obj, ref, implied in self._expand(cmd, o, dest, held, support, resolver, state):
+                expansion = self._expand(cmd, o, dest, held, support, resolver, state)
+                if expansion and expansion[0][3] and held is not None and expansion[0][1] is not held \
+                        and steps and steps[-1].task == SubTask("grasp", held.name, None, _text("grasp", held, None)):
+                    steps.pop()  # 'pick up the block and put it in the drawer': open the drawer first
+                for action, obj, ref, implied in expansion:
+                    _check_movable(action, obj)
                     steps.append(_Step(SubTask(action, obj.name, ref.name if ref else None,
                                                _text(action, obj, ref)), implied))
                     # an implied set-down may be replaced by a later clause: the object stays held
@@ -237,8 +260,10 @@ class OfflinePlanner:
             owner = dataclasses.replace(np_, kind="jar", owner_kind=None)
             np_ = NounPhrase(text="the lid", kind="lid")
         dest_np = cmd.destination if cmd.destination is not None else owner
-        if dest_np is not None and dest_np.kind == "table" and (cmd.stack or cmd.verb == "stack"):
-            dest_np = None  # 'arrange the blocks in a stack on the table'
+        if dest_np is not None and dest_np.kind == "table":
+            # 'arrange the blocks in a stack on the table'; 'take the steak off the grill and put it
+            # on the table': down beside what it was taken from (the expansion's 'beside')
+            dest_np = None
         if dest_np is None and cmd.verb_word == "add" and state.tower_top is not None:
             dest_np = NounPhrase(text="the tower", kind="tower")
         # How many of the candidates: 'stack two of the four red blocks', 'place one cup ...'
@@ -253,9 +278,18 @@ class OfflinePlanner:
             # 'the light bulb from the red holder': the one on it
             src = resolver.one(cmd.source, previous, previous_kind)
             found = resolver.resolve(dataclasses.replace(np_, count=0), previous, previous_kind)
-            objects = [min(found, key=lambda o: float(np.linalg.norm(o.position[:2] - src.position[:2])))]
+            on = [o for o in found if _rests_on(o, src)]
+            if len(on) != 1:
+                what = "ambiguous" if on else "none"
+                raise PlanningError(f"{what}: {len(on)} objects match {np_.text!r} on the {describe(src)} "
+                                    f"({_listing(on or found)})")
+            objects = on
         else:
             objects = resolver.resolve(np_, previous, previous_kind)
+            if cmd.source is not None and cmd.source.kind == "table":
+                lifted = [o for o in objects if o.lower[2] - resolver.ctx.table_height > ON_TABLE]
+                if lifted:
+                    raise PlanningError(f"the {describe(lifted[0])} is not on the table")
         dest = None
         if dest_np is not None:
             if dest_np.kind == "tower":
@@ -271,7 +305,9 @@ class OfflinePlanner:
         if np_.by_size:
             objects = sorted(objects, key=lambda o: o.volume, reverse=np_.by_size == "descending")
         tower = cmd.stack or cmd.verb == "stack"
-        if tower and dest is None:
+        if tower and dest is None and state.tower_top is not None:
+            pass  # 'stack two red blocks, then the black block': onto the tower as it grows
+        elif tower and dest is None:
             zones = resolver.ctx.of_kind("zone")
             if zones:
                 dest = zones[0]
@@ -290,7 +326,7 @@ class OfflinePlanner:
             if len(objects) < want:
                 raise PlanningError(f"too few: {len(objects)} objects match {cmd.object.text!r}, {want} wanted")
             objects = objects[:want]
-        if tower and dest is None and objects:
+        if tower and dest is None and objects and state.tower_top is None:
             state.tower_top = objects[0]  # the base stays where it is
             objects = objects[1:]
         return objects, dest
@@ -300,6 +336,8 @@ class OfflinePlanner:
                 ) -> list[tuple[str, SceneObject, SceneObject | None, bool]]:
         """(action, object, reference, implied) steps of one command on one object."""
         state = state or _PlanState()
+        if cmd.destination is not None and cmd.destination.kind == "table" and not (cmd.stack or cmd.verb == "stack"):
+            cmd = dataclasses.replace(cmd, relation="beside")
         verb, parts = cmd.verb, set(cmd.particles)
         tower = cmd.stack or verb == "stack"
         if tower and (dest is None or dest.kind == "zone") and state.tower_top is not None:
@@ -323,7 +361,8 @@ class OfflinePlanner:
             if state.placed.get(o.name) == dest.name:
                 return []
             return grasp + [("place_in" if o.kind == "bulb" else "place_on", o, dest, False)]
-        if verb == "pour":
+        if verb == "pour" or (cmd.object.kind == "liquid" and dest is not None):
+            # 'transfer the liquid from the red cup to the blue cup': a pour
             if dest is None:
                 raise PlanningError(f"{cmd.text!r}: pour it into what?")
             return grasp + [("pour", o, dest, False)]
@@ -335,6 +374,8 @@ class OfflinePlanner:
             opening = [] if handle.name in state.opened else [("grasp", handle, None, True),
                                                               ("pull_open", handle, None, True)]
             state.opened.add(handle.name)
+            if opening and held is o:
+                grasp = [("grasp", o, None, False)]  # the hand lets it go for the drawer, then takes it again
             return opening + grasp + [("place_in", o, handle, False)]
         if tower and dest is not None:
             return grasp + [("place_in" if o.kind == dest.kind == "cup" else "place_on", o, dest, False)]
@@ -347,9 +388,10 @@ class OfflinePlanner:
             if verb == "push" and (opening or closing):
                 raise PlanningError(f"cannot {cmd.text!r}: buttons are pressed")
             return [("press", o, None, False)]
-        if drawer_like and verb in ("open", "close", "push", "pull", "slide") and dest is None:
-            wants_open = verb == "open" or (verb in ("pull", "slide") and opening) or (verb == "pull" and not closing)
-            wants_close = verb == "close" or (verb in ("push", "slide") and closing) or (verb == "push" and not opening)
+        if drawer_like and (verb in ("open", "close", "push", "pull", "slide") or opening or closing) and dest is None:
+            # 'get the drawer open': the particle says it whatever the verb
+            wants_open = verb == "open" or opening or (verb == "pull" and not closing)
+            wants_close = verb == "close" or closing or (verb == "push" and not opening)
             if (verb == "open" and closing) or (verb == "close" and opening) or (wants_open and wants_close):
                 raise PlanningError(f"contradictory: {cmd.text!r} says both open and shut")
             handle = resolver.handle_of(o)
@@ -358,9 +400,11 @@ class OfflinePlanner:
             if wants_close:
                 return [("push_shut", handle, None, False)]
             raise PlanningError(f"{cmd.text!r}: say whether the drawer should be opened or shut")
-        if verb == "grasp" and dest is None:
+        if verb == "grasp" and dest is None and cmd.source is None:
             return [("grasp", resolver.handle_of(o) if drawer_like else o, None, False)]
-        if verb == "take" and dest is None:
+        if verb in ("take", "grasp", "move") and dest is None and (verb != "move" or cmd.source is not None) \
+                and cmd.relation is None:
+            # 'lift the steak off the grill': taken off, it is set down beside what it was on
             steps = [("grasp", o, None, False)]
             if o.name in support:
                 steps.append(("place_beside", o, support[o.name], True))
@@ -376,6 +420,8 @@ class OfflinePlanner:
                     raise PlanningError(f"{cmd.text!r}: slide it to what?")
                 return [("push_to", o, dest, False)]
             steps = [] if held is o else [("grasp", o, None, False)]
+            if dest is o and cmd.destination is not None and cmd.destination.pronoun and o.name in support:
+                dest = support[o.name]  # 'lift the steak off the grill and set it down next to it': the grill
             if cmd.relation == "beside":
                 ref = dest or support.get(o.name)
                 if ref is None:
@@ -411,6 +457,32 @@ class _PlanState:
     tower_top: SceneObject | None = None
 
 
+ON_TABLE = 0.02  # m: an object whose bottom is this close to the table top stands on it
+SUPPORT_MARGIN = 0.01  # m: an object rests on a support when its centre is over the support's footprint grown by this
+
+
+def _rests_on(o: SceneObject, support: SceneObject) -> bool:
+    """Whether o is a part of the support ('cabinet/drawer_top/handle' of 'cabinet/drawer_top')
+    or stands over its footprint, above its bottom (a steak on the grill, a bulb in its holder)."""
+    if o.name.startswith(support.name + "/"):
+        return True
+    inside = np.all(np.abs(o.position[:2] - support.position[:2]) <= support.extent[:2] / 2 + SUPPORT_MARGIN)
+    return bool(inside and o.position[2] > support.lower[2])
+
+
+def _check_movable(action: str, o: SceneObject) -> None:
+    """Refuse to pick up, carry or push a fixed object (a grill, a rack, a target, a spoke)."""
+    if action not in ("grasp", "place_on", "place_in", "place_beside", "push_to", "pour") or \
+            (action == "grasp" and o.kind == "handle"):
+        return
+    try:
+        movable = noun(o.kind).movable
+    except KeyError:
+        movable = True  # a kind the vocabulary does not know: the scene's word for it
+    if not movable:
+        raise PlanningError(f"the {describe(o)} is fixed in place: it cannot be picked up or moved")
+
+
 def _nearest_first(objects: list[SceneObject], xy: np.ndarray) -> list[SceneObject]:
     return sorted(objects, key=lambda o: float(np.linalg.norm(o.position[:2] - xy)))
 
@@ -427,6 +499,8 @@ def _realize_in_order(subtasks: list[SubTask], context: SceneContext) -> tuple:
         task = t if anchor == t.reference else dataclasses.replace(t, reference=anchor)
         goal = realize(offline_spec(task, ctx), task, ctx)
         goals.append(dataclasses.replace(goal, reference=t.reference))
+        if t.action in ("pull_open", "push_shut"):
+            ctx = drawer_moved(ctx, ctx.get(t.object), t.action)
         if t.action.startswith("place") and t.reference is not None:
             moved = placed_object(ctx.get(t.object), ctx.get(anchor), goal.position, t.action)
             ctx = dataclasses.replace(ctx, objects=tuple(moved if o.name == t.object else o for o in ctx.objects))
