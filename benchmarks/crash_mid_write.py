@@ -3,7 +3,7 @@ checked, then the next run must resume or start clean and say which.
 
     nice -n 10 env OMP_NUM_THREADS=1 .venv/bin/python benchmarks/crash_mid_write.py --kills 20 --seed 0
 
-Recording: `gravmad-sim collect --task push_buttons --episodes 12 --image-size 64 --workers 2`;
+Recording: `gravmad-sim collect --task push_buttons --episodes 24 --image-size 64 --workers 2`;
 training: `gravmad train` on a tiny config (the one of tests/model/test_training.py: 40 steps,
 batch 2, 128 points, a checkpoint every 2 steps) over that recording. Each phase goes in rounds
 in a fresh folder: a first run killed at a random moment, the next run (`--resume`) killed at
@@ -238,13 +238,54 @@ def phase(name: str, command: Callable[[Path, bool], list[str]], check: Callable
     return rows, rounds
 
 
-def said_kind(said: Any) -> str:
+def said_kind(row: dict) -> str:
+    said = row["next_run_said"]
+    if said == [] and row["next_run"] == "killed too":
+        return "killed before it said"  # the next kill's row has what the run after it said
     if not isinstance(said, str):
         return "said nothing clear"
     for prefix, kind in (("resuming", "resumed"), ("starting clean", "started clean"), ("nothing to record", "done")):
         if said.startswith(prefix):
             return kind
     return "said nothing clear"
+
+
+def summary(rows: list[dict], rounds: list[dict]) -> dict[str, Any]:
+    kinds = [said_kind(r) for r in rows]
+    probed = [r["without_resume"] for r in rows if r["without_resume"]]
+    return {"kills": len(rows), "files_checked": sum(r["files_checked"] for r in rows),
+            "corrupt_files": sum(len(r["corrupt"]) for r in rows),
+            "differ_from_uninterrupted": sum(len(r["differ_from_uninterrupted"]) for r in rows),
+            "temporaries_found": sum(len(r["temporaries"]) for r in rows),
+            "without_resume_refused": f"{sum(p.startswith('exit 2') for p in probed)} of {len(probed)}",
+            "resumed": kinds.count("resumed"), "started_clean": kinds.count("started clean"),
+            "nothing_left": kinds.count("done"), "killed_before_saying": kinds.count("killed before it said"),
+            "unclear": kinds.count("said nothing clear"),
+            "orphans": sum(r["orphans_after_10s"] for r in rows), "rounds": len(rounds),
+            "rounds_equal": sum(r["equal_to_uninterrupted"] and r["exit_code"] == 0 for r in rounds),
+            "leftovers_after_finish": sum(len(r["leftovers"]) for r in rounds)}
+
+
+def with_summary(report: dict) -> dict:
+    """The report with its summary (re)computed from its kill rows and rounds."""
+    parts = {name: summary([r for r in report["kills"] if r["phase"] == name], report["rounds"][name])
+             for name in ("recording", "training")}
+    report["summary"] = {"kills": sum(p["kills"] for p in parts.values()),
+                         "corrupt_files": sum(p["corrupt_files"] for p in parts.values()), **parts}
+    return report
+
+
+def write(report: dict, name: str) -> int:
+    """Write the results; exit code 1 when a check failed."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(report, indent=1).replace(report["work"], "WORK")
+    atomic_write_bytes(RESULTS / f"{name}.json", text.encode())
+    atomic_write_bytes(RESULTS / f"{name}.md", markdown(report).encode())
+    print(markdown(report).split("\n\nPer kill")[0])
+    s = report["summary"]
+    bad = s["corrupt_files"] + sum(s[p]["unclear"] + s[p]["rounds"] - s[p]["rounds_equal"]
+                                   for p in ("recording", "training"))
+    return 1 if bad else 0
 
 
 def cpu_model() -> str:
@@ -273,6 +314,7 @@ def markdown(report: dict) -> str:
                        ("without_resume_refused", "runs without --resume that refused the folder (of those probed)"),
                        ("resumed", "next run said: resuming"), ("started_clean", "next run said: starting clean"),
                        ("nothing_left", "next run said: nothing to record (the killed run had finished)"),
+                       ("killed_before_saying", "next run killed (the next kill) before it said"),
                        ("unclear", "next run said nothing clear"), ("orphans", "processes left 10 s after a kill"),
                        ("rounds", "rounds (folders) finished"),
                        ("rounds_equal", "finished rounds equal to the uninterrupted run"),
@@ -293,11 +335,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--kills", type=int, default=20, help="SIGKILLs per phase")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--episodes", type=int, default=12)
+    parser.add_argument("--episodes", type=int, default=24)
     parser.add_argument("--steps", type=int, default=40)
     parser.add_argument("--work", type=Path, default=Path("/tmp/crash_mid_write"))
     parser.add_argument("--name", default="crash_mid_write", help="results file name (without .md/.json)")
+    parser.add_argument("--rebuild", action="store_true",
+                        help="recompute the summary and the .md from the rows of the saved .json (no runs)")
     args = parser.parse_args(argv)
+    if args.rebuild:
+        report = json.loads((RESULTS / f"{args.name}.json").read_text())
+        return write(with_summary(report), args.name)
     started = time.monotonic()
     load_before = os.getloadavg()[0]
     work = args.work.resolve()
@@ -359,21 +406,6 @@ def main(argv: list[str] | None = None) -> int:
                                      ref_train["wall_s"], rng, work, bar)
     bar.close()
 
-    def summary(rows: list[dict], rounds: list[dict]) -> dict[str, Any]:
-        kinds = [said_kind(r["next_run_said"]) for r in rows]
-        probed = [r["without_resume"] for r in rows if r["without_resume"]]
-        return {"kills": len(rows), "files_checked": sum(r["files_checked"] for r in rows),
-                "corrupt_files": sum(len(r["corrupt"]) for r in rows),
-                "differ_from_uninterrupted": sum(len(r["differ_from_uninterrupted"]) for r in rows),
-                "temporaries_found": sum(len(r["temporaries"]) for r in rows),
-                "without_resume_refused": f"{sum(p.startswith('exit 2') for p in probed)} of {len(probed)}",
-                "resumed": kinds.count("resumed"), "started_clean": kinds.count("started clean"),
-                "nothing_left": kinds.count("done"), "unclear": kinds.count("said nothing clear"),
-                "orphans": sum(r["orphans_after_10s"] for r in rows), "rounds": len(rounds),
-                "rounds_equal": sum(r["equal_to_uninterrupted"] and r["exit_code"] == 0 for r in rounds),
-                "leftovers_after_finish": sum(len(r["leftovers"]) for r in rounds)}
-
-    s_rec, s_train = summary(rec_rows, rec_rounds), summary(train_rows, train_rounds)
     report = {
         "command": " ".join(["python", "benchmarks/crash_mid_write.py", *(argv if argv is not None else sys.argv[1:])]),
         "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -387,19 +419,10 @@ def main(argv: list[str] | None = None) -> int:
         "training_config": ", ".join(f"{k} {v}" for k, v in train_cfg.items() if k not in ("data", "policy")) +
                            ", the tiny policy of tests/model/test_training.py, on the uninterrupted recording",
         "training_reference_s": ref_train["wall_s"],
-        "summary": {"kills": s_rec["kills"] + s_train["kills"],
-                    "corrupt_files": s_rec["corrupt_files"] + s_train["corrupt_files"],
-                    "recording": s_rec, "training": s_train},
         "kills": rec_rows + train_rows, "rounds": {"recording": rec_rounds, "training": train_rounds},
         "wall_min": round((time.monotonic() - started) / 60, 1),
     }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(report, indent=1).replace(str(work), "WORK")
-    atomic_write_bytes(RESULTS / f"{args.name}.json", text.encode())
-    atomic_write_bytes(RESULTS / f"{args.name}.md", markdown(report).encode())
-    print(markdown(report).split("\n\nPer kill")[0])
-    bad = report["summary"]["corrupt_files"] + s_rec["unclear"] + s_train["unclear"]
-    return 1 if bad or s_rec["rounds_equal"] < s_rec["rounds"] or s_train["rounds_equal"] < s_train["rounds"] else 0
+    return write(with_summary(report), args.name)
 
 
 if __name__ == "__main__":
