@@ -10,6 +10,7 @@ and `write_report` writes the paper-style table, the JSON and a bar chart.
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections import deque
 from collections.abc import Callable
@@ -17,6 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 from scipy.stats import rankdata
 
 from gravmad_core.fileio import atomic_write_bytes, write_gif
@@ -174,6 +176,10 @@ _rig: _Rig | None = None
 
 def _init(checkpoint: str, settings: EvalSettings, label: str) -> None:
     global _rig
+    if settings.workers > 1:
+        # Each worker's torch would take every core: N workers oversubscribe them N times over,
+        # and the motion planner's time budget then buys less search.
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // settings.workers))
     _rig = _Rig(checkpoint, settings, label)
 
 
