@@ -1,5 +1,5 @@
 # GravMAD on the paper's 12 base tasks, 20 demos each, one multi-task model, the keypose relative to the
-# GravMap's exact target (position_frame target). Record the data first:
+# GravMap's exact target (position_frame target) and no training offsets, the best base-4 recipe. Record the data first:
 #   for t in open_drawer slide_block_to_color_target push_buttons meat_off_grill close_jar light_bulb_in \
 #            put_item_in_drawer stack_blocks insert_onto_square_peg stack_cups place_cups place_wine_at_rack_location; do
 #     .venv/bin/gravmad-sim collect --task $t --episodes 20 --out data/$t --workers 2; done
@@ -9,7 +9,7 @@ data: [data/open_drawer, data/slide_block_to_color_target, data/push_buttons, da
 out: runs/gravmad_base12_target
 policy_preset: gravmad
 policy: {fps_tokens: 32, position_frame: target}  # the keypose as its offset from the GravMap's exact target
-gravmap: {offset_range: 1}  # training offsets U{-1..1} voxels (the paper: 3); README, Departures
+gravmap: {offset_range: 0}  # no training offsets: benchmarks/results/target_frame (README)
 num_points: 1024
 batch_size: 8
 steps: 8000
