@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..geometry.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix, quat_xyzw_to_rot6d
 from . import dataset as K
 
 
@@ -45,15 +46,13 @@ class Augmentation:
         yaw = np.deg2rad(rng.uniform(-self.yaw_deg, self.yaw_deg))
         shift = rng.uniform(-1, 1, 3) * [self.shift_m, self.shift_m, self.z_shift_m]
         noise = rng.normal(0.0, self.proprio_noise_m, (len(sample[K.PROPRIO]), 3)) if self.proprio_noise_m else 0.0
-        turn = Rotation.from_euler("z", yaw)
-        matrix = turn.as_matrix().astype(np.float32)
+        matrix = Rotation.from_euler("z", yaw).as_matrix()
 
         def move(xyz: np.ndarray) -> np.ndarray:
             return (xyz @ matrix.T + shift).astype(np.float32)
 
         def turn_quat(quat: np.ndarray) -> np.ndarray:
-            q = (turn * Rotation.from_quat(quat)).as_quat()
-            return (q * np.where(q[..., 3:] < 0, -1.0, 1.0)).astype(np.float32)  # w >= 0, the dataset's sign
+            return matrix_to_quat_xyzw(matrix @ quat_xyzw_to_matrix(quat)).astype(np.float32)
 
         out = dict(sample)
         out[K.POINTS] = move(sample[K.POINTS])
@@ -63,8 +62,7 @@ class Augmentation:
         out[K.PROPRIO] = proprio
         out[K.ACTION_POSITION] = move(sample[K.ACTION_POSITION])
         out[K.ACTION_QUAT] = turn_quat(sample[K.ACTION_QUAT])
-        # The 6D form is the first two matrix columns: the yaw turns each column.
-        out[K.ACTION_ROT6D] = (sample[K.ACTION_ROT6D].reshape(2, 3) @ matrix.T).reshape(6).astype(np.float32)
+        out[K.ACTION_ROT6D] = quat_xyzw_to_rot6d(out[K.ACTION_QUAT])
         out[K.SUBGOAL_POSITION] = move(sample[K.SUBGOAL_POSITION])
         if K.GRAVMAP_TARGET in sample:
             out[K.GRAVMAP_TARGET] = move(sample[K.GRAVMAP_TARGET])
