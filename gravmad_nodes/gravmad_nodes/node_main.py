@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import faulthandler
 import signal
+import sys
 import threading
 from collections.abc import Callable
 
@@ -12,6 +14,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 
 SPIN_POLL_S = 0.1  # s: how often the spin looks whether the context was shut down
+CLEANUP_LIMIT_S = 10.0  # s: a clean-up still running after this is abandoned, with every thread's stack
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
@@ -30,6 +33,14 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     process never exits. The spin polls the context every SPIN_POLL_S: a shutdown that lands
     just before the executor's wait starts does not wake it (seen: a node that ignored Ctrl-C
     for 30 s, blocked in the wait with its context already shut down).
+
+    The executor is shut down before the node is destroyed: its wait generator, suspended at a
+    yield, still holds the node's entity handles, so ``destroy_node`` could not destroy them
+    ahead of the node, as rclpy means to (the likely cause of a detector seen blocked in
+    ``destroy_when_not_in_use`` for 30 s after its spin had ended; not reproduced). Should the clean-up still hang (inside the middleware, where Python cannot
+    interrupt it), faulthandler's watchdog, which needs no GIL, writes every thread's stack to
+    stderr after CLEANUP_LIMIT_S and exits with status 1: a stopped node never keeps its
+    process, or a launch waiting on it, alive.
     """
     spinning = threading.Event()
 
@@ -40,6 +51,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     signal.signal(signal.SIGINT, on_sigint)  # before init, which chains rclpy's handler to it
     rclpy.init(args=args)
     node = None
+    spinner = None
     try:
         try:
             node = make_node()
@@ -55,9 +67,13 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         pass
     finally:
         spinning.clear()
+        faulthandler.dump_traceback_later(CLEANUP_LIMIT_S, exit=True, file=sys.stderr)
+        if spinner is not None:
+            spinner.shutdown(timeout_sec=0)
         if node is not None:
             node.destroy_node()
         try:
             rclpy.try_shutdown()
         except RCLError:  # the signal handler shut the context down between the check and the call
             pass
+        faulthandler.cancel_dump_traceback_later()

@@ -50,3 +50,32 @@ def test_ctrl_c_during_a_callback_lets_it_finish_and_exits_cleanly(kind: str) ->
     assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stdout + proc.stderr
     # In that order with rclpy.spin; a MultiThreadedExecutor's spin may end before its worker does.
     assert sorted(proc.stdout.splitlines()) == ["clean exit", "the callback ran to its end"], proc.stdout
+
+
+HANGING_CLEANUP = textwrap.dedent("""
+    import time
+    import rclpy
+    from gravmad_nodes import node_main
+
+    class Stuck(rclpy.node.Node):
+        def __init__(self):
+            super().__init__("run_node_stuck")
+            self.create_timer(0.05, lambda: rclpy.try_shutdown())  # the node is asked to stop
+
+        def destroy_node(self):
+            while True:  # a clean-up that never ends (seen inside the middleware)
+                time.sleep(1.0)
+
+    node_main.CLEANUP_LIMIT_S = 1.0
+    node_main.run_node(Stuck, [])
+""")
+
+
+def test_a_hanging_clean_up_ends_the_process_with_every_threads_stack() -> None:
+    try:
+        proc = subprocess.run([sys.executable, "-c", HANGING_CLEANUP], capture_output=True, text=True, timeout=30,
+                              env=os.environ)
+    except subprocess.TimeoutExpired:
+        pytest.fail("a node whose clean-up hangs kept its process alive for 30 s")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "Timeout (0:00:01)!" in proc.stderr and "in destroy_node" in proc.stderr, proc.stderr
