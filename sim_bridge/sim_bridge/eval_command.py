@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from gravmad_core.foundation.pipeline import DETECTORS, PLANNERS, SELECTORS, FoundationSettings
+from gravmad_core.motion import PlannerConfig
 
 from .tasks import TASK_GROUPS, expand_tasks
 
@@ -14,7 +15,7 @@ def _eval(args: argparse.Namespace) -> None:
 
     settings = EvalSettings(expand_tasks(args.tasks), args.episodes, args.seeds, args.workers, args.sampling_steps,
                             FoundationSettings(args.detector, args.selector, args.planner, args.llm_config),
-                            args.gifs)
+                            args.gifs, args.floor_lift_m)
     report = evaluate(args.checkpoint, settings)
     print(report_table(report))
     for name, m in report["models"].items():
@@ -35,6 +36,8 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="processes")
     p.add_argument("--sampling-steps", type=int,
                    help="DDIM steps (default: the policy's fast_sampling_steps); the diffusion steps or more: DDPM")
+    p.add_argument("--floor-lift-m", type=float, default=PlannerConfig.floor_lift_m,
+                   help="how far a keypose that only the table blocks may be lifted off it, m (0: refuse it)")
     p.add_argument("--detector", choices=DETECTORS, default="manual")
     p.add_argument("--selector", choices=SELECTORS, default="offline", help="som mark selector")
     p.add_argument("--planner", choices=PLANNERS, default="offline")

@@ -29,6 +29,7 @@ from gravmad_core.foundation.planner import OfflinePlanner, Planner
 from gravmad_core.foundation.progress import ProgressTracker
 from gravmad_core.model.checkpoint import read_checkpoint_meta
 from gravmad_core.model.inference import KeyposePredictor
+from gravmad_core.motion import PlannerConfig
 
 from . import foundation_glue as glue
 from .expert import ExpertFailed, ExpertRunner
@@ -122,6 +123,7 @@ class EvalSettings:
     seeds: int = 3
     workers: int = 1
     sampling_steps: int | None = None  # None: the policy's fast sampler; >= diffusion steps: DDPM
+    floor_lift_m: float = PlannerConfig.floor_lift_m  # how far a keypose too low may be lifted off the table
     foundation: FoundationSettings = FoundationSettings()
     gif_dir: str | None = None  # a GIF of the first episode of each task, when set
 
@@ -135,6 +137,7 @@ class EvalSettings:
                 raise ValueError(str(e)) from None
         if self.episodes < 1 or self.seeds < 1 or self.workers < 1:
             raise ValueError("episodes, seeds and workers must be positive")
+        PlannerConfig(floor_lift_m=self.floor_lift_m)  # refuses a negative or non-finite lift here, not in a worker
 
     def jobs(self) -> list[tuple[str, int, int]]:
         return [(t, i % task_class(t).variation_count, 10_000 * (s + 1) + i)
@@ -148,7 +151,7 @@ class _Rig:
     def __init__(self, checkpoint: str, settings: EvalSettings, label: str) -> None:
         self.predictor = KeyposePredictor.from_checkpoint(checkpoint, settings.sampling_steps)
         cameras = glue.ALL_CAMERAS if settings.foundation.detector == "som" else ("front",)
-        self.world, self.runner = World(cameras), ExpertRunner()
+        self.world, self.runner = World(cameras), ExpertRunner(PlannerConfig(floor_lift_m=settings.floor_lift_m))
         self.detector, self.planner = build_foundation(settings.foundation)
         self.label = label
         self.gif_dir = Path(settings.gif_dir) if settings.gif_dir else None
@@ -261,7 +264,10 @@ def combine_reports(reports: list[dict], labels: list[str] | None = None) -> dic
             name = next(names) if names is not None else name
             # A combined report keeps each model's sampling steps; a plain one has them in its protocol.
             steps = m["sampling_steps"] if "sampling_steps" in m else r["protocol"]["sampling_steps"]
-            models[name if name not in models else f"{name}-{len(models) + 1}"] = {**m, "sampling_steps": steps}
+            # Reports older than the floor lift were made without it.
+            lift = m.get("floor_lift_m", r["protocol"].get("floor_lift_m", 0.0))
+            models[name if name not in models else f"{name}-{len(models) + 1}"] = {
+                **m, "sampling_steps": steps, "floor_lift_m": lift}
     return _ranked({"protocol": protocol, "models": models})
 
 
@@ -316,9 +322,11 @@ def eval_command(report: dict, name: str) -> str:
     """The `gravmad-sim eval` command line that reproduces one model's rows of a report."""
     p, m = report["protocol"], report["models"][name]
     steps = m.get("sampling_steps", p.get("sampling_steps"))
+    lift = m.get("floor_lift_m", p.get("floor_lift_m", 0.0))
     f = p["foundation"]
     return (f"gravmad-sim eval --checkpoint {m['checkpoint']} --tasks {' '.join(p['tasks'])} "
             f"--episodes {p['episodes']} --seeds {p['seeds']}" + (f" --sampling-steps {steps}" if steps else "")
+            + (f" --floor-lift-m {lift:g}" if lift != PlannerConfig.floor_lift_m else "")
             + f" --detector {f['detector']} --planner {f['planner']}")
 
 

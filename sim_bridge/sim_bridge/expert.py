@@ -10,7 +10,8 @@ from collections.abc import Callable, Iterable
 import numpy as np
 import pybullet as p
 
-from gravmad_core.motion import CollisionChecker, LimitViolation, MotionPlanner, PlanningError, time_parameterize
+from gravmad_core.motion import (CollisionChecker, LimitViolation, MotionPlanner, PlannerConfig, PlanningError,
+                                 time_parameterize)
 
 from .tasks.base import Task, Waypoint
 
@@ -27,9 +28,9 @@ class ExpertFailed(RuntimeError):
 class ExpertRunner:
     """Owns the planning client; runs one task's expert per call."""
 
-    def __init__(self) -> None:
+    def __init__(self, config: PlannerConfig | None = None) -> None:
         self.checker = CollisionChecker()
-        self.planner = MotionPlanner(self.checker)
+        self.planner = MotionPlanner(self.checker, config)
 
     def close(self) -> None:
         self.checker.close()

@@ -231,6 +231,39 @@ def test_plan_pose_reaches_pose(scene: CollisionChecker) -> None:
     assert all(scene.is_valid(q) for q in _dense_states(path))
 
 
+TOP_DOWN = np.array([1.0, 0.0, 0.0, 0.0])  # xyzw: the gripper pointing down
+TABLE_TOP_Z = TABLE.position[2] + TABLE.size[2]
+
+
+def test_plan_pose_lifts_a_goal_that_only_the_table_blocks(scene: CollisionChecker) -> None:
+    low = np.array([0.45, -0.25, TABLE_TOP_Z + 0.003])  # the fingertips inside the table
+    with pytest.raises(PlanningError, match="no collision-free IK"):
+        MotionPlanner(scene, PlannerConfig(floor_lift_m=0)).plan_pose(Q_RIGHT, low, TOP_DOWN, seed=1)
+    path = MotionPlanner(scene).plan_pose(Q_RIGHT, low, TOP_DOWN, seed=1)
+    p, r = scene.fk(path[-1])
+    assert np.linalg.norm(p[:2] - low[:2]) < 1e-3 and low[2] < p[2] <= low[2] + PlannerConfig.floor_lift_m + 1e-3
+    assert (Rotation.from_quat(r) * Rotation.from_quat(TOP_DOWN).inv()).magnitude() < 0.01
+    assert all(scene.is_valid(q) for q in _dense_states(path))
+    # The lowest height that clears the table: one lift step lower does not.
+    lower = np.array([*p[:2], p[2] - PlannerConfig.floor_lift_step_m])
+    assert not scene.ik(lower, TOP_DOWN, np.random.default_rng(0), 32, q_hint=Q_RIGHT)
+
+
+def test_plan_pose_lifts_nothing_but_off_the_floor(scene: CollisionChecker) -> None:
+    in_the_wall = np.array([0.45, 0.0, 0.2])
+    with pytest.raises(PlanningError, match="no collision-free IK"):
+        MotionPlanner(scene).plan_pose(Q_RIGHT, in_the_wall, TOP_DOWN, seed=1)
+    low = np.array([0.45, -0.25, TABLE_TOP_Z + 0.003])
+    deep = np.array([0.45, -0.25, TABLE_TOP_Z - 0.05])  # farther below the table than the lift reaches
+    with pytest.raises(PlanningError, match="no collision-free IK"):
+        MotionPlanner(scene).plan_pose(Q_RIGHT, deep, TOP_DOWN, seed=1)
+    # Allowed to touch the table, the goal is kept where it was asked.
+    path = MotionPlanner(scene).plan_pose(Q_RIGHT, low, TOP_DOWN, seed=1, allowed=("table",))
+    assert np.linalg.norm(scene.fk(path[-1])[0] - low) < 1e-3
+    with pytest.raises(ValueError, match="floor_lift_m"):
+        PlannerConfig(floor_lift_m=float("inf"))
+
+
 def test_plan_linear_descent_is_straight(checker: CollisionChecker) -> None:
     checker.set_obstacles([TABLE])
     planner = MotionPlanner(checker)

@@ -122,6 +122,11 @@ class CollisionChecker:
             pybullet.removeBody(body, physicsClientId=self._cid)
         self._obstacles = {o.name: self._create_body(o) for o in obstacles}
 
+    @property
+    def obstacle_names(self) -> set[str]:
+        """The static obstacles' names."""
+        return set(self._obstacles)
+
     def set_gripper(self, width_per_finger: float) -> None:
         """Set both fingers' opening, m per finger (clipped to 0..FINGER_MAX)."""
         self._finger = float(np.clip(width_per_finger, 0.0, FINGER_MAX))

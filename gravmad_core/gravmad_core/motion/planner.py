@@ -45,6 +45,11 @@ class PlannerConfig:
     linear_step_m / linear_step_rad: Cartesian step of plan_linear, m / rad of EE rotation.
     linear_max_jump_rad: largest joint change allowed between consecutive plan_linear steps.
     ik_seeds: IK seeds tried by plan_pose.
+    floor / floor_lift_m / floor_lift_step_m: a plan_pose goal whose only obstacle in the way is
+        the obstacle named ``floor`` (the table) is raised in steps of floor_lift_step_m, up to
+        floor_lift_m, to the first height that clears it, as the table stops a Panda pressed
+        into it; 0 turns this off. A policy's grasp keypose 1 cm too low then grasps at the
+        table's height instead of ending the episode.
     """
 
     max_time_s: float = 5.0
@@ -55,17 +60,19 @@ class PlannerConfig:
     linear_step_rad: float = 0.02
     linear_max_jump_rad: float = 0.2
     ik_seeds: int = 8
+    floor: str = "table"
+    floor_lift_m: float = 0.02
+    floor_lift_step_m: float = 0.0025
 
     def __post_init__(self) -> None:
         positive = ("max_time_s", "resolution_rad", "linear_step_m", "linear_step_rad",
-                    "linear_max_jump_rad", "ik_seeds")
+                    "linear_max_jump_rad", "ik_seeds", "floor_lift_step_m")
         for name in positive:
-            if getattr(self, name) <= 0:
+            if not getattr(self, name) > 0:
                 raise ValueError(f"PlannerConfig.{name} must be > 0, got {getattr(self, name)}")
-        if self.interpolate_step_rad < 0:
-            raise ValueError(
-                f"PlannerConfig.interpolate_step_rad must be >= 0, got {self.interpolate_step_rad}"
-            )
+        for name in ("interpolate_step_rad", "floor_lift_m"):
+            if not 0 <= getattr(self, name) < math.inf:
+                raise ValueError(f"PlannerConfig.{name} must be finite and >= 0, got {getattr(self, name)}")
 
 
 class MotionPlanner:
@@ -104,12 +111,13 @@ class MotionPlanner:
         ``quat`` (xyzw). IK goals nearest to ``q_start`` are tried first."""
         q_start = self._check_config(self._clip_measured(q_start), "start", allowed)
         rng = np.random.default_rng(seed)
-        goals: list[np.ndarray] = []
-        # Most poses solve from a few seeds; hard ones get a second, larger round.
-        for n_seeds in (self.config.ik_seeds, 4 * self.config.ik_seeds):
-            goals = self.checker.ik(pos, quat, rng, n_seeds, q_hint=q_start, allowed=allowed)
-            if goals:
-                break
+        goals = self._ik_goals(pos, quat, rng, q_start, allowed)
+        if not goals and self._floor_in_the_way(pos, quat, rng, q_start, allowed):
+            for lift in np.arange(1, 1 + self.config.floor_lift_m / self.config.floor_lift_step_m) * \
+                    self.config.floor_lift_step_m:
+                goals = self._ik_goals(np.asarray(pos, dtype=float) + [0.0, 0.0, lift], quat, rng, q_start, allowed)
+                if goals:
+                    break
         if not goals:
             raise PlanningError(
                 f"no collision-free IK solution for pos={np.round(pos, 4).tolist()} "
@@ -153,6 +161,23 @@ class MotionPlanner:
         return np.array(path)
 
     # ----------------------------------------------------------------- internals
+    def _ik_goals(self, pos: np.ndarray, quat: np.ndarray, rng: np.random.Generator, q_start: np.ndarray,
+                  allowed: Collection[str]) -> list[np.ndarray]:
+        # Most poses solve from a few seeds; hard ones get a second, larger round.
+        for n_seeds in (self.config.ik_seeds, 4 * self.config.ik_seeds):
+            goals = self.checker.ik(pos, quat, rng, n_seeds, q_hint=q_start, allowed=allowed)
+            if goals:
+                return goals
+        return []
+
+    def _floor_in_the_way(self, pos: np.ndarray, quat: np.ndarray, rng: np.random.Generator,
+                          q_start: np.ndarray, allowed: Collection[str]) -> bool:
+        """Whether the pose solves once the floor is allowed (and the floor was not already)."""
+        floor = self.config.floor
+        if self.config.floor_lift_m == 0 or floor in allowed or floor not in self.checker.obstacle_names:
+            return False
+        return bool(self._ik_goals(pos, quat, rng, q_start, (*allowed, floor)))
+
     def _linear_step(
         self,
         q: np.ndarray,
