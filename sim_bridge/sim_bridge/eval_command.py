@@ -13,9 +13,10 @@ from .tasks import TASK_GROUPS, expand_tasks
 def _eval(args: argparse.Namespace) -> None:
     from .evaluation import EvalSettings, evaluate, report_table, write_report  # torch loads only for this command
 
-    settings = EvalSettings(expand_tasks(args.tasks), args.episodes, args.seeds, args.workers, args.sampling_steps,
-                            FoundationSettings(args.detector, args.selector, args.planner, args.llm_config),
-                            args.gifs, args.floor_lift_m)
+    settings = EvalSettings(expand_tasks(args.tasks), episodes=args.episodes, seeds=args.seeds, workers=args.workers,
+                            sampling_steps=args.sampling_steps,
+                            foundation=FoundationSettings(args.detector, args.selector, args.planner, args.llm_config),
+                            gif_dir=args.gifs, floor_lift_m=args.floor_lift_m)
     report = evaluate(args.checkpoint, settings)
     print(report_table(report))
     for name, m in report["models"].items():

@@ -123,9 +123,9 @@ class EvalSettings:
     seeds: int = 3
     workers: int = 1
     sampling_steps: int | None = None  # None: the policy's fast sampler; >= diffusion steps: DDPM
-    floor_lift_m: float = PlannerConfig.floor_lift_m  # how far a keypose too low may be lifted off the table
     foundation: FoundationSettings = FoundationSettings()
     gif_dir: str | None = None  # a GIF of the first episode of each task, when set
+    floor_lift_m: float = PlannerConfig.floor_lift_m  # how far a keypose too low may be lifted off the table
 
     def __post_init__(self) -> None:
         if not self.tasks:

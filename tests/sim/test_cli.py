@@ -125,3 +125,10 @@ def test_bad_eval_arguments_are_one_clear_error(tmp_path):
         proc = run("eval", *args)
         assert proc.returncode == 2 and len(error_lines(proc)) == 1 and message in error_lines(proc)[0], proc.stderr
         assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("lift", ["-0.01", "nan"])
+def test_eval_refuses_a_bad_floor_lift_before_it_starts(lift):
+    proc = run("eval", "--checkpoint", "models/gravmad_base4", "--tasks", "push_buttons", "--floor-lift-m", lift)
+    assert proc.returncode == 2 and "floor_lift_m" in error_lines(proc)[0], proc.stderr
+    assert "Traceback" not in proc.stderr and "eval gravmad" not in proc.stderr
