@@ -4,7 +4,9 @@
 from __future__ import annotations
 
 import os
+from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -17,6 +19,10 @@ from ..gravmap import GravMapConfig, GravMapGenerator
 from .checkpoint import load_checkpoint
 from .modeling_gravmad import GravMADPolicy
 
+if TYPE_CHECKING:
+    from ..episode import RobotState
+    from ..foundation.context import CameraView, SubGoal
+
 
 @dataclass(frozen=True)
 class PredictedKeypose:
@@ -28,7 +34,8 @@ class PredictedKeypose:
 
 
 class KeyposePredictor:
-    """A trained policy with its GravMap generator and input sizes."""
+    """A trained policy with its GravMap generator and input sizes; the episode loop's policy port
+    (gravmad_core.episode.Policy: `reset`, `next_keypose`)."""
 
     def __init__(self, policy: GravMADPolicy, num_points: int, gravmap: GravMapConfig,
                  sampling_steps: int | None = None, seed: int = 0) -> None:
@@ -39,6 +46,7 @@ class KeyposePredictor:
         self.sampling_steps = sampling_steps or policy.config.fast_sampling_steps
         self.rng = np.random.default_rng(seed)
         self.torch_rng = torch.Generator().manual_seed(seed)
+        self._rows: deque[np.ndarray] = deque(maxlen=self.history)  # proprioception of this episode
 
     @classmethod
     def from_checkpoint(cls, folder: str | os.PathLike, sampling_steps: int | None = None,
@@ -54,6 +62,21 @@ class KeyposePredictor:
     def proprio_row(self, ee_position: np.ndarray, ee_quat_xyzw: np.ndarray, gripper_open: float) -> np.ndarray:
         """(8,) one proprioception row, as the dataset writes it."""
         return gripper_pose(np.asarray(ee_position), np.asarray(ee_quat_xyzw), np.asarray(gripper_open))
+
+    def reset(self, seed: int) -> None:
+        """Start an episode: point sampling and diffusion noise seeded by ``seed``, no history."""
+        self.rng = np.random.default_rng(seed)
+        self.torch_rng.manual_seed(seed)
+        self._rows.clear()
+
+    def next_keypose(self, view: CameraView, robot: RobotState, instruction: str, goal: SubGoal) -> PredictedKeypose:
+        """The next keypose of the episode from the front camera, the arm and the current sub-goal."""
+        row = self.proprio_row(robot.ee_position, robot.ee_quat_xyzw, robot.gripper_open)
+        while len(self._rows) < self.history - 1:
+            self._rows.append(row)  # the dataset repeats the first pose at the start of a demo
+        self._rows.append(row)
+        return self.predict(view.rgb, view.depth, view.K, view.T_base_cam, np.stack(self._rows), instruction,
+                            goal.position, goal.gripper_at, goal.gripper_before)
 
     def predict(self, rgb: np.ndarray, depth_m: np.ndarray, K_cam: np.ndarray, T_base_cam: np.ndarray,
                 proprio: np.ndarray, instruction: str, subgoal_position: np.ndarray, subgoal_open: float,
