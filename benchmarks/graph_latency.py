@@ -5,8 +5,8 @@ success, with the same checkpoint, tasks, variations and seeds.
 
 In-process is `gravmad-sim eval`'s loop (sim_bridge.evaluation.run_episode), its stages timed by
 wrapping the core calls it makes; the graph is `gravmad-bringup --graph sim` (one process per
-node) driven by run_episode goals. Both re-seed the policy per episode the same way (the
-policy node's rule: seed = the episode's seed), so both sample from the same generator state.
+node) driven by run_episode goals. Both run the core's episode loop (gravmad_core.episode), which
+seeds the policy with the episode's seed, so both sample from the same generator state.
 Episode seeds follow `gravmad-sim eval`: 10_000 + i, variation i mod the task's count.
 
 Stages: detect, plan, policy (inference; it builds its own GravMap, as in training), gravmap
@@ -91,8 +91,6 @@ def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_s
     try:
         for task, variation, seed in job_list:
             clock: dict[str, float] = defaultdict(float)
-            predictor.rng = np.random.default_rng(seed)  # as the policy node re-seeds an episode
-            predictor.torch_rng.manual_seed(seed)
             targets = {"detect": [(glue, "observe"), (ManualDetector, "detect")], "plan": [(OfflinePlanner, "plan")],
                        "gravmap": [(GravMapGenerator, "prepare"), (GravMapGenerator, "generate")],
                        "execute": [(ExpertRunner, "run_waypoints")], "check": [(task_class(task), "success")]}

@@ -1,6 +1,7 @@
-"""Policy roll-outs in the simulated tasks, as the paper evaluates: detect, plan, then up to
-the task's step limit: the GravMap of the current sub-goal, the policy's next keypose, the
-motion planner, the simulator; success from the task.
+"""Policy roll-outs in the simulated tasks, as the paper evaluates: the core's episode loop
+(gravmad_core.episode: detect, plan, then up to the task's step limit: the current sub-goal, the
+policy's next keypose, the motion planner, the simulator; success from the task) over in-process
+ports (`SimPorts`).
 
 The detector, planner, progress tracker, predictor and motion planner are the core's, the
 same code the ROS nodes call. `evaluate` compares several checkpoints on the same episodes
@@ -12,7 +13,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,19 +21,20 @@ import numpy as np
 import torch
 from scipy.stats import rankdata
 
+from gravmad_core import episode
+from gravmad_core.episode import EpisodePorts, MotionResult, RobotState
 from gravmad_core.fileio import atomic_write_bytes, write_gif
-from gravmad_core.foundation.detector import DetectionError, Detector, ManualDetector
-from gravmad_core.foundation.llm import LlmError
+from gravmad_core.foundation.context import CameraView, SceneContext
+from gravmad_core.foundation.detector import Detector, ManualDetector
 from gravmad_core.foundation.pipeline import FoundationSettings, build_foundation
 from gravmad_core.foundation.planner import OfflinePlanner, Planner
-from gravmad_core.foundation.progress import ProgressTracker
 from gravmad_core.model.checkpoint import read_checkpoint_meta
-from gravmad_core.model.inference import KeyposePredictor
+from gravmad_core.model.inference import KeyposePredictor, PredictedKeypose
 from gravmad_core.motion import PlannerConfig
 
 from . import foundation_glue as glue
 from .expert import ExpertFailed, ExpertRunner
-from .tasks import TASK_GROUPS, UnknownTaskError, make_task, task_class
+from .tasks import TASK_GROUPS, Task, UnknownTaskError, make_task, task_class
 from .tasks.base import Waypoint
 from .world.world import World
 
@@ -55,62 +56,61 @@ class EpisodeResult:
     limit_refusals: int = 0  # arm trajectories the world refused for the Panda's limits (0 expected)
 
 
+class SimPorts:
+    """The episode loop's in-process ports on one task: the world's front camera and arm
+    (perception), the detector on every camera (context), the expert's motion planner (motion)
+    and the task's success condition; holding from the simulator's contacts."""
+
+    def __init__(self, task: Task, runner: ExpertRunner, detector: Detector,
+                 on_tick: Callable[[], None] = lambda: None) -> None:
+        self.task, self.world, self.runner, self.detector, self.on_tick = task, task.world, runner, detector, on_tick
+        # Anything but the table may be touched: the policy's keyposes grasp and push objects.
+        self.allowed = tuple(name for name in self.world.names.values() if name != "table")
+
+    def observe(self) -> tuple[CameraView, RobotState]:
+        state = self.world.robot.state()
+        front = self.world.render(["front"])["front"]
+        return (CameraView("front", front.rgb, front.depth, front.K, front.T_base_cam),
+                RobotState(state.ee_position, state.ee_orientation, state.gripper_open))
+
+    def detect(self, instruction: str) -> SceneContext:
+        observation, _ = glue.observe(self.task)
+        return self.detector.detect(instruction, observation)
+
+    def execute(self, keypose: PredictedKeypose) -> MotionResult:
+        waypoint = Waypoint(tuple(keypose.position), tuple(keypose.quat_xyzw),
+                            "open" if keypose.gripper_open > 0.5 else "close", "plan", self.allowed)
+        try:
+            self.runner.run_waypoints(self.task, [waypoint], self.on_tick)
+        except ExpertFailed as e:
+            return MotionResult(False, str(e))
+        state = self.world.robot.state()
+        return MotionResult(True, ee_position=state.ee_position, gripper_open=state.gripper_open,
+                            holding=glue.is_holding(self.world))
+
+    def succeeded(self) -> bool:
+        return self.task.success()
+
+
 def run_episode(predictor: KeyposePredictor, world: World, runner: ExpertRunner, task_name: str,
                 variation: int, seed: int, detector: Detector | None = None, planner: Planner | None = None,
                 on_tick: Callable[[], None] = lambda: None) -> EpisodeResult:
     """One episode of `task_name` (variation, seed) driven by the policy (manual context and
-    the offline planner unless given); `on_tick` runs after each control period."""
+    the offline planner unless given), the policy seeded with the episode's seed as the policy
+    node seeds it; `on_tick` runs after each control period."""
     start = time.perf_counter()
     refusals_before = world.limit_refusals
-    detector = detector or ManualDetector()
-    planner = planner or OfflinePlanner()
     task = make_task(task_name, world, variation, seed)
-    result = EpisodeResult(task_name, variation, seed, False, 0, "")
-    observation, _ = glue.observe(task)
-    try:
-        plan = planner.plan(task.instruction, detector.detect(task.instruction, observation))
-    except (DetectionError, LlmError) as e:
-        plan = None
-        result.reason = f"detection failed: {e}"
-    result.context_ms = 1000 * (time.perf_counter() - start)
-    if plan is not None and not plan.ok:
-        result.reason = f"plan refused: {plan.error}"
-    if plan is None or not plan.ok:
-        result.episode_s = time.perf_counter() - start
-        return result
-    tracker = ProgressTracker(plan)
-    # Anything but the table may be touched: the policy's keyposes grasp and push objects.
-    allowed = tuple(name for name in world.names.values() if name != "table")
-    history: deque[np.ndarray] = deque(maxlen=predictor.history)
-    for step in range(task.max_steps):
-        state = world.robot.state()
-        row = predictor.proprio_row(state.ee_position, state.ee_orientation, state.gripper_open)
-        while len(history) < predictor.history - 1:
-            history.append(row)  # the dataset repeats the first pose at the start of a demo
-        history.append(row)
-        goal = tracker.current or plan.subgoals[-1]
-        front = world.render(["front"])["front"]
-        t0 = time.perf_counter()
-        keypose = predictor.predict(front.rgb, front.depth, front.K, front.T_base_cam, np.stack(history),
-                                    task.instruction, goal.position, goal.gripper_at, goal.gripper_before)
-        result.keypose_ms.append(1000 * (time.perf_counter() - t0))
-        result.steps = step + 1
-        waypoint = Waypoint(tuple(keypose.position), tuple(keypose.quat_xyzw),
-                            "open" if keypose.gripper_open > 0.5 else "close", "plan", allowed)
-        try:
-            runner.run_waypoints(task, [waypoint], on_tick)
-        except ExpertFailed as e:
-            result.reason = f"keypose {step} unreachable: {e}"
-            break
-        state = world.robot.state()
-        tracker.update(state.ee_position, state.gripper_open, glue.is_holding(world))
-        if task.success():
-            break
-    result.success = task.success()
-    result.reason = "success" if result.success else (result.reason or "step limit")
-    result.limit_refusals = world.limit_refusals - refusals_before
-    result.episode_s = time.perf_counter() - start
-    return result
+    reset_s = time.perf_counter() - start
+    sim = SimPorts(task, runner, detector or ManualDetector(), on_tick)
+    ports = EpisodePorts(perception=sim, context=sim, planner=planner or OfflinePlanner(), policy=predictor,
+                         motion=sim, success=sim)
+    outcome = episode.run_episode(task.instruction, task.max_steps, seed, ports)
+    return EpisodeResult(
+        task_name, variation, seed, outcome.success, outcome.steps, outcome.reason,
+        keypose_ms=[1000 * s for s in outcome.timings.get("policy", [])],
+        context_ms=1000 * (reset_s + sum(outcome.timings.get("detect", [])) + sum(outcome.timings.get("plan", []))),
+        episode_s=time.perf_counter() - start, limit_refusals=world.limit_refusals - refusals_before)
 
 
 @dataclass(frozen=True)
