@@ -1,8 +1,8 @@
 """The policy node: the orchestrator of an episode (`ros2 run gravmad_nodes policy_node`).
 
 An instruction on /task_instruction (std_msgs/String, reliable, transient local) or a
-`run_episode` action goal starts an episode, the same steps as `gravmad-sim eval`
-(sim_bridge.evaluation.run_episode) over DDS:
+`run_episode` action goal starts an episode: the core's episode loop (gravmad_core.episode),
+the one `gravmad-sim eval` runs in-process, here over ROS ports (`GraphPorts`):
 
     [reset the simulated task] -> detect -> plan -> until done or the step limit:
         GravMap of the current sub-goal -> the policy's next keypose (KeyposePredictor on the
@@ -26,8 +26,7 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,7 +44,9 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 from std_msgs.msg import Header, String
 
-from gravmad_core.foundation import Plan, ProgressTracker
+from gravmad_core.episode import (EpisodeEnded, EpisodeOutcome, EpisodePorts, MotionResult, RobotState, run_episode,
+                                  timed)
+from gravmad_core.foundation import CameraView, DetectionError, Plan, SceneContext, SubGoal
 from gravmad_core.foundation.instruction import InstructionError, check_instruction
 from gravmad_core.model.checkpoint import CheckpointError
 from gravmad_core.model.inference import KeyposePredictor, PredictedKeypose
@@ -53,10 +54,11 @@ from gravmad_core.motion import panda
 from gravmad_core.motion.collision import CollisionChecker
 from gravmad_interfaces.action import ExecuteKeypose, RunEpisode
 from gravmad_interfaces.msg import Keypose, StageTiming
+from gravmad_interfaces.msg import SceneContext as SceneContextMsg
 from gravmad_interfaces.srv import CheckSuccess, Detect, MakeGravMap, ResetTask
 from gravmad_interfaces.srv import Plan as PlanSrv
 
-from .conversions import joint_arrays, sub_goal_from_msg, sub_goal_to_msg
+from .conversions import context_from_msg, context_to_msg, joint_arrays, sub_goal_from_msg, sub_goal_to_msg
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
 from .node_main import run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
@@ -71,10 +73,6 @@ OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
 STALE_MARGIN_NS = 1_000_000_000  # clocks of the publisher's and this machine may differ by this much
 SERVER_GONE_S = 2.0  # s without the action server in the graph: it is gone, not late
 _RANGES = {"service_timeout_s": (0.0, 300.0), "execute_timeout_s": (0.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE}
-
-
-class EpisodeEnded(Exception):
-    """Ends an episode before its loop is done; the message is the reason."""
 
 
 @dataclass(eq=False)
@@ -227,17 +225,20 @@ class PolicyNode(Node):
         try:
             if episode.stop_reason is not None:
                 raise EpisodeEnded(f"{episode.stop_reason} before it started")
-            self._episode(episode, result, timings)
+            outcome = self._episode(episode, timings)
+            result.success, result.message, result.steps = outcome.success, outcome.reason, outcome.steps
+            timings.update(outcome.timings)
         except EpisodeEnded as e:
             result.success, result.message = False, str(e)
         except Exception as e:  # a bug must end the episode with a reason, not kill the worker
             self.get_logger().error(f"internal error: {e!r}\n{traceback.format_exc()}")
             result.success, result.message = False, f"internal error: {e!r}"
         result.duration_s = time.monotonic() - start
-        result.timings = [StageTiming(stage=s, seconds=v[0], count=int(v[1])) for s, v in timings.items()]
+        result.timings = [StageTiming(stage=s, seconds=sum(v), count=len(v)) for s, v in timings.items()]
         return result
 
-    def _episode(self, episode: Episode, result: RunEpisode.Result, timings: dict[str, list[float]]) -> None:
+    def _episode(self, episode: Episode, timings: dict[str, list[float]]) -> EpisodeOutcome:
+        """The request's checks and the simulated task's reset, then the core's episode loop."""
         if episode.seed < 0 or episode.max_steps < 0:
             raise EpisodeEnded(f"refused: seed and max_steps must be >= 0, got {episode.seed} and {episode.max_steps}")
         instruction, max_steps = episode.instruction, episode.max_steps or self.get_parameter("max_steps").value
@@ -245,7 +246,7 @@ class PolicyNode(Node):
             if instruction:  # refused before anything moves
                 _checked(instruction)
             self._feedback(episode, "reset")
-            with _timed(timings, "reset"):
+            with timed(timings, "reset"):
                 reset = self._call(self._reset, ResetTask.Request(task=episode.task, variation=episode.variation,
                                                                   seed=episode.seed), episode)
             if not reset.success:
@@ -254,84 +255,15 @@ class PolicyNode(Node):
         instruction = _checked(instruction)
         self._report(f"episode: {instruction!r}" + (f" on {episode.task} variation {episode.variation} seed "
                                                       f"{episode.seed}" if episode.task else ""))
-        since = time.monotonic()  # inputs from before this moment show an older scene
-        seed = self.get_parameter("seed").value + episode.seed
-        self._predictor.rng = np.random.default_rng(seed)
-        self._predictor.torch_rng.manual_seed(seed)
-
-        self._feedback(episode, "detect")
-        with _timed(timings, "detect"):
-            detected = self._call(self._detect, Detect.Request(instruction=instruction), episode)
-        if not detected.success:
-            raise EpisodeEnded(detected.message)
-        self._feedback(episode, "plan")
-        with _timed(timings, "plan"):
-            planned = self._call(self._plan, PlanSrv.Request(instruction=instruction, context=detected.context),
-                                 episode)
-        if not planned.success:
-            raise EpisodeEnded(planned.message)
-        try:
-            goals = tuple(sub_goal_from_msg(g) for g in planned.sub_goals)
-        except ValueError as e:
-            raise EpisodeEnded(f"the plan is unusable: {e}") from None
-        if not goals:
-            raise EpisodeEnded("the plan has no sub-goals: nothing to do")
-        tracker = ProgressTracker(Plan(instruction=instruction, subgoals=goals))
+        graph = GraphPorts(self, episode)
         check = self._check is not None and self._check.wait_for_service(timeout_sec=1.0)
+        ports = EpisodePorts(perception=graph, context=graph, planner=graph, policy=self._predictor, motion=graph,
+                             success=graph if check else None, gravmap=graph)
 
-        history: deque[np.ndarray] = deque(maxlen=self._predictor.history)
-        joints = self._fresh(self._joints, since, episode)
-        gripper_open = 1.0 if np.mean(joints.positions[panda.ARM_DOF:]) >= OPEN_WIDTH else 0.0
-        for step in range(max_steps):
-            frame = self._fresh(self._camera, since, episode)
-            joints = self._fresh(self._joints, since, episode)
-            position, orientation = self._kinematics.fk(joints.positions[:panda.ARM_DOF])
-            row = self._predictor.proprio_row(position, orientation, gripper_open)
-            while len(history) < self._predictor.history - 1:
-                history.append(row)  # the dataset repeats the first pose at the start of a demo
-            history.append(row)
-            goal = tracker.current or goals[-1]
+        def on_stage(stage: str, step: int, sub_goal: int, keypose: PredictedKeypose | None) -> None:
+            self._feedback(episode, stage, step, sub_goal, None if keypose is None else self._keypose(keypose))
 
-            self._feedback(episode, "gravmap", step, tracker.index)
-            with _timed(timings, "gravmap"):
-                request = MakeGravMap.Request(sub_goal=sub_goal_to_msg(goal), context=detected.context,
-                                              scene_stamp=Time(sec=frame.stamp[0], nanosec=frame.stamp[1]))
-                gravmap = self._call(self._gravmap, request, episode)
-            if not gravmap.success:
-                raise EpisodeEnded(gravmap.message)
-            self._feedback(episode, "policy", step, tracker.index)
-            with _timed(timings, "policy"):
-                try:
-                    predicted = self._predictor.predict(frame.rgb, frame.depth, frame.K, frame.T_base_cam,
-                                                        np.stack(history), instruction, goal.position,
-                                                        goal.gripper_at, goal.gripper_before)
-                except ValueError as e:  # the core's input errors (no point in the workspace, a bad sub-goal)
-                    raise EpisodeEnded(f"no keypose: {e}") from None
-            result.steps = step + 1
-            target = self._keypose(predicted)
-            self._keypose_pub.publish(PoseStamped(header=target.header, pose=target.pose))
-            self._feedback(episode, "execute", step, tracker.index, target)
-            executed = self._execute(target, episode)
-            _add(timings, "motion_planning", executed.planning_time_s)
-            _add(timings, "execution", executed.execution_time_s)
-            if not executed.success:
-                result.message = f"keypose {step} unreachable: {executed.message}"
-                break
-            gripper_open = target.gripper_open
-            since = time.monotonic()
-            q, _ = joint_arrays(executed.final_state, JOINT_NAMES)
-            position, _ = self._kinematics.fk(q[:panda.ARM_DOF])
-            holding = gripper_open < 0.5 and float(np.min(q[panda.ARM_DOF:])) >= HOLD_GAP
-            tracker.update(position, gripper_open, holding)
-            if check:
-                self._feedback(episode, "check", step, tracker.index)
-                with _timed(timings, "check"):
-                    if self._succeeded(episode):
-                        break
-            elif tracker.done:
-                break
-        result.success = self._succeeded(episode) if check else tracker.done
-        result.message = "success" if result.success else (result.message or "step limit")
+        return run_episode(instruction, max_steps, self.get_parameter("seed").value + episode.seed, ports, on_stage)
 
     def _keypose(self, predicted: PredictedKeypose) -> Keypose:
         target = Keypose(header=Header(stamp=self.get_clock().now().to_msg(),
@@ -427,26 +359,85 @@ class PolicyNode(Node):
         super().destroy_node()
 
 
+class GraphPorts:
+    """The core episode loop's ports over the graph, for one episode: the camera and joint topics
+    (perception), the detect, plan and make_gravmap services, the execute_keypose action (motion)
+    and the success service. Inputs must arrive after the episode started or after the last
+    motion ended; a stop request (cancel, preemption, shutdown) ends every wait with its reason."""
+
+    name = "planner node"  # as the Planner port
+
+    def __init__(self, node: PolicyNode, episode: Episode) -> None:
+        self._node, self._episode = node, episode
+        self._since = time.monotonic()  # inputs from before this moment show an older scene
+        self._gripper_open: float | None = None  # commanded; read from the fingers at the start
+        self._frame: CameraFrame | None = None
+        self._context = SceneContextMsg()
+
+    def observe(self) -> tuple[CameraView, RobotState]:
+        node = self._node
+        self._frame = frame = node._fresh(node._camera, self._since, self._episode)
+        joints = node._fresh(node._joints, self._since, self._episode)
+        if self._gripper_open is None:
+            self._gripper_open = 1.0 if np.mean(joints.positions[panda.ARM_DOF:]) >= OPEN_WIDTH else 0.0
+        position, orientation = node._kinematics.fk(joints.positions[:panda.ARM_DOF])
+        return (CameraView("front", frame.rgb, frame.depth, frame.K, frame.T_base_cam),
+                RobotState(position, orientation, self._gripper_open))
+
+    def detect(self, instruction: str) -> SceneContext:
+        answer = self._node._call(self._node._detect, Detect.Request(instruction=instruction), self._episode)
+        if not answer.success:  # the detector node words it as the loop does: one prefix
+            raise DetectionError(answer.message.removeprefix("detection failed: "))
+        self._context = answer.context
+        try:
+            return context_from_msg(answer.context)
+        except ValueError as e:
+            raise EpisodeEnded(f"the scene context is unusable: {e}") from None
+
+    def plan(self, instruction: str, context: SceneContext) -> Plan:
+        request = PlanSrv.Request(instruction=instruction, context=context_to_msg(context, instruction, Header()))
+        answer = self._node._call(self._node._plan, request, self._episode)
+        if not answer.success:  # the planner node words it as the loop does: one prefix
+            return Plan.refused(instruction, self.name, answer.message.removeprefix("plan refused: "))
+        try:
+            goals = tuple(sub_goal_from_msg(g) for g in answer.sub_goals)
+        except ValueError as e:
+            raise EpisodeEnded(f"the plan is unusable: {e}") from None
+        return Plan(instruction=instruction, subgoals=goals, backend=self.name)
+
+    def make(self, goal: SubGoal) -> None:
+        stamp = self._frame.stamp
+        request = MakeGravMap.Request(sub_goal=sub_goal_to_msg(goal), context=self._context,
+                                      scene_stamp=Time(sec=stamp[0], nanosec=stamp[1]))
+        answer = self._node._call(self._node._gravmap, request, self._episode)
+        if not answer.success:
+            raise EpisodeEnded(answer.message)
+
+    def execute(self, keypose: PredictedKeypose) -> MotionResult:
+        node = self._node
+        target = node._keypose(keypose)
+        node._keypose_pub.publish(PoseStamped(header=target.header, pose=target.pose))
+        executed = node._execute(target, self._episode)
+        stage_s = {"motion_planning": executed.planning_time_s, "execution": executed.execution_time_s}
+        if not executed.success:
+            return MotionResult(False, executed.message, stage_s=stage_s)
+        self._gripper_open = target.gripper_open
+        self._since = time.monotonic()
+        q, _ = joint_arrays(executed.final_state, JOINT_NAMES)
+        position, _ = node._kinematics.fk(q[:panda.ARM_DOF])
+        holding = target.gripper_open < 0.5 and float(np.min(q[panda.ARM_DOF:])) >= HOLD_GAP
+        return MotionResult(True, ee_position=position, gripper_open=target.gripper_open, holding=holding,
+                            stage_s=stage_s)
+
+    def succeeded(self) -> bool:
+        return self._node._succeeded(self._episode)
+
+
 def _checked(instruction: str) -> str:
     try:
         return check_instruction(instruction)
     except InstructionError as e:
         raise EpisodeEnded(f"instruction refused: {e}") from None
-
-
-@contextmanager
-def _timed(timings: dict[str, list[float]], stage: str) -> Iterator[None]:
-    t0 = time.perf_counter()
-    try:
-        yield
-    finally:
-        _add(timings, stage, time.perf_counter() - t0)
-
-
-def _add(timings: dict[str, list[float]], stage: str, seconds: float) -> None:
-    entry = timings.setdefault(stage, [0.0, 0])
-    entry[0] += seconds
-    entry[1] += 1
 
 
 def main(args: list[str] | None = None) -> None:
