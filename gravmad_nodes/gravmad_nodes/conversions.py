@@ -75,6 +75,23 @@ def camera_matrix(msg: CameraInfo, shape: tuple[int, int]) -> np.ndarray:
     return K
 
 
+def camera_info_msg(K: np.ndarray, shape: tuple[int, int], header: Header) -> CameraInfo:
+    """CameraInfo of an undistorted pinhole camera: K (3, 3), image ``shape`` (H, W)."""
+    h, w = shape
+    return CameraInfo(header=header, height=h, width=w, distortion_model="plumb_bob", d=[0.0] * 5,
+                      k=K.ravel().tolist(), r=np.eye(3).ravel().tolist(),
+                      p=np.hstack([K, np.zeros((3, 1))]).ravel().tolist())
+
+
+def matrix_to_pose(T: np.ndarray) -> Pose:
+    """Pose of a (4, 4) rigid transform."""
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = T[:3, 3].tolist()
+    o = pose.orientation
+    o.x, o.y, o.z, o.w = Rotation.from_matrix(T[:3, :3]).as_quat().tolist()
+    return pose
+
+
 def pose_to_arrays(pose: Pose) -> tuple[np.ndarray, np.ndarray]:
     """Position (3,) and xyzw quaternion (4,) of a Pose, unchecked."""
     p, q = pose.position, pose.orientation

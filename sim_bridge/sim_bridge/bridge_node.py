@@ -30,7 +30,6 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from diagnostic_msgs.msg import KeyValue
 from std_msgs.msg import Header
@@ -42,7 +41,7 @@ from gravmad_core.motion.collision import Obstacle
 from gravmad_core.motion.trajectory import JointTrajectory
 from gravmad_interfaces.msg import DetectedObject, SceneContext
 from gravmad_interfaces.srv import CheckSuccess, ResetTask
-from gravmad_nodes.conversions import numpy_to_image
+from gravmad_nodes.conversions import camera_info_msg, matrix_to_pose, numpy_to_image
 from gravmad_nodes.node_main import run_node
 from gravmad_nodes.status import LATCHED, StatusReporter, limit_refusals_text
 
@@ -337,19 +336,10 @@ class SimBridgeNode(Node):
             depth = frame.depth if depth_encoding == "32FC1" else np.round(frame.depth * 1000.0).astype(np.uint16)
             rgb_pub.publish(numpy_to_image(frame.rgb, "rgb8", cam_header))
             depth_pub.publish(numpy_to_image(depth, depth_encoding, cam_header))
-            h, w = frame.depth.shape
-            K = frame.K
-            info = CameraInfo(header=cam_header, height=h, width=w, distortion_model="plumb_bob",
-                              d=[0.0] * 5, k=K.ravel().tolist(), r=np.eye(3).ravel().tolist(),
-                              p=np.hstack([K, np.zeros((3, 1))]).ravel().tolist())
+            info = camera_info_msg(frame.K, frame.depth.shape, cam_header)
             info_pub.publish(info)
             depth_info_pub.publish(info)  # aligned to colour: the same intrinsics
-            pose = PoseStamped(header=header)
-            T = frame.T_base_cam
-            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = T[:3, 3].tolist()
-            q = Rotation.from_matrix(T[:3, :3]).as_quat()
-            pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z, pose.pose.orientation.w = q.tolist()
-            pose_pub.publish(pose)
+            pose_pub.publish(PoseStamped(header=header, pose=matrix_to_pose(frame.T_base_cam)))
 
     def _publish_obstacles(self, header: Header) -> None:
         markers = MarkerArray(markers=[Marker(header=header, action=Marker.DELETEALL)])
