@@ -395,7 +395,8 @@ class GraphPorts:
             raise EpisodeEnded(f"the scene context is unusable: {e}") from None
 
     def plan(self, instruction: str, context: SceneContext) -> Plan:
-        request = PlanSrv.Request(instruction=instruction, context=context_to_msg(context, instruction, Header()))
+        request = PlanSrv.Request(instruction=instruction,
+                                  context=context_to_msg(context, instruction, self._context.header))
         answer = self._node._call(self._node._plan, request, self._episode)
         if not answer.success:  # the planner node words it as the loop does: one prefix
             return Plan.refused(instruction, self.name, answer.message.removeprefix("plan refused: "))
