@@ -49,9 +49,9 @@ class EpisodeResult:
     seed: int
     success: bool
     steps: int
-    reason: str  # why it ended: "success", "step limit", a planning failure, a refused plan
+    reason: str  # why it ended: a stop reason of gravmad_core.episode ("success", "step limit", ...)
     keypose_ms: list[float] = field(default_factory=list)  # policy inference per keypose
-    context_ms: float = 0.0  # detect + plan
+    context_ms: float = 0.0  # the task's set-up + detect + plan
     episode_s: float = 0.0
     limit_refusals: int = 0  # arm trajectories the world refused for the Panda's limits (0 expected)
 
