@@ -1,7 +1,7 @@
 """Episodes through the ROS 2 graph against the same episodes in-process: per-stage latency and
 success, with the same checkpoint, tasks, variations and seeds.
 
-    .venv/bin/python benchmarks/graph_latency.py --checkpoint models/gravmad_base4 --episodes 10
+    .venv/bin/python benchmarks/graph_latency.py --checkpoint models/gravmad_base12 --episodes 10
 
 In-process is `gravmad-sim eval`'s loop (sim_bridge.evaluation.run_episode), its stages timed by
 wrapping the core calls it makes; the graph is `gravmad-bringup --graph sim` (one process per
@@ -195,7 +195,7 @@ def write(result: dict, out: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--checkpoint", default=str(ROOT / "models" / "gravmad_base4"))
+    parser.add_argument("--checkpoint", default=str(ROOT / "models" / "gravmad_base12"))
     parser.add_argument("--tasks", default=",".join(CORE_TASKS))
     parser.add_argument("--episodes", type=int, default=10, help="per task")
     parser.add_argument("--sampling-steps", type=int, default=0, help="0 = the checkpoint's")

@@ -1,7 +1,7 @@
 """Policy inference: milliseconds per keypose with the full DDPM chain and with DDIM, on
 front-camera observations of the 8 first tasks, with 1 and 2 torch threads.
 
-    .venv/bin/python benchmarks/inference_speed.py --checkpoint models/gravmad_base4 --observations 16
+    .venv/bin/python benchmarks/inference_speed.py --checkpoint models/gravmad_base12 --observations 16
 
 One keypose = what the policy node and `gravmad-sim eval` do per step (KeyposePredictor.predict):
 the point cloud from RGB-D, its subsample, the GravMap of the sub-goal, the scene and
@@ -66,7 +66,7 @@ def time_predictor(predictor: KeyposePredictor, obs: list[tuple], repeats: int) 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint", default=str(ROOT / "models" / "gravmad_base4"))
+    parser.add_argument("--checkpoint", default=str(ROOT / "models" / "gravmad_base12"))
     parser.add_argument("--observations", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--steps", type=int, nargs="+", default=[100, 10, 5], help="sampling steps (100 = DDPM)")

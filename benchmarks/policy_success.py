@@ -1,7 +1,7 @@
 """Success of trained policies in the simulated tasks, side by side as the paper's tables:
 combines `gravmad-sim eval --out DIR` reports made separately on the same episodes.
 
-    .venv/bin/gravmad-sim eval --checkpoint models/gravmad_base4 --tasks ... --out runs/eval/gravmad
+    .venv/bin/gravmad-sim eval --checkpoint models/gravmad_base12 --tasks ... --out runs/eval/gravmad
     .venv/bin/gravmad-sim eval --checkpoint runs/3dda_base4/checkpoint --tasks ... --out runs/eval/3dda
     .venv/bin/python benchmarks/policy_success.py --reports runs/eval/gravmad runs/eval/3dda \
         --labels GravMAD "3D Diffuser Actor" --note "..."

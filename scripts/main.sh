@@ -8,5 +8,5 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup.sh"
 cd "$root"
-exec .venv/bin/gravmad-bringup --graph sim --checkpoint models/gravmad_base4 \
+exec .venv/bin/gravmad-bringup --graph sim --checkpoint models/gravmad_base12 \
     --task meat_off_grill --variation 0 --seed 0 -p executor:scene_source:=none --gif runs/demo/front.gif "$@"

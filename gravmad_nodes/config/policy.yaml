@@ -1,7 +1,7 @@
 # Policy node (gravmad_nodes.policy_node): the orchestrator; /task_instruction and run_episode.
 /**:
   ros__parameters:
-    checkpoint: models/gravmad_base4  # the GravMAD policy (safetensors + config.json)
+    checkpoint: models/gravmad_base12  # the GravMAD policy (safetensors + config.json)
     sampling_steps: 0                 # diffusion sampling steps; 0 = the checkpoint's fast setting
     seed: 0                           # policy sampling seed; an episode uses seed + its own seed
     max_steps: 25                     # keypose limit of an instruction without a task (a goal's task brings its own)

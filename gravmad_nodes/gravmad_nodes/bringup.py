@@ -7,7 +7,7 @@ node, which then has `--shutdown-timeout` seconds before SIGTERM and SIGKILL. Ex
 every node exited cleanly. The launch files in launch/ start the same graph on a ROS install.
 
 With --task (and/or --instruction) it runs one episode through the graph and stops it:
-    gravmad-bringup --graph sim --checkpoint models/gravmad_base4 --task open_drawer --seed 0
+    gravmad-bringup --graph sim --checkpoint models/gravmad_base12 --task open_drawer --seed 0
 resets the task on the sim bridge, publishes its instruction on /task_instruction, prints the
 policy's success and per-stage timings, saves the front camera as a GIF, and exits 0 on success.
 """
@@ -175,7 +175,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="override one parameter of one node, e.g. sim_bridge:task:=open_drawer")
     parser.add_argument("--shutdown-timeout", type=float, default=10.0, help="seconds between SIGINT and SIGTERM")
     parser.add_argument("--checkpoint", help="policy checkpoint folder for the policy and GravMap nodes "
-                                             "(default: their YAML's, models/gravmad_base4)")
+                                             "(default: their YAML's, models/gravmad_base12)")
     episode = parser.add_argument_group("one episode, then stop the graph")
     episode.add_argument("--task", help="reset this simulated task first (gravmad-sim list names them)")
     episode.add_argument("--variation", type=int, default=0)

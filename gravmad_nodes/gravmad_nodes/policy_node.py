@@ -101,7 +101,7 @@ class PolicyNode(Node):
         def described(text: str, ro: bool = False) -> ParameterDescriptor:
             return ParameterDescriptor(description=text, read_only=ro)
 
-        self.declare_parameter("checkpoint", "models/gravmad_base4", described("policy checkpoint folder", True))
+        self.declare_parameter("checkpoint", "models/gravmad_base12", described("policy checkpoint folder", True))
         self.declare_parameter("sampling_steps", 0, described("diffusion steps; 0 = the checkpoint's fast setting", True))
         self.declare_parameter("seed", 0, described("policy sampling seed; each episode uses seed + its own seed"))
         self.declare_parameter("max_steps", 25, described("keypose limit of an episode without a task (topic)"))

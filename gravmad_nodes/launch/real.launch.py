@@ -31,7 +31,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("gripper_command_topic", default_value="/panda_gripper_controller/joint_trajectory"),
         DeclareLaunchArgument("calibration", default_value=PathJoinSubstitution([share, "config", "camera_pose.yaml"]),
                               description="YAML with the camera_pose node's position and orientation"),
-        DeclareLaunchArgument("checkpoint", default_value="models/gravmad_base4"),
+        DeclareLaunchArgument("checkpoint", default_value="models/gravmad_base12"),
         DeclareLaunchArgument("rviz", default_value="false"),
         Node(package="gravmad_nodes", executable="camera_pose_node", name="camera_pose", output="screen",
              parameters=[LaunchConfiguration("calibration"), {"camera_namespace": camera}]),

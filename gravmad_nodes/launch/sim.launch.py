@@ -3,7 +3,7 @@
 The bridge publishes the simulated time on /clock; every other node runs with use_sim_time, so
 its waits on the world (arrival, the gripper, fresh frames) count simulated time.
 
-    ros2 launch gravmad_nodes sim.launch.py task:=open_drawer variation:=0 seed:=0 checkpoint:=models/gravmad_base4
+    ros2 launch gravmad_nodes sim.launch.py task:=open_drawer variation:=0 seed:=0 checkpoint:=models/gravmad_base12
     ros2 topic pub --once /task_instruction std_msgs/String "data: 'open the bottom drawer'"  (latched QoS)
 
 Without a ROS install, `gravmad-bringup --graph sim` starts the same nodes.
@@ -29,7 +29,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("seed", default_value="0"),
         DeclareLaunchArgument("scene_source", default_value="pointcloud",
                               description="executor collision scene: pointcloud, ground_truth or none"),
-        DeclareLaunchArgument("checkpoint", default_value="models/gravmad_base4",
+        DeclareLaunchArgument("checkpoint", default_value="models/gravmad_base12",
                               description="the GravMAD policy checkpoint folder"),
         DeclareLaunchArgument("detector", default_value="manual", description="manual (ground truth) or som"),
         DeclareLaunchArgument("rviz", default_value="false"),
