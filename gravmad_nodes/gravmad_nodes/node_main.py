@@ -37,10 +37,11 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
     The executor is shut down before the node is destroyed: its wait generator, suspended at a
     yield, still holds the node's entity handles, so ``destroy_node`` could not destroy them
     ahead of the node, as rclpy means to (the likely cause of a detector seen blocked in
-    ``destroy_when_not_in_use`` for 30 s after its spin had ended; not reproduced). Should the clean-up still hang (inside the middleware, where Python cannot
-    interrupt it), faulthandler's watchdog, which needs no GIL, writes every thread's stack to
-    stderr after CLEANUP_LIMIT_S and exits with status 1: a stopped node never keeps its
-    process, or a launch waiting on it, alive.
+    ``destroy_when_not_in_use`` for 30 s after its spin had ended; not reproduced). Should the
+    clean-up still hang (inside the middleware, where Python cannot interrupt it),
+    faulthandler's watchdog, which needs no GIL, writes every thread's stack to stderr after
+    CLEANUP_LIMIT_S and exits with status 1: a stopped node never keeps its process, or a
+    launch waiting on it, alive.
     """
     spinning = threading.Event()
 

@@ -113,9 +113,9 @@ class MotionPlanner:
         rng = np.random.default_rng(seed)
         goals = self._ik_goals(pos, quat, rng, q_start, allowed)
         if not goals and self._floor_in_the_way(pos, quat, rng, q_start, allowed):
-            for lift in np.arange(1, 1 + self.config.floor_lift_m / self.config.floor_lift_step_m) * \
-                    self.config.floor_lift_step_m:
-                goals = self._ik_goals(np.asarray(pos, dtype=float) + [0.0, 0.0, lift], quat, rng, q_start, allowed)
+            step = self.config.floor_lift_step_m
+            for k in range(1, int(self.config.floor_lift_m / step + 1e-9) + 1):  # never above floor_lift_m
+                goals = self._ik_goals(np.asarray(pos, dtype=float) + [0.0, 0.0, k * step], quat, rng, q_start, allowed)
                 if goals:
                     break
         if not goals:
