@@ -15,9 +15,11 @@ constants are the schema; the policy and the nodes use them, never string litera
   ACTION_QUAT       (4,) float32    its orientation, unit quaternion xyzw with w >= 0
   ACTION_ROT6D      (6,) float32    the same rotation, first two matrix columns (c1, c2)
   ACTION_OPEN       (1,) float32    gripper open after the keypose (1 open, 0 closed)
-  SUBGOAL_POSITION  (3,) float32    g_pos: position at the nearest future sub-goal keypose
-  SUBGOAL_OPEN      (1,) float32    g_open: gripper open there
-  SUBGOAL_INITIAL   (1,) float32    the gripper open now (the GravMap's initial openness)
+  SUBGOAL_POSITION  (3,) float32    g_pos: subgoals 'demo': position at the nearest future
+                                    sub-goal keypose; 'plan': the current sub-goal of the plan
+  SUBGOAL_OPEN      (1,) float32    g_open: gripper open there ('plan': the sub-goal's)
+  SUBGOAL_INITIAL   (1,) float32    the GravMap's initial openness: 'demo' the gripper open now,
+                                    'plan' the sub-goal's gripper_before (as at run time)
   GRAVMAP           (N_p, 5) float32  its GravMap (x, y, z, cost, gripper), gravmap.COLUMNS
   GRAVMAP_TARGET    (3,) float32    the position the GravMap was built around: g_pos, moved by
                                     the training offset (whole voxels) in training
@@ -48,7 +50,7 @@ import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -57,6 +59,10 @@ from ..geometry.pointcloud import depth_to_points
 from ..geometry.rotations import matrix_to_quat_xyzw, quat_xyzw_to_matrix, quat_xyzw_to_rot6d
 from ..geometry.workspace import WORKSPACE, WorkspaceBounds
 from ..gravmap import GravMapConfig, GravMapGenerator, SceneField
+from ..foundation.context import GroundTruthObject, Observation, Plan
+from ..foundation.detector import ManualDetector
+from ..foundation.planner import OfflinePlanner
+from ..foundation.progress import ProgressTracker
 from ..gravmap.config import offset_target
 from ..keyposes import Segmentation, SubgoalParams, segment_episode
 from .episodes import EpisodeReader, episode_paths
@@ -81,6 +87,8 @@ GRAVMAP_NEGATIVES = "train.gravmap_negatives"
 STATS_KEYS = (ACTION_POSITION, ACTION_QUAT, ACTION_ROT6D, SUBGOAL_POSITION, PROPRIO)
 STATS_VERSION = 1
 _CACHE_VERSION = 1
+# Recordings are in the robot base frame, whose z = 0 is the table top (sim_bridge's world).
+RECORDED_TABLE_HEIGHT = 0.0
 
 Transform = Callable[[dict[str, Any], np.random.Generator], dict[str, Any]]
 
@@ -91,7 +99,17 @@ class DatasetError(ValueError):
 
 @dataclass(frozen=True)
 class DatasetConfig:
-    """How episodes become samples. bounds: per-task workspace bounds (default WORKSPACE)."""
+    """How episodes become samples. bounds: per-task workspace bounds (default WORKSPACE).
+
+    subgoals: which sub-goal conditions each sample.
+      'demo' - the paper's: the nearest future sub-goal keypose discovered in the demo.
+      'plan' - the one the policy is given at run time: the offline planner's sub-goals for the
+        demo's instruction over its starting ground truth (the manual context), followed along
+        the demo's keyposes by the episode loop's progress tracker. The discovered sub-goals
+        often differ in number (a screw-in is two contacts, the plan one place) and place (the
+        composer puts a bulb's place at the socket's top, the demo seats it 3 cm lower), which
+        the 'demo' policy never saw.
+    """
 
     camera: str = "front"
     num_points: int = 2048
@@ -100,10 +118,13 @@ class DatasetConfig:
     gravmap: GravMapConfig = GravMapConfig()
     bounds: Mapping[str, WorkspaceBounds] = field(default_factory=dict)
     seed: int = 0
+    subgoals: Literal["demo", "plan"] = "demo"
 
     def __post_init__(self) -> None:
         if self.num_points < 1 or self.history < 1:
             raise ValueError("num_points and history must be at least 1")
+        if self.subgoals not in ("demo", "plan"):
+            raise ValueError(f"subgoals must be 'demo' or 'plan', got {self.subgoals!r}")
 
     def bounds_for(self, task: str) -> WorkspaceBounds:
         return self.bounds.get(task, WORKSPACE)
@@ -137,6 +158,32 @@ def gripper_pose(position: np.ndarray, quat_xyzw: np.ndarray, gripper_open: np.n
     return np.concatenate([position, quat, np.asarray(gripper_open)[..., None]], axis=-1).astype(np.float32)
 
 
+def recorded_plan(meta: Mapping[str, Any]) -> Plan:
+    """The offline planner's plan for a recorded episode's instruction over the ground truth it
+    starts from (meta 'objects'), as `gravmad-sim eval` plans it with the manual detector."""
+    ground_truth = tuple(
+        GroundTruthObject(o["name"], tuple(o["position"]), tuple(o["extent"]), o.get("color"),
+                          tuple(o["rgba"]) if o.get("rgba") else None, dict(o.get("attributes", {})))
+        for o in meta["objects"])
+    observation = Observation(ground_truth=ground_truth, table_height=meta.get("table_height", RECORDED_TABLE_HEIGHT))
+    return OfflinePlanner().plan(meta["instruction"], ManualDetector().detect(meta["instruction"], observation))
+
+
+def tracked_subgoals(plan: Plan, segmentation: Segmentation, pose: np.ndarray) -> np.ndarray:
+    """(keyframes, 5) the plan's sub-goal current at each keyframe of a demo: position (3),
+    gripper_at, gripper_before. The tracker is fed the state at each keypose reached, as the
+    episode loop feeds it after each motion (holding unknown); once done, the last sub-goal."""
+    tracker = ProgressTracker(plan)
+    rows = []
+    for j in range(len(segmentation.keyframes)):
+        if j:
+            reached = pose[segmentation.keyposes[j - 1]]
+            tracker.update(reached[:3], float(reached[7]))
+        goal = tracker.current or plan.subgoals[-1]
+        rows.append([*goal.position, goal.gripper_at, goal.gripper_before])
+    return np.asarray(rows, dtype=np.float32)
+
+
 # -- the dataset -------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Episode:
@@ -147,6 +194,7 @@ class _Episode:
     image_frames: np.ndarray  # (K,) the frames that have images
     pose: np.ndarray  # (T, 8) gripper_pose of every frame
     cache_name: str  # file name in the cache folder
+    planned: np.ndarray | None = None  # subgoals 'plan': tracked_subgoals, one row per keyframe
 
 
 @dataclass(frozen=True)
@@ -212,10 +260,18 @@ class KeyposeDataset:
             raise DatasetError(f"{path}: keyframes {missing} have no images (recorded with other keypose rules?)")
         stat = path.stat()
         key = f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}:{self._observation_fingerprint(meta['task'])}"
+        pose = gripper_pose(low["ee_position"], low["ee_orientation"], low["gripper_open"])
+        planned = None
+        if self.config.subgoals == "plan":
+            plan = recorded_plan(meta)
+            if not plan.ok or not plan.subgoals:
+                raise DatasetError(f"{path}: the offline planner has no sub-goals for {meta['instruction']!r}: "
+                                   f"{plan.error or 'empty plan'}")
+            planned = tracked_subgoals(plan, seg, pose)
         return _Episode(
             path=path, task=meta["task"], instruction=meta["instruction"], segmentation=seg,
-            image_frames=image_frames, pose=gripper_pose(low["ee_position"], low["ee_orientation"], low["gripper_open"]),
-            cache_name=f"{meta['task']}_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz",
+            image_frames=image_frames, pose=pose,
+            cache_name=f"{meta['task']}_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz", planned=planned,
         )
 
     def _observation_fingerprint(self, task: str) -> str:
@@ -278,13 +334,17 @@ class KeyposeDataset:
         return self._observations(e)[self._episodes[e].segmentation.keyframes[j]].scene
 
     # -- samples ---------------------------------------------------------------------------
-    def _low_dim(self, i: int) -> tuple[_Episode, int, int, int, dict[str, Any]]:
-        """The sample's episode, frames (observation, action, sub-goal) and low-dim entries."""
+    def _low_dim(self, i: int) -> tuple[_Episode, int, int, dict[str, Any]]:
+        """The sample's episode (object and index), observation frame and low-dim entries."""
         e, j = self._samples[i]
         ep = self._episodes[e]
         seg = ep.segmentation
         t, a = seg.keyframes[j], seg.keyposes[j]
-        s = seg.subgoal_for(t)
+        if ep.planned is None:
+            s = seg.subgoal_for(t)
+            subgoal, subgoal_open, initial_open = ep.pose[s, :3], ep.pose[s, 7:8], ep.pose[t, 7:8]
+        else:
+            subgoal, subgoal_open, initial_open = ep.planned[j, :3], ep.planned[j, 3:4], ep.planned[j, 4:5]
         history = [seg.keyframes[max(0, j - k)] for k in range(self.config.history - 1, -1, -1)]
         action = ep.pose[a]
         sample = {
@@ -294,27 +354,28 @@ class KeyposeDataset:
             ACTION_QUAT: action[3:7],
             ACTION_ROT6D: quat_xyzw_to_rot6d(action[3:7]),
             ACTION_OPEN: action[7:8],
-            SUBGOAL_POSITION: ep.pose[s, :3],
-            SUBGOAL_OPEN: ep.pose[s, 7:8],
-            SUBGOAL_INITIAL: ep.pose[t, 7:8],
+            SUBGOAL_POSITION: subgoal,
+            SUBGOAL_OPEN: subgoal_open,
+            SUBGOAL_INITIAL: initial_open,
             TASK: ep.task,
             EPISODE: str(ep.path),
             FRAME: t,
         }
-        return ep, e, t, s, sample
+        return ep, e, t, sample
 
     def __getitem__(self, i: int) -> dict[str, Any]:
         if not -len(self) <= i < len(self):
             raise IndexError(f"sample {i} of {len(self)}")
         i %= len(self)
-        ep, e, t, s, sample = self._low_dim(i)
+        ep, e, t, sample = self._low_dim(i)
         obs = self._observations(e)[t]
         rng = np.random.default_rng([self.config.seed, self.epoch, i]) if self.train else None
         sample[POINTS] = obs.points
         sample[COLORS] = obs.colors.astype(np.float32) / 255.0
         generator = self.gravmap_generator(ep.task)
-        target = offset_target(ep.pose[s, :3], generator.bounds, generator.cfg, rng)
-        sample[GRAVMAP] = generator.generate(obs.scene, target, float(ep.pose[s, 7]), float(ep.pose[t, 7]))
+        target = offset_target(sample[SUBGOAL_POSITION], generator.bounds, generator.cfg, rng)
+        sample[GRAVMAP] = generator.generate(obs.scene, target, float(sample[SUBGOAL_OPEN][0]),
+                                             float(sample[SUBGOAL_INITIAL][0]))
         sample[GRAVMAP_TARGET] = target.astype(np.float32)
         if rng is not None:
             for transform in self.transforms:

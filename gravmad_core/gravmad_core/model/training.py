@@ -49,6 +49,7 @@ class TrainConfig:
     policy: dict[str, Any] = field(default_factory=dict)  # GravMADConfig overrides
     gravmap: dict[str, Any] = field(default_factory=dict)  # GravMapConfig overrides (not 'maps': the preset's)
     augment: dict[str, float] = field(default_factory=dict)  # Augmentation fields (data/augmentation.py); none by default
+    subgoals: str = "demo"  # what conditions each sample: the demo's sub-goal keyposes or the plan's (DatasetConfig)
     num_points: int = 2048
     batch_size: int = 8
     steps: int = 2000
@@ -79,6 +80,8 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"train config: unknown augment keys {sorted(unknown)}")
         Augmentation(**self.augment)  # its own checks
+        if self.subgoals not in ("demo", "plan"):
+            raise ValueError(f"train config: subgoals must be 'demo' or 'plan', got {self.subgoals!r}")
 
 
 def load_train_config(path: str | os.PathLike, **overrides: Any) -> TrainConfig:
@@ -224,7 +227,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     # The ablations without the cost or the gripper map change the GravMaps the data carry.
     gravmap_cfg = GravMapConfig(**{**cfg.gravmap, "maps": policy_cfg.gravmap_variant})
     data_cfg = DatasetConfig(num_points=cfg.num_points, history=policy_cfg.proprio_history, gravmap=gravmap_cfg,
-                             seed=cfg.seed)
+                             seed=cfg.seed, subgoals=cfg.subgoals)
     train_eps, val_eps = _split(cfg)
     train_set = KeyposeDataset(train_eps, data_cfg, train=True)
     val_set = KeyposeDataset(val_eps, data_cfg, train=False)
