@@ -13,10 +13,11 @@ from torch.utils.data import DataLoader
 
 from gravmad_core.data import dataset as D
 from gravmad_core.data.episodes import EpisodeReader, write_episode
+from gravmad_core.foundation.context import Plan, SubGoal
 from gravmad_core.geometry.rotations import rot6d_to_matrix
 from gravmad_core.geometry.workspace import WORKSPACE, WorkspaceBounds
 from gravmad_core.gravmap.config import voxel_size, world_to_voxel
-from gravmad_core.keyposes import segment_episode
+from gravmad_core.keyposes import Segmentation, segment_episode
 from sim_bridge.expert import ExpertRunner
 from sim_bridge.recording import record_episode
 from sim_bridge.world.world import World
@@ -240,3 +241,64 @@ def test_damaged_episode_files_are_clear_errors(recordings, tmp_path):
                           ("episode_00003.npz", "rgb has shape")):
         with pytest.raises(EpisodeFormatError, match=message):
             D.KeyposeDataset([tmp_path / name], train=False)[0]
+
+
+def _subgoal(position, before, at):
+    return SubGoal(np.asarray(position, dtype=float), before, at, "", "thing", None, "grasp", at < 0.5)
+
+
+def test_tracked_subgoals_advance_only_when_a_keypose_reaches_one():
+    """One row per keyframe: the sub-goal current when it is observed, after the keyposes before
+    it, advanced as the episode loop's tracker advances (region and gripper), the last kept."""
+    a, b, c = _subgoal([0.4, 0.0, 0.1], 1.0, 0.0), _subgoal([0.5, 0.2, 0.1], 0.0, 1.0), _subgoal([0.6, 0, 0.1], 1, 1)
+    plan = Plan("move it", subgoals=(a, b, c))
+    pose = np.zeros((8, 8), dtype=np.float32)
+    pose[1, :3], pose[1, 7] = [0.4, 0.0, 0.2], 1.0  # above a: not reached
+    pose[2, :3], pose[2, 7] = [0.41, 0.0, 0.1], 0.0  # at a, closed: reached
+    pose[3, :3], pose[3, 7] = [0.5, 0.2, 0.1], 0.0  # at b but still closed: not reached
+    pose[4, :3], pose[4, 7] = [0.5, 0.2, 0.1], 1.0  # b reached
+    pose[5, :3], pose[5, 7] = [0.6, 0.0, 0.1], 1.0  # c reached: done
+    pose[6, :3], pose[6, 7] = [0.6, 0.0, 0.2], 1.0
+    seg = Segmentation(keyposes=[1, 2, 3, 4, 5, 6, 7], subgoals=[2, 4, 5], touch=np.zeros((8, 2)))
+    rows = D.tracked_subgoals(plan, seg, pose)
+    assert rows.shape == (7, 5)  # keyframes 0 and keyposes 1..6
+    np.testing.assert_allclose(rows[:, :3], [g.position for g in (a, a, b, b, c, c, c)], atol=1e-6)
+    np.testing.assert_array_equal(rows[:, 3:], [[0, 1], [0, 1], [1, 0], [1, 0], [1, 1], [1, 1], [1, 1]])
+
+
+def test_plan_subgoals_condition_samples_as_at_run_time(recordings):
+    """subgoals 'plan': each sample's sub-goal is one of the offline planner's sub-goals for the
+    demo's starting ground truth, in the plan's order, and its GravMap is built around it with the
+    sub-goal's gripper before as its initial openness, as the predictor builds it."""
+    folder, episodes = recordings
+    planned = D.KeyposeDataset([folder], D.DatasetConfig(subgoals="plan"), train=False)
+    demo = D.KeyposeDataset([folder], train=False)
+    assert len(planned) == len(demo)
+    i = 0
+    for episode in episodes:
+        goals = D.recorded_plan(episode.meta).subgoals
+        order = []
+        for _ in range(len(segment_episode(episode.low_dim["gripper_open"], episode.low_dim["joint_velocities"],
+                                           episode.low_dim["touch_force"], episode.meta["kind"]).keyframes)):
+            s = planned[i]
+            k = next(k for k, g in enumerate(goals) if np.allclose(g.position, s[D.SUBGOAL_POSITION], atol=1e-6))
+            assert s[D.SUBGOAL_OPEN][0] == goals[k].gripper_at and s[D.SUBGOAL_INITIAL][0] == goals[k].gripper_before
+            np.testing.assert_array_equal(s[D.ACTION_POSITION], demo[i][D.ACTION_POSITION])  # only the condition moves
+            gen = planned.gravmap_generator(s[D.TASK])
+            expected = gen.generate(planned.scene(i), s[D.SUBGOAL_POSITION], goals[k].gripper_at, goals[k].gripper_before)
+            np.testing.assert_array_equal(s[D.GRAVMAP], expected)
+            order.append(k)
+            i += 1
+        assert order[0] == 0 and order == sorted(order)
+    assert i == len(planned)
+
+
+def test_a_demo_the_planner_refuses_is_a_clear_error(recordings, tmp_path):
+    _, episodes = recordings
+    episode = episodes[0]
+    write_episode(tmp_path / "episode_00000.npz",
+                  replace(episode, meta={**episode.meta, "instruction": "juggle the cabinet"}))
+    with pytest.raises(D.DatasetError, match="episode_00000.npz: the offline planner has no sub-goals"):
+        D.KeyposeDataset([tmp_path], D.DatasetConfig(subgoals="plan"))
+    with pytest.raises(ValueError, match="subgoals must be 'demo' or 'plan'"):
+        D.DatasetConfig(subgoals="oracle")
