@@ -9,16 +9,20 @@ step) in ``--repo`` with this interpreter; the repo's three packages go first on
 fresh clone runs its own code with this venv. The load is not started here: --load names the
 command that makes it (already running), which goes into the results with the load average
 before and after each run. Writes benchmarks/results/main_job_under_load.{json,md}.
+Stopped by any means (Ctrl-C, SIGTERM, SIGKILL, a run's --timeout), it leaves no graph behind: the job
+gets SIGTERM and bringup stops its nodes, then its process group is killed.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import os
 import platform
 import re
 import shlex
+import signal
 import subprocess
 import sys
 import time
@@ -30,6 +34,8 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
 # The episode's line of gravmad_nodes.episode_client.report: "success: True  (success; 5 steps, 40.2 s)"
 REPORT = re.compile(r"\[episode\] success: (True|False)  \((.*); (\d+) steps, ([\d.]+) s\)")
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+STOP_GRACE_S = 30.0  # after SIGTERM, bringup's shutdown timeout (10 s) and its nodes' clean-up, then SIGKILL
 
 
 def main_job_command(repo: Path) -> list[str]:
@@ -64,17 +70,42 @@ def running(program: str, verb: str) -> dict[int, str]:
     return dict(sorted(found.items()))
 
 
+def _stop_with_parent() -> None:
+    """In the job's process: SIGTERM when the benchmark dies, however it dies (SIGKILL included), so
+    that bringup stops its nodes instead of leaving a graph behind to disturb later runs."""
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """SIGTERM to bringup (it stops every node), then SIGKILL to the job's whole process group."""
+    proc.terminate()
+    try:
+        proc.wait(STOP_GRACE_S)
+    except subprocess.TimeoutExpired:
+        pass
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
 def one_run(cmd: list[str], repo: Path, timeout: float, log: Path) -> dict:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(str(repo / p) for p in ("gravmad_core", "gravmad_nodes",
                                                                                 "sim_bridge"))}
     load_before = os.getloadavg()
     t0 = time.monotonic()
+    proc = subprocess.Popen(cmd, cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True, preexec_fn=_stop_with_parent)
     try:
-        proc = subprocess.run(cmd, cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              timeout=timeout)
-        out, code = proc.stdout.decode(errors="replace"), proc.returncode
-    except subprocess.TimeoutExpired as e:
-        out, code = (e.stdout or b"").decode(errors="replace"), None
+        stdout, _ = proc.communicate(timeout=timeout)
+        code = proc.returncode
+    except subprocess.TimeoutExpired:
+        _stop(proc)
+        stdout, code = proc.communicate()[0], None
+    except BaseException:  # Ctrl-C, or SIGTERM (main turns it into SystemExit): no graph is left running
+        _stop(proc)
+        raise
+    out = stdout.decode(errors="replace")
     wall = time.monotonic() - t0
     with open(log, "a") as f:
         f.write(out)
@@ -116,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--log", type=Path, default=Path("/tmp/main_job_under_load.log"))
     parser.add_argument("--name", default="main_job_under_load", help="results file name (without .md/.json)")
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     repo = args.repo.resolve()
     cmd = main_job_command(repo)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=repo, capture_output=True, text=True).stdout

@@ -96,12 +96,20 @@ class Bringup:
         self.out = out
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self._print_lock = threading.Lock()
+        self._out_gone = False
         self._stop = threading.Event()
 
     def say(self, line: str) -> None:
+        """One line to our output; dropped once that output is gone (a closed terminal or pipe),
+        so that a dead reader never keeps us from stopping the nodes."""
         with self._print_lock:
-            self.out.write(line + "\n")
-            self.out.flush()
+            if self._out_gone:
+                return
+            try:
+                self.out.write(line + "\n")
+                self.out.flush()
+            except (BrokenPipeError, OSError, ValueError):  # ValueError: the stream was closed
+                self._out_gone = True
 
     def _pump(self, name: str, stream) -> None:
         width = max(map(len, self.commands))
@@ -123,8 +131,8 @@ class Bringup:
     def stopping(self) -> bool:
         return self._stop.is_set()
 
-    def wait(self) -> int:
-        """Until a stop request or every node has exited; then stop the rest. Exit code 0 if clean."""
+    def wait(self) -> None:
+        """Until a stop request or every node has exited."""
         reported: set[str] = set()
         while not self._stop.is_set():
             for name, proc in self.procs.items():
@@ -134,7 +142,6 @@ class Bringup:
             if len(reported) == len(self.procs):
                 break
             self._stop.wait(0.2)
-        return self.stop()
 
     def stop(self) -> int:
         for proc in self.procs.values():
@@ -226,17 +233,22 @@ def main(argv: list[str] | None = None) -> int:
     bringup = Bringup(commands, args.shutdown_timeout)
     signal.signal(signal.SIGINT, bringup.request_stop)
     signal.signal(signal.SIGTERM, bringup.request_stop)
-    bringup.start()
-    if not args.episode:
-        return bringup.wait()
     from .episode_client import run_one_episode
 
     def alive() -> bool:
         return not bringup.stopping and all(p.poll() is None for p in bringup.procs.values())
 
-    code = run_one_episode(args.instruction, args.task, args.variation, args.seed, args.task_max_steps,
-                           Path(args.gif), args.episode_timeout, alive, bringup.say)
-    return bringup.stop() or code
+    code = 0
+    try:  # whatever ends us (an error, a stop request), the nodes are stopped, never left running
+        bringup.start()
+        if args.episode:
+            code = run_one_episode(args.instruction, args.task, args.variation, args.seed, args.task_max_steps,
+                                   Path(args.gif), args.episode_timeout, alive, bringup.say)
+        else:
+            bringup.wait()
+    finally:
+        stopped = bringup.stop()
+    return stopped or code
 
 
 if __name__ == "__main__":
