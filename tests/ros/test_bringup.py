@@ -15,8 +15,10 @@ import pytest
 from gravmad_nodes import bringup as B
 from gravmad_nodes import episode_client
 
-# A stand-in node: prints, records its pid, and ends on SIGINT as the nodes do.
-NODE = ("import os, sys, time\n"
+# A stand-in node: prints, records its pid, and ends on SIGINT as the nodes do (also where it was
+# started with SIGINT ignored, as a shell's background job is).
+NODE = ("import os, signal, sys, time\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "open(sys.argv[1], 'a').write(f'{os.getpid()}\\n')\n"
         "while True:\n"
         "    print('spinning', flush=True)\n"
