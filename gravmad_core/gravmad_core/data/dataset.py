@@ -169,9 +169,19 @@ def recorded_plan(meta: Mapping[str, Any]) -> Plan:
     return OfflinePlanner().plan(meta["instruction"], ManualDetector().detect(meta["instruction"], observation))
 
 
+def demo_subgoals(segmentation: Segmentation, pose: np.ndarray) -> np.ndarray:
+    """(keyframes, 5) the demo's nearest future sub-goal keypose at each keyframe: its position
+    (3) and gripper openness, and the gripper's openness at the keyframe (the GravMap's initial)."""
+    rows = []
+    for t in segmentation.keyframes:
+        s = segmentation.subgoal_for(t)
+        rows.append([*pose[s, :3], pose[s, 7], pose[t, 7]])
+    return np.asarray(rows, dtype=np.float32)
+
+
 def tracked_subgoals(plan: Plan, segmentation: Segmentation, pose: np.ndarray) -> np.ndarray:
     """(keyframes, 5) the plan's sub-goal current at each keyframe of a demo: position (3),
-    gripper_at, gripper_before. The tracker is fed the state at each keypose reached, as the
+    gripper_at, gripper_before (the GravMap's initial openness at run time). The tracker is fed the state at each keypose reached, as the
     episode loop feeds it after each motion (holding unknown); once done, the last sub-goal."""
     tracker = ProgressTracker(plan)
     rows = []
@@ -194,7 +204,9 @@ class _Episode:
     image_frames: np.ndarray  # (K,) the frames that have images
     pose: np.ndarray  # (T, 8) gripper_pose of every frame
     cache_name: str  # file name in the cache folder
-    planned: np.ndarray | None = None  # subgoals 'plan': tracked_subgoals, one row per keyframe
+    # (keyframes, 5) the sub-goal conditioning each sample: position, gripper openness at it, the
+    # GravMap's initial openness (demo_subgoals or tracked_subgoals, per DatasetConfig.subgoals)
+    subgoals: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -261,17 +273,21 @@ class KeyposeDataset:
         stat = path.stat()
         key = f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}:{self._observation_fingerprint(meta['task'])}"
         pose = gripper_pose(low["ee_position"], low["ee_orientation"], low["gripper_open"])
-        planned = None
         if self.config.subgoals == "plan":
             plan = recorded_plan(meta)
             if not plan.ok or not plan.subgoals:
                 raise DatasetError(f"{path}: the offline planner has no sub-goals for {meta['instruction']!r}: "
                                    f"{plan.error or 'empty plan'}")
-            planned = tracked_subgoals(plan, seg, pose)
+            subgoals = tracked_subgoals(plan, seg, pose)
+        else:
+            try:
+                subgoals = demo_subgoals(seg, pose)
+            except ValueError as e:
+                raise DatasetError(f"{path}: {e}") from None
         return _Episode(
             path=path, task=meta["task"], instruction=meta["instruction"], segmentation=seg,
             image_frames=image_frames, pose=pose,
-            cache_name=f"{meta['task']}_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz", planned=planned,
+            cache_name=f"{meta['task']}_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz", subgoals=subgoals,
         )
 
     def _observation_fingerprint(self, task: str) -> str:
@@ -340,11 +356,6 @@ class KeyposeDataset:
         ep = self._episodes[e]
         seg = ep.segmentation
         t, a = seg.keyframes[j], seg.keyposes[j]
-        if ep.planned is None:
-            s = seg.subgoal_for(t)
-            subgoal, subgoal_open, initial_open = ep.pose[s, :3], ep.pose[s, 7:8], ep.pose[t, 7:8]
-        else:
-            subgoal, subgoal_open, initial_open = ep.planned[j, :3], ep.planned[j, 3:4], ep.planned[j, 4:5]
         history = [seg.keyframes[max(0, j - k)] for k in range(self.config.history - 1, -1, -1)]
         action = ep.pose[a]
         sample = {
@@ -354,9 +365,9 @@ class KeyposeDataset:
             ACTION_QUAT: action[3:7],
             ACTION_ROT6D: quat_xyzw_to_rot6d(action[3:7]),
             ACTION_OPEN: action[7:8],
-            SUBGOAL_POSITION: subgoal,
-            SUBGOAL_OPEN: subgoal_open,
-            SUBGOAL_INITIAL: initial_open,
+            SUBGOAL_POSITION: ep.subgoals[j, :3],
+            SUBGOAL_OPEN: ep.subgoals[j, 3:4],
+            SUBGOAL_INITIAL: ep.subgoals[j, 4:5],
             TASK: ep.task,
             EPISODE: str(ep.path),
             FRAME: t,

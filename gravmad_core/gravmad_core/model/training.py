@@ -80,8 +80,10 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"train config: unknown augment keys {sorted(unknown)}")
         Augmentation(**self.augment)  # its own checks
-        if self.subgoals not in ("demo", "plan"):
-            raise ValueError(f"train config: subgoals must be 'demo' or 'plan', got {self.subgoals!r}")
+        try:
+            DatasetConfig(subgoals=self.subgoals)  # its own checks
+        except ValueError as e:
+            raise ValueError(f"train config: {e}") from None
 
 
 def load_train_config(path: str | os.PathLike, **overrides: Any) -> TrainConfig:
