@@ -61,6 +61,24 @@ def wait_future(future, timeout: float, what: str):
     return future.result()
 
 
+def send_goal(action, goal, timeout: float, what: str, resend_after: float = 3.0):
+    """The goal handle of the first answer to ``goal``, sent again every ``resend_after`` s
+    while unanswered: just after discovery Fast DDS may drop the server's response
+    (rmw_fastrtps#704, see gravmad_nodes.service_call). Only for goals that the server may
+    receive twice: ones it refuses, or runs again harmlessly."""
+    deadline = time.monotonic() + timeout
+    futures = []
+    while time.monotonic() < deadline:
+        futures.append(action.send_goal_async(goal))
+        resend = min(deadline, time.monotonic() + resend_after)
+        while time.monotonic() < resend:
+            done = next((f for f in futures if f.done()), None)
+            if done is not None:
+                return done.result()
+            time.sleep(0.02)
+    pytest.fail(f"timed out after {timeout} s waiting for {what} ({len(futures)} goals sent)")
+
+
 def call(client, request, timeout: float, what: str):
     """The service's answer (the request sent again while unanswered); fails the test after ``timeout`` s."""
     try:

@@ -14,7 +14,7 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from ros_helpers import wait_for, wait_future
+from ros_helpers import send_goal, wait_for, wait_future
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
 
@@ -78,7 +78,8 @@ def test_executor_over_dds_and_clean_shutdown(graph, bringup) -> None:
     wait_for(ready, 60.0, "the executor and joint states")
 
     def execute(goal: ExecuteKeypose.Goal, timeout: float = 60.0) -> ExecuteKeypose.Result:
-        handle = wait_future(action.send_goal_async(goal), 10.0, "goal acceptance")
+        # Sent again while unanswered: the refused goals come first, just after discovery.
+        handle = send_goal(action, goal, 20.0, "goal acceptance")
         assert handle.accepted
         return wait_future(handle.get_result_async(), timeout, "the result").result
 
