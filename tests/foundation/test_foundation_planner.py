@@ -9,7 +9,8 @@ from foundation_helpers import BUTTON, context, obj
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gravmad_core.foundation.composer import GRASP_DEPTH, PLACE_CLEARANCE, PULL_DISTANCE, TargetSpec, realize
+from gravmad_core.foundation.composer import (GRASP_DEPTH, PLACE_CLEARANCE, PULL_DISTANCE, SEAT_CLEARANCE, SEAT_DEPTHS,
+                                             TargetSpec, grasp_height, realize)
 from gravmad_core.foundation.context import SubTask
 from gravmad_core.foundation.planner import OfflinePlanner
 
@@ -91,6 +92,27 @@ def test_pick_and_place_skills(kitchen):
     # "put it down to the side" replaces the set-down that "remove ... from" implies
     two = PLANNER.plan("remove the steak from the grill and set it down to the side", kitchen)
     assert [g.action for g in two.subgoals] == ["grasp", "place_beside"]
+
+
+def test_what_is_screwed_is_put_down_in_its_seat() -> None:
+    """A lid onto a jar's rim and a bulb to the floor of the lamp's socket, in contact: the
+    turn that screws them counts only while they are seated (PLACE_CLEARANCE would leave
+    them above it)."""
+    scene = context(
+        obj("jar_red", "jar", (0.45, 0.05, 0.045), (0.056, 0.056, 0.09), "red"),
+        obj("lid", "lid", (0.35, -0.10, 0.0125), (0.062, 0.062, 0.025), "silver"),
+        obj("lamp", "lamp", (0.50, -0.05, 0.0425), (0.08, 0.08, 0.085)),
+        obj("bulb_red", "bulb", (0.38, 0.15, 0.05), (0.032, 0.032, 0.06), "red"),
+    )
+    lid, bulb = scene.get("lid"), scene.get("bulb_red")
+    jar_plan = PLANNER.plan("close the red jar", scene)
+    assert [(g.action, g.object) for g in jar_plan.subgoals] == [("grasp", "lid"), ("place_on", "lid")]
+    np.testing.assert_allclose(jar_plan.subgoals[1].position, [0.45, 0.05, 0.09 + grasp_height(lid) + SEAT_CLEARANCE])
+    bulb_plan = PLANNER.plan("screw in the red light bulb", scene)
+    assert [(g.action, g.object) for g in bulb_plan.subgoals] == [("grasp", "bulb_red"), ("place_in", "bulb_red")]
+    socket_floor = 0.085 - SEAT_DEPTHS["lamp"]
+    np.testing.assert_allclose(bulb_plan.subgoals[1].position,
+                               [0.50, -0.05, socket_floor + grasp_height(bulb) + SEAT_CLEARANCE])
 
 
 def test_drawer_skills(kitchen):

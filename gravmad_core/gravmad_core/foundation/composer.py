@@ -41,6 +41,12 @@ DRAWER_DROP_OUT = 0.07  # m along the drawer's outward normal from its (closed) 
 # bottom this far below the spoke's top.
 RING_GRIP = 0.05
 RING_ENGAGE = 0.005
+# What is screwed onto or into a support (a lid on a jar, a bulb in a lamp) is put down in
+# its seat, not dropped from PLACE_CLEARANCE: the turn that follows counts only while it is
+# seated. kind -> how far below the support's top the seat is (the task suite's lamp: a
+# 2.5 cm deep socket); the hand holds the object this far above it.
+SEAT_DEPTHS = {"jar": 0.0, "lamp": 0.025}
+SEAT_CLEARANCE = 0.003
 
 ACTIONS: dict[str, tuple[float, float, bool]] = {
     # action: (gripper before, gripper at, holding after)
@@ -238,6 +244,9 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
         raise ComposeError(f"{a} needs a reference object")
     if a in ("place_on", "place_in") and obj.kind == ref.kind and obj.kind in NESTING_KINDS:
         return TargetSpec(ref.name, "bottom", offset=(0.0, 0.0, grasp_height(obj) + NEST_GAP), **g)
+    if a in ("place_on", "place_in") and ref.kind in SEAT_DEPTHS:
+        seat = SEAT_CLEARANCE - SEAT_DEPTHS[ref.kind]
+        return TargetSpec(ref.name, "top", offset=(0.0, 0.0, grasp_height(obj) + seat), **g)
     if a in ("place_on", "place_in") and obj.kind in FRAME_KINDS:
         # the hand keeps its grip offset; the frame's hole goes around the support's top
         dx, dy, _ = grip_offset(obj)
@@ -289,6 +298,8 @@ def placed_object(obj: SceneObject, support: SceneObject, goal: np.ndarray, acti
     for cups, nested in) `support`; a drawer's item and a set-down beside land on their floor."""
     if obj.kind == support.kind and obj.kind in NESTING_KINDS:
         bottom = float(support.lower[2]) + NEST_RISE
+    elif support.kind in SEAT_DEPTHS:
+        bottom = float(support.upper[2]) - SEAT_DEPTHS[support.kind]
     elif action == "place_beside" or support.kind == "handle":
         bottom = float(goal[2]) - grasp_height(obj) - PLACE_CLEARANCE
     else:
