@@ -9,8 +9,8 @@ from foundation_helpers import BUTTON, context, obj
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gravmad_core.foundation.composer import (GRASP_DEPTH, PLACE_CLEARANCE, PULL_DISTANCE, SEAT_CLEARANCE, SEAT_DEPTHS,
-                                             TargetSpec, grasp_height, realize)
+from gravmad_core.foundation.composer import (GRASP_DEPTH, NEST_GAP, NEST_RISE, PLACE_CLEARANCE, PULL_DISTANCE,
+                                             SEAT_CLEARANCE, SEAT_DEPTHS, TargetSpec, grasp_height, realize)
 from gravmad_core.foundation.context import SubTask
 from gravmad_core.foundation.planner import OfflinePlanner
 
@@ -113,6 +113,29 @@ def test_what_is_screwed_is_put_down_in_its_seat() -> None:
     socket_floor = 0.085 - SEAT_DEPTHS["lamp"]
     np.testing.assert_allclose(bulb_plan.subgoals[1].position,
                                [0.50, -0.05, socket_floor + grasp_height(bulb) + SEAT_CLEARANCE])
+
+
+def test_cups_go_into_the_free_well_nearest_them_or_nest_where_they_come_to_rest() -> None:
+    wells = [obj(f"holder/well_{name}", "well", (0.55, y, 0.0175), (0.068, 0.068, 0.015), placement=name)
+             for name, y in (("right", -0.09), ("middle", 0.0), ("left", 0.09))]
+    scene = context(
+        obj("holder", "holder", (0.55, 0.0, 0.0125), (0.09, 0.28, 0.025)),
+        *wells,
+        obj("cup_red", "cup", (0.40, 0.12, 0.035), (0.06, 0.06, 0.07), "red"),
+        obj("cup_blue", "cup", (0.40, 0.08, 0.035), (0.06, 0.06, 0.07), "blue"),
+        obj("cup_green", "cup", (0.35, -0.20, 0.035), (0.06, 0.06, 0.07), "green"),
+    )
+    plan = PLANNER.plan("put the red cup on the holder, then put the blue cup on the holder, then put the green cup"
+                        " on the holder", scene)
+    places = [g for g in plan.subgoals if g.action == "place_on"]
+    assert [(g.object, g.reference) for g in places] == [("cup_red", "holder"), ("cup_blue", "holder"),
+                                                         ("cup_green", "holder")]
+    # red takes the left well (nearest it), blue the next nearest free one, green the last
+    np.testing.assert_allclose([g.position[1] for g in places], [0.09, 0.0, -0.09])
+    held = grasp_height(scene.get("cup_red"))
+    assert places[0].position[2] == pytest.approx(0.01 + held + PLACE_CLEARANCE)  # on the well's floor
+    nest = PLANNER.plan("stack the blue cup in the red cup", scene)
+    assert nest.subgoals[1].position[2] == pytest.approx(held + NEST_RISE + NEST_GAP)
 
 
 def test_drawer_skills(kitchen):

@@ -31,7 +31,7 @@ FINGERTIP_REACH = 0.015  # closed fingertips reach this far beyond the grasp poi
 SHUT_MARGIN = 0.01  # push a drawer in to this far from fully closed (the cabinet stops the rest)
 FINGER_HALF_THICKNESS = 0.012  # closed fingers' half size along a push
 CLOSED_OPENING = 0.02  # a drawer out by less than this counts as closed
-NEST_GAP = 0.025  # a cup going into another is let go with its bottom this far above the other's
+NEST_GAP = 0.025  # a cup going into another is let go with its bottom this far above where it comes to rest
 NEST_RISE = 0.028  # a cup nested in another stands this much higher than it (the task suite's cups)
 POUR_BACK = 0.035  # m: a cup is tipped from this far short of the target's axis (towards the robot) ...
 POUR_ABOVE = 0.08  # ... and this far above the target's rim (the mouth turns away from the robot)
@@ -62,7 +62,7 @@ ACTIONS: dict[str, tuple[float, float, bool]] = {
 }
 NESTING_KINDS = ("cup",)  # objects that go into one another of their kind
 FRAME_KINDS = ("ring",)  # objects with a hole, gripped on their wall and dropped around their support
-COMPARTMENT_KINDS = ("slot",)  # what is put in one stands on its floor, not on its top
+COMPARTMENT_KINDS = ("slot", "well")  # what is put in one stands on its floor, not on its top
 
 
 class ComposeError(ValueError):
@@ -243,7 +243,7 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
     if ref is None:
         raise ComposeError(f"{a} needs a reference object")
     if a in ("place_on", "place_in") and obj.kind == ref.kind and obj.kind in NESTING_KINDS:
-        return TargetSpec(ref.name, "bottom", offset=(0.0, 0.0, grasp_height(obj) + NEST_GAP), **g)
+        return TargetSpec(ref.name, "bottom", offset=(0.0, 0.0, grasp_height(obj) + NEST_RISE + NEST_GAP), **g)
     if a in ("place_on", "place_in") and ref.kind in SEAT_DEPTHS:
         seat = SEAT_CLEARANCE - SEAT_DEPTHS[ref.kind]
         return TargetSpec(ref.name, "top", offset=(0.0, 0.0, grasp_height(obj) + seat), **g)

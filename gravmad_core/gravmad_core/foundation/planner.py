@@ -487,13 +487,24 @@ def _nearest_first(objects: list[SceneObject], xy: np.ndarray) -> list[SceneObje
     return sorted(objects, key=lambda o: float(np.linalg.norm(o.position[:2] - xy)))
 
 
+def _wells(ctx: SceneContext, support: SceneObject) -> list[SceneObject]:
+    """The wells of a support: those whose centre lies over its footprint."""
+    return [w for w in ctx.of_kind("well")
+            if np.all(w.position[:2] >= support.lower[:2]) and np.all(w.position[:2] <= support.upper[:2])]
+
+
 def _realize_in_order(subtasks: list[SubTask], context: SceneContext) -> tuple:
     """Sub-goals in plan order, each against the scene as the earlier ones leave it: a placed
     object is where it was put, and a placing onto something that has objects stacked on it
-    goes onto the top of that stack (the sub-goal still names what the instruction named)."""
+    goes onto the top of that stack; onto a support with wells (a cup holder), into its free
+    well nearest the object (the sub-goal still names what the instruction named)."""
     ctx, on_top, goals = context, {}, []
     for t in subtasks:
         anchor = t.reference
+        if t.action.startswith("place") and anchor is not None:
+            free = [w for w in _wells(ctx, ctx.get(anchor)) if w.name not in on_top]
+            if free:
+                anchor = _nearest_first(free, ctx.get(t.object).position[:2])[0].name
         while anchor in on_top:
             anchor = on_top[anchor]
         task = t if anchor == t.reference else dataclasses.replace(t, reference=anchor)

@@ -30,6 +30,7 @@ PART_GAP = 0.015  # m: a part standing on an object has its bottom within this o
 SLICE = 0.005  # m: the height of the horizontal slices in which a mark's width is measured
 NARROWING = 0.8  # a slice narrower than this times the mark's bottom slice is above its base
 COMPARTMENTS = ("right", "middle", "left")  # by increasing y: the robot's left is +y
+MIN_DIVIDED_LENGTH = 0.2  # m: a rack or a cup holder has compartments, a bulb's 5 cm holder none
 MAX_TOUCHING = 4  # the most touching objects of one kind and colour a mark is split into (a pile of blocks)
 
 IMPLIED: dict[str, tuple[str, ...]] = {
@@ -141,7 +142,7 @@ def build_context(segmentation: Segmentation, kinds_by_mark: Mapping[int, str], 
                                        extent=base[1], color=color))
         objects.append(SceneObject(name=f"{kind}_{number}", mark=number, kind=kind, position=position,
                                    extent=extent, color=color, attributes=attributes, axis=axis))
-        if n.divided_into is not None:
+        if n.divided_into is not None and m.length >= MIN_DIVIDED_LENGTH:
             objects += _compartments(m, n.divided_into)
     objects = [o for obj in objects for o in _touching(obj, chosen[obj.mark], table)]
     return SceneContext(tuple(objects), table_height=table, source=source)

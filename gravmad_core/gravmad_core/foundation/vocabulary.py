@@ -90,7 +90,8 @@ class Noun:
     body and its socket differ in colour);
     base: the kind of the wider base of its own colour it stands in (a bulb in its holder):
     the mark's part below where it narrows;
-    divided_into: the kind of the three compartments along its long axis (a rack's slots),
+    divided_into: the kind of the three compartments along its long axis (a rack's slots, a
+                  cup holder's wells) when it is at least selector.MIN_DIVIDED_LENGTH long,
     named left/middle/right by y (the robot's left is +y).
     """
 
@@ -140,7 +141,9 @@ NOUNS: tuple[Noun, ...] = (
          elongated=False, prototype=(0.6, 0.6, 0.62)),
     # with the holder it stands in (same colour, merged by the segmenter): 8 cm tall
     Noun("bulb", ("bulb", "bulbs", "lightbulb"), footprint=(0.02, 0.06), height=(0.04, 0.1), elongated=False, base="holder"),
-    Noun("holder", ("holder", "holders", "stand"), movable=False, footprint=(0.04, 0.35), height=(0.01, 0.04), elevated=False),
+    Noun("holder", ("holder", "holders", "stand"), movable=False, footprint=(0.04, 0.35), height=(0.01, 0.04), elevated=False,
+         divided_into="well"),
+    Noun("well", ("well", "wells"), recognised=False, movable=False),
     # its body alone (6 cm); the socket on it is a part of another colour
     Noun("lamp", ("lamp", "socket", "fixture"), movable=False, footprint=(0.07, 0.14), height=(0.04, 0.12), elevated=False,
          elongated=False, stacked_parts=True),

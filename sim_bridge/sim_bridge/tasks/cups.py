@@ -281,7 +281,12 @@ class PlaceCups(_CupsTask):
                                   retreat=k < self.count - 1)
 
     def objects(self) -> list[ObjectInfo]:
-        return super().objects() + [self.object_info("cup_holder", kind="cup_holder")]
+        # Its wells as the detector's compartments, named by increasing y (the robot's left is +y).
+        pitch = 2 * (WELL_INNER_HALF + WELL_WALL)
+        wells = [ObjectInfo(f"cup_holder/well_{name}", (float(xy[0]), float(xy[1]), 2 * HOLDER_PLATE[2] + WELL_HEIGHT / 2),
+                            (pitch, pitch, WELL_HEIGHT), attributes={"kind": "well", "placement": name})
+                 for name, xy in zip(("right", "middle", "left"), sorted(self.wells, key=lambda w: float(w[1])))]
+        return super().objects() + [self.object_info("cup_holder", kind="cup_holder")] + wells
 
 
 PILE_BLOCK_HALF = 0.015  # m
