@@ -9,8 +9,9 @@ from foundation_helpers import BUTTON, context, obj
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gravmad_core.foundation.composer import (GRASP_DEPTH, NEST_GAP, NEST_RISE, PLACE_CLEARANCE, PULL_DISTANCE,
-                                             SEAT_CLEARANCE, SEAT_DEPTHS, TargetSpec, grasp_height, realize)
+from gravmad_core.foundation.composer import (DRAWER_DROP_OUT, DRAWER_DROP_SHIFT, GRASP_DEPTH, NEST_GAP, NEST_RISE,
+                                             PLACE_CLEARANCE, PULL_DISTANCE, PULL_FOR_ITEM, SEAT_CLEARANCE, SEAT_DEPTHS,
+                                             TargetSpec, grasp_height, realize)
 from gravmad_core.foundation.context import SubTask
 from gravmad_core.foundation.planner import OfflinePlanner
 
@@ -216,6 +217,13 @@ def test_a_drawer_known_by_its_handle_takes_an_item():
     assert [(g.action, g.object) for g in plan.subgoals] == [
         ("grasp", "handle_bottom"), ("pull_open", "handle_bottom"), ("grasp", "block_1"),
         ("place_in", "block_1")]
+    # pulled out (-y) further than to open it, for the hand that holds the item over the tray;
+    # let go DRAWER_DROP_OUT out from the closed handle, shifted along the width away from the robot (+x)
+    pull, place = plan.subgoals[1], plan.subgoals[3]
+    np.testing.assert_allclose(pull.position, [0.48, 0.23 - PULL_FOR_ITEM, 0.13], atol=1e-9)
+    np.testing.assert_allclose(place.position, [0.48 + DRAWER_DROP_SHIFT, 0.23 - DRAWER_DROP_OUT, 0.13], atol=1e-9)
+    opened = PLANNER.plan("open the bottom drawer", ctx)
+    np.testing.assert_allclose(opened.subgoals[1].position, [0.48, 0.23 - PULL_DISTANCE, 0.13], atol=1e-9)
 
 
 def test_a_ring_is_gripped_on_its_wall_and_dropped_around_its_spoke():

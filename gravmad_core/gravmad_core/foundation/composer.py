@@ -13,6 +13,7 @@ Frames and units: base frame, metres; gripper 1 open, 0 closed.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -27,6 +28,7 @@ GRASP_DEPTH = 0.018  # the fingers close this far below an object's top face (no
 PLACE_CLEARANCE = 0.01  # a released object's bottom starts this far above the surface
 BESIDE_CLEARANCE = 0.13  # gap between a support's edge and the spot "to the side" of it
 PULL_DISTANCE = 0.17  # how far a drawer is pulled out along its outward normal
+PULL_FOR_ITEM = 0.21  # ... when an item goes into it: room for the hand that holds the item over the tray
 FINGERTIP_REACH = 0.015  # closed fingertips reach this far beyond the grasp point (horizontal)
 SHUT_MARGIN = 0.01  # push a drawer in to this far from fully closed (the cabinet stops the rest)
 FINGER_HALF_THICKNESS = 0.012  # closed fingers' half size along a push
@@ -36,6 +38,9 @@ NEST_RISE = 0.028  # a cup nested in another stands this much higher than it (th
 POUR_BACK = 0.035  # m: a cup is tipped from this far short of the target's axis (towards the robot) ...
 POUR_ABOVE = 0.08  # ... and this far above the target's rim (the mouth turns away from the robot)
 DRAWER_DROP_OUT = 0.07  # m along the drawer's outward normal from its (closed) handle: where an item is let go
+# ... with the hand this far along the drawer's width away from the robot: the hand is tilted
+# out of the cabinet (to reach down past the handles) and its palm stays between the tray's walls.
+DRAWER_DROP_SHIFT = 0.04
 # A ring (a square frame) is gripped on its wall nearest the robot, this far from its centre
 # (the task suite's ring: a 7 cm hole in 3 cm walls), and let go around its spoke with its
 # bottom this far below the spoke's top.
@@ -218,8 +223,9 @@ def grip_offset(o: SceneObject) -> tuple[float, float, float]:
     return (float(u[0] * RING_GRIP), float(u[1] * RING_GRIP), 0.0)
 
 
-def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
-    """The skill library: the TargetSpec of each action from the objects' geometry."""
+def offline_spec(subtask: SubTask, ctx: SceneContext, later: Sequence[SubTask] = ()) -> TargetSpec:
+    """The skill library: the TargetSpec of each action from the objects' geometry; `later`:
+    the plan's sub-tasks after this one (a drawer is pulled further for an item to go in)."""
     if subtask.action not in ACTIONS:
         raise ComposeError(f"unknown action {subtask.action!r}; known: {', '.join(ACTIONS)}")
     before, at, _ = ACTIONS[subtask.action]
@@ -232,7 +238,9 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
     if a == "grasp":
         return TargetSpec(obj.name, "grasp", offset=grip_offset(obj), **g)
     if a == "pull_open":
-        return TargetSpec(obj.name, "center", direction="outward", distance=PULL_DISTANCE, **g)
+        for_item = any(t.action == "place_in" and t.reference == obj.name for t in later)
+        return TargetSpec(obj.name, "center", direction="outward", distance=PULL_FOR_ITEM if for_item else PULL_DISTANCE,
+                          **g)
     if a == "push_shut":
         _, opening = drawer_state(obj, ctx)
         if opening < CLOSED_OPENING:
@@ -256,8 +264,12 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
     if a == "place_in" and ref.kind == "handle":
         # into the (pulled out) drawer of that handle, level with the handle, DRAWER_DROP_OUT
         # out from where the handle is when the drawer is closed
-        _, opening = drawer_state(ref, ctx)
-        return TargetSpec(ref.name, "center", direction="outward", distance=DRAWER_DROP_OUT - opening, **g)
+        out, opening = drawer_state(ref, ctx)
+        across = np.array([-out[1], out[0], 0.0])
+        if np.dot(across[:2], ref.position[:2]) < 0:
+            across = -across
+        return TargetSpec(ref.name, "center", offset=tuple((DRAWER_DROP_SHIFT * across).tolist()), direction="outward",
+                          distance=DRAWER_DROP_OUT - opening, **g)
     if a in ("place_on", "place_in"):
         return TargetSpec(ref.name, "top", offset=(0.0, 0.0, grasp_height(obj) + PLACE_CLEARANCE), **g)
     if a == "pour":
@@ -279,12 +291,13 @@ def offline_spec(subtask: SubTask, ctx: SceneContext) -> TargetSpec:
     raise ComposeError(f"no skill for {a!r}")
 
 
-def drawer_moved(ctx: SceneContext, handle: SceneObject, action: str) -> SceneContext:
-    """The scene after a 'pull_open' or 'push_shut' of a handle: the handle and its drawer
-    moved along the drawer's outward normal (out by PULL_DISTANCE, or in to SHUT_MARGIN from
-    closed), so that a later sub-goal on that drawer ('open and then close it') sees it so."""
+def drawer_moved(ctx: SceneContext, handle: SceneObject, action: str, goal: np.ndarray) -> SceneContext:
+    """The scene after a 'pull_open' or 'push_shut' of a handle to the sub-goal `goal` (3,):
+    the handle and its drawer moved along the drawer's outward normal (out to the sub-goal, or
+    in to SHUT_MARGIN from closed: the cabinet stops it), so that a later sub-goal on that
+    drawer ('open and then close it') sees it so."""
     out, opening = drawer_state(handle, ctx)
-    distance = PULL_DISTANCE if action == "pull_open" else SHUT_MARGIN - opening
+    distance = float(np.dot(goal - handle.position, out)) if action == "pull_open" else SHUT_MARGIN - opening
     placement = handle.attributes.get("placement")
     moving = {handle.name} | {d.name for d in ctx.of_kind("drawer")
                               if placement and d.attributes.get("placement") == placement}

@@ -499,7 +499,7 @@ def _realize_in_order(subtasks: list[SubTask], context: SceneContext) -> tuple:
     goes onto the top of that stack; onto a support with wells (a cup holder), into its free
     well nearest the object (the sub-goal still names what the instruction named)."""
     ctx, on_top, goals = context, {}, []
-    for t in subtasks:
+    for i, t in enumerate(subtasks):
         anchor = t.reference
         if t.action.startswith("place") and anchor is not None:
             free = [w for w in _wells(ctx, ctx.get(anchor)) if w.name not in on_top]
@@ -508,10 +508,10 @@ def _realize_in_order(subtasks: list[SubTask], context: SceneContext) -> tuple:
         while anchor in on_top:
             anchor = on_top[anchor]
         task = t if anchor == t.reference else dataclasses.replace(t, reference=anchor)
-        goal = realize(offline_spec(task, ctx), task, ctx)
+        goal = realize(offline_spec(task, ctx, subtasks[i + 1:]), task, ctx)
         goals.append(dataclasses.replace(goal, reference=t.reference))
         if t.action in ("pull_open", "push_shut"):
-            ctx = drawer_moved(ctx, ctx.get(t.object), t.action)
+            ctx = drawer_moved(ctx, ctx.get(t.object), t.action, goal.position)
         if t.action.startswith("place") and t.reference is not None:
             moved = placed_object(ctx.get(t.object), ctx.get(anchor), goal.position, t.action)
             ctx = dataclasses.replace(ctx, objects=tuple(moved if o.name == t.object else o for o in ctx.objects))
