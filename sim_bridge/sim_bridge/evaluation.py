@@ -40,6 +40,12 @@ from .world.world import World
 
 GIF_EVERY = 8  # control ticks between GIF frames (about 12 frames per simulated second)
 FIRST_SEED = 10_000  # the first episode of each task (seed set 0, episode 0)
+# After a keypose that moves the gripper, the fingers may go on closing for a few control
+# periods (a close reaches 11 mm per finger in the first): they are given up to this many,
+# until they move less than FINGER_STILL_M in one, before a grasp is judged held or missed,
+# as the graph's executor waits for the gripper to settle.
+FINGER_SETTLE_TICKS = 20
+FINGER_STILL_M = 1e-4
 
 
 @dataclass
@@ -80,16 +86,29 @@ class SimPorts:
     def execute(self, keypose: PredictedKeypose) -> MotionResult:
         waypoint = Waypoint(tuple(keypose.position), tuple(keypose.quat_xyzw),
                             "open" if keypose.gripper_open > 0.5 else "close", "plan", self.allowed)
+        gripper_before = self.world.robot.state().gripper_open
         try:
             self.runner.run_waypoints(self.task, [waypoint], self.on_tick)
         except ExpertFailed as e:
             return MotionResult(False, str(e))
+        if self.world.robot.state().gripper_open != gripper_before:
+            self._settle_fingers()
         state = self.world.robot.state()
         return MotionResult(True, ee_position=state.ee_position, gripper_open=state.gripper_open,
                             holding=glue.is_holding(self.world))
 
     def succeeded(self) -> bool:
         return self.task.success()
+
+    def _settle_fingers(self) -> None:
+        last = self.world.robot.state().finger_positions
+        for _ in range(FINGER_SETTLE_TICKS):
+            self.world.tick()
+            self.on_tick()
+            now = self.world.robot.state().finger_positions
+            if float(np.max(np.abs(now - last))) < FINGER_STILL_M:
+                return
+            last = now
 
 
 def run_episode(predictor: KeyposePredictor, world: World, runner: ExpertRunner, task_name: str,
