@@ -68,6 +68,21 @@ def test_rule_by_kind_and_last_keypose_always_kept():
         discover_subgoal_keyposes([], g, touch, "touch")
 
 
+def test_a_touch_tasks_contact_that_ends_before_the_next_keypose_makes_a_subgoal():
+    """A steady push (its force flat on arrival, so Algorithm 2 misses it) whose contact is
+    gone at the next keypose: its keypose is a sub-goal in a touch task, not in a grasping one."""
+    touch = np.zeros((30, 2))
+    touch[5:20, 0] = 0.011  # a slide_block push's friction, from well before the keypose at 15
+    keyposes = [3, 15, 29]
+    g = np.ones(30)
+    assert discover_subgoal_keyposes(keyposes, g, touch, "touch") == [15, 29]
+    assert discover_subgoal_keyposes(keyposes, g, touch, "grasping") == [29]
+    touch[20:, 0] = 0.011  # the contact goes on to the next keypose: no sub-goal
+    assert discover_subgoal_keyposes(keyposes, g, touch, "touch") == [29]
+    touch[:, 0] = 0.004  # within delta of zero all along: no contact
+    assert discover_subgoal_keyposes(keyposes, g, touch, "touch") == [29]
+
+
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 12))
 def test_a_press_counts_iff_it_starts_within_the_window(gap):
@@ -164,6 +179,6 @@ def test_push_tasks_end_their_push_at_a_subgoal(demos):
     low, seg = demos["slide_block_to_color_target"]
     pushing = [k for k in seg.keyposes if _contact(low, k)]
     assert len(pushing) == 1 and seg.keyposes.index(pushing[0]) == len(seg.keyposes) - 2  # push end, then lift
-    assert set(seg.subgoals) <= {pushing[0], seg.keyposes[-1]} and seg.subgoals[-1] == seg.keyposes[-1]
+    assert seg.subgoals == [pushing[0], seg.keyposes[-1]]  # the push end (its contact ends), the lift
     assert all(not _contact(low, k) for k in seg.keyposes[:-2])  # approach keyposes are never sub-goals
     assert not set(seg.keyposes[:-2]) & set(seg.subgoals)

@@ -25,9 +25,16 @@ finger in newtons; it saturates at the finger motor force (40 N) while squeezing
      the arm lifts off a button is >= 11 frames before the next keypose, and a steady
      grasp leaves the signal flat.
   The cost: short force fluctuations are averaged down too. A slide_block push ends with
-  a steady ~0.45 N friction force (0.011 on this scale), so its push end becomes a
-  sub-goal only when the force changes on arrival; the lift that ends the contact is the
-  last keypose, always a sub-goal (benchmarks/keyposes_subgoals.py measures both).
+  a steady ~0.45 N friction force (0.011 on this scale), so its push end changed the signal
+  on arrival in only 6 of 20 demos.
+
+Departure from Algorithm 4, for touch tasks only: a keypose is also a sub-goal when the
+contact held at it ends before the next keypose (`contact_ends`: touch above `delta` at the
+keypose, within `delta` of zero at the next). In a touch task the contact is the task; the
+keypose where it ends is where the push or press did its work (the slide_block push end in
+19 of 20 demos, benchmarks/keyposes_subgoals.py). Without it the push end was a sub-goal in
+a third of the demos, while the composer always plans it: the policy was trained on the lift
+above the push end and failed every slide_block episode at the composer's sub-goal.
 """
 
 from __future__ import annotations
@@ -106,21 +113,29 @@ def gripper_change(gripper_open: np.ndarray, k: int, gripper_threshold: int = GR
     return any(gripper_open[j] != gripper_open[k] for j in range(max(0, k - gripper_threshold), k))
 
 
+def contact_ends(touch: np.ndarray, k: int, k_next: int, delta: float = TOUCH_DELTA) -> bool:
+    """Whether a contact held at frame k (touch signal above `delta`) is gone by frame
+    k_next (the signal within `delta` of zero on every finger)."""
+    return bool(np.max(touch[k]) > delta and np.max(touch[k_next]) <= delta)
+
+
 def discover_subgoal_keyposes(keyposes: Sequence[int], gripper_open: np.ndarray, touch: np.ndarray,
                               kind: str, params: SubgoalParams = SubgoalParams()) -> list[int]:
     """Algorithm 4: the sub-goal keyposes (frame indices, ascending) among `keyposes`.
 
     gripper_open: (T,) 1 open / 0 closed; touch: (T, F) the touch signal (`touch_signal`);
-    kind: 'touch' (touch without grasping: touch changes only) or 'grasping'.
-    The last keypose is always a sub-goal (once, even when it passed the test itself).
+    kind: 'touch' (touch without grasping: touch changes, and contacts that end before the
+    next keypose) or 'grasping'. The last keypose is always a sub-goal (once, even when it
+    passed the test itself).
     """
     if kind not in KINDS:
         raise SubgoalError(f"task kind must be one of {KINDS}, got {kind!r}")
     if not keyposes:
         raise SubgoalError("no keyposes to choose sub-goals from")
     subgoals = []
-    for k in keyposes:
-        touched = touch_change(touch, k, params.touch_threshold, params.delta)
+    for k, k_next in zip(keyposes, [*keyposes[1:], None]):
+        touched = touch_change(touch, k, params.touch_threshold, params.delta) or (
+            kind == "touch" and k_next is not None and contact_ends(touch, k, k_next, params.delta))
         if touched or (kind == "grasping" and gripper_change(gripper_open, k, params.gripper_threshold)):
             subgoals.append(int(k))
     if subgoals[-1:] != [keyposes[-1]]:
