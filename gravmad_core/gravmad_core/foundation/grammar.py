@@ -19,6 +19,7 @@ import re
 import dataclasses
 from dataclasses import dataclass, field
 
+from .rewrites import rewrite
 from .vocabulary import COLOR_PHRASES, KNOWN_NOUN_WORDS, color_word, noun_for_word, word_forms
 
 
@@ -75,7 +76,9 @@ VERBS: dict[str, str] = {
     "cap": "close",
     "install": "screw", "twist": "screw",
     "tip": "pour", "decant": "pour",
-    "figure": "note", "determine": "note", "look": "note",
+    "figure": "note", "determine": "note", "look": "note", "locate": "note",
+    "slam": "push", "tuck": "place", "plunk": "place", "plop": "place",
+    "ignore": "ignore",
 }
 PLACING = ("place", "stack", "move", "slide", "push", "screw", "pour")  # verbs that take the object along
 _SIMULTANEOUS = re.compile(r"\b(at the same time|simultaneously|at once|in parallel)\b")
@@ -103,6 +106,9 @@ class NounPhrase:
     other: bool = False  # 'the other cups', 'the remaining two cups': not the destination
     by_size: str | None = None  # 'ascending' / 'descending': 'in order of their size, from smallest to largest'
     state: str | None = None  # 'open': 'the open drawer', 'the drawer that is open'
+    rank: tuple[str, int] | None = None  # ('top', 2): 'the second drawer from the top'
+    size_rank: int = 0  # 1: 'the next smallest', 'the second largest'
+    resting_on: NounPhrase | None = None  # 'the steak that is on the grill'
 
 
 @dataclass
@@ -130,8 +136,8 @@ FILLER_PHRASES: tuple[tuple[str, ...], ...] = tuple(sorted((tuple(f.split()) for
     "alright", "just", "simply", "carefully", "gently", "quickly", "slowly", "softly", "again", "robot",
     "now", "also", "try to", "make sure to", "be sure to", "one by one", "one at a time", "one after another",
     "one after the other", "as well", "back", "all the way", "right away", "in that order", "in this order",
-    "lastly", "afterwards", "afterward", "too", "the piece of", "a piece of", "piece of", "for cooking",
-    "to cook", "to one side", "up off",
+    "too", "the piece of", "a piece of", "piece of", "for cooking", "to cook", "to one side", "together",
+    "lit", "glowing", "illuminated", "hot", "raw", "cooked", "that is all",
 )), key=len, reverse=True))
 _CONTRACTIONS = ((r"\blet's\b", "let us"), (r"\b(it|that|there|what|here)'s\b", r"\1 is"), (r"'d\b", " would"),
                  (r"'ll\b", " will"), (r"'re\b", " are"), (r"'m\b", " am"), (r"'ve\b", " have"),
@@ -145,6 +151,8 @@ def tokenize(text: str) -> list[str]:
     for pattern, repl in _CONTRACTIONS:
         text = re.sub(pattern, repl, text)
     text = re.sub(r"\bcolor(ed|s)?\b", "color", text)
+    text = re.sub(r"\b([a-z]+s)'(?=\s|$)", r"\1 's", text)  # "the blocks' colour"
+    text = re.sub(r"\s[-\u2013\u2014:]+\s", " , ", text)  # a spaced dash or colon: a pause
     tokens = re.findall(r"[a-z]+(?:'t)?|\d+|'s|[,;.]", text)
     leftover = re.sub(r"[a-z]+(?:'t)?|\d+|'s|[,;.!?:\-\"()]|\s", "", text)
     if leftover:
@@ -208,6 +216,8 @@ def _coordinated(clause: list[str]) -> list[list[str]]:
     """'press the red, green and blue buttons' -> one clause a button, in order; 'open the top
     and the bottom drawer' likewise; a part without its noun takes the last part's ('the red',
     'green', 'blue buttons'). Only for verbs without a destination, which could not be shared."""
+    if clause[0] in VERBS and VERBS[clause[0]] in ("place", "stack") and "and" in clause:
+        return _shared_destination(clause)
     if clause[0] not in VERBS or VERBS[clause[0]] not in LISTABLE or "and" not in clause:
         return [clause]
     j = 1
@@ -222,10 +232,40 @@ def _coordinated(clause: list[str]) -> list[list[str]]:
             part.append(t)
     parts.append(part)
     nouns = [t for t in parts[-1] if noun_for_word(t) is not None]
+    bare = [p for p in parts if not any(noun_for_word(t) for t in p)]
+    if len(parts) > 2 and parts[0][-1:] and noun_for_word(parts[0][-1]) is not None \
+            and all(t in DETERMINERS for t in parts[0][:-1]) and len(bare) == len(parts) - 1 \
+            and all(any(_is_attribute(t) for t in p) for p in parts[1:]):
+        # 'press the buttons: navy, cyan, blue'
+        return [head + p + [noun_for_word(parts[0][-1]).words[0]] for p in parts[1:]]
+    if len(parts) >= 2 and not nouns and all(any(_is_attribute(t) for t in p) for p in parts):
+        return [head + p for p in parts]  # 'press navy, cyan and blue': the kind is whatever has the colour
     if len(parts) < 2 or not nouns:
         return [clause]
     noun = noun_for_word(nouns[-1]).words[0]
     return [head + (p if any(noun_for_word(t) for t in p) else p + [noun]) for p in parts]
+
+
+_SHARED_RELATIONS = ("on", "onto", "into", "in", "inside")
+
+
+def _shared_destination(clause: list[str]) -> list[list[str]]:
+    """'put the gray cup and the pink cup into the maroon cup' -> one placing a named object,
+    in order, each to the destination named once at the end."""
+    r = next((k for k, t in enumerate(clause) if t in _SHARED_RELATIONS), None)
+    if r is None or "and" not in clause[1:r] or "and" in clause[r:]:
+        return [clause]
+    parts, part = [], []
+    for t in clause[1:r]:
+        if t == "and":
+            parts.append(part)
+            part = []
+        else:
+            part.append(t)
+    parts.append(part)
+    if len(parts) < 2 or not all(p and p[0] in DETERMINERS and noun_for_word(p[-1]) is not None for p in parts):
+        return [clause]
+    return [clause[:1] + p + clause[r:] for p in parts]
 
 
 def _tail_condition(tokens: list[str], i: int) -> bool:
@@ -266,7 +306,7 @@ class _Cursor:
 
 def parse(text: str) -> list[Command]:
     """Commands of an instruction, in order (GrammarError when it is outside the grammar)."""
-    tokens = tokenize(text)
+    tokens = rewrite(tokenize(text), VERBS)
     if "or" in tokens or "either" in tokens:
         raise GrammarError("'or' leaves the choice open: say which one to act on")
     negated = [t for t in tokens if t in NEGATIONS]
@@ -297,6 +337,9 @@ def parse(text: str) -> list[Command]:
         commands.append(_parse_clause(clause, commands[-1] if commands else None))
     if not commands:
         raise GrammarError("no action found in the instruction")
+    for before, cmd in zip(commands, commands[1:]):
+        if cmd.object.kind == "one" and cmd.object.placements == ["middle"] and before.object.sizes:
+            cmd.object.placements, cmd.object.sizes = [], ["medium"]  # 'the smallest, then the middle one'
     return commands
 
 
@@ -336,7 +379,8 @@ def _parse_verb_clause(c: _Cursor, tokens: list[str], previous: Command | None) 
     if word in VERBS:
         c.next()
         verb_word = word
-    elif previous is not None and (word in DETERMINERS or word in COUNTS or word is None):
+    elif previous is not None and (word in DETERMINERS or word in COUNTS or word is None or _is_attribute(word)
+                                   or (word == "on" and previous.verb in ("press", "push"))):
         # 'push the red button, then the violet button': the verb carries over
         verb_word = previous.verb_word
     else:
@@ -344,10 +388,34 @@ def _parse_verb_clause(c: _Cursor, tokens: list[str], previous: Command | None) 
         raise GrammarError(f"unsupported action {word!r} in {' '.join(tokens)!r}; known verbs: {known}")
     cmd = Command(text=" ".join(tokens), verb=VERBS[verb_word], verb_word=verb_word,
                   object=NounPhrase(text=""))
+    if cmd.verb == "ignore":
+        # 'ignore the button and the block': nothing to do with them (their words must still be known)
+        cmd.object = _noun_phrase(c)
+        while c.take("and") or c.take(","):
+            _noun_phrase(c)
+        if not c.done():
+            raise GrammarError(f"cannot read {c.rest()!r} in {cmd.text!r}")
+        return cmd
     if cmd.verb == "note":
         # 'identify the most common color in the block pile', 'find the colour most of the
-        # blocks share': what 'that color' means in the next clause
-        cmd.object = _noted_color(c, cmd.text)
+        # blocks share': what 'that color' means in the next clause; 'look at the light': its
+        # colour; 'find the button matching the light': that button ('press it')
+        c.take("out")
+        start = c.i
+        if verb_word == "look":
+            if not c.take("at"):
+                raise GrammarError(f"look at what, in {cmd.text!r}?")
+            cmd.object = _noun_phrase(c)
+            cmd.verb = "look"
+        else:
+            try:
+                cmd.object = _noted_color(c, cmd.text)
+            except GrammarError:
+                c.i = start
+                cmd.object = _noun_phrase(c)
+                cmd.verb = "find"
+        if not c.done():
+            raise GrammarError(f"cannot read {c.rest()!r} in {cmd.text!r}")
         return cmd
     if cmd.verb == "build":
         # 'build a tall tower out of two red cubes', 'create a stack of cups with X as its base'
@@ -381,12 +449,15 @@ def _parse_verb_clause(c: _Cursor, tokens: list[str], previous: Command | None) 
 
     if verb_word == "cover":
         # 'cover the green target with the block (by pushing the block ...)'
-        cmd.destination, cmd.relation = _noun_phrase(c), "on"
+        cmd.destination, cmd.relation = _noun_phrase(c, destination=True), "on"
         if not c.take("with"):
             raise GrammarError(f"expected 'cover X with Y' in {cmd.text!r}")
         cmd.object = _noun_phrase(c)
     elif not cmd.object.kind:
-        cmd.object = _noun_phrase(c)
+        # what has no destination may be picked by what it is near: 'close the jar by the banana'
+        cmd.object = _noun_phrase(c, near=cmd.verb in ("close", "open", "press", "pull"))
+        if cmd.object.resting_on is not None and cmd.verb in ("take", "grasp"):
+            cmd.source = cmd.object.resting_on  # 'remove the steak that is on the grill': off the grill
     _clause_tail(c, cmd)
     return cmd
 
@@ -419,7 +490,7 @@ def _clause_tail(c: _Cursor, cmd: Command) -> None:
                 or c.take("in", "a", "vertical", "stack") or c.take("in", "a", "stack") or c.take("into", "a", "stack"):
             cmd.stack = True
         elif (order := _size_order(c)) is not None:
-            cmd.object.by_size = order
+            _set_order(cmd, order)
         elif t == "from" and c.peek(1) in ("smallest", "largest", "the") and \
                 (c.peek(1) in ("smallest", "largest") or c.peek(2) in ("smallest", "largest")):
             c.next()
@@ -431,7 +502,9 @@ def _clause_tail(c: _Cursor, cmd: Command) -> None:
             c.take("the")
             c.next()
             c.take("one")
-            cmd.object.by_size = "ascending" if first == "small" else "descending"
+            _set_order(cmd, "ascending" if first == "small" else "descending")
+        elif t == "in" and c.peek(1) is None and cmd.object.kind in ("drawer", "handle"):
+            cmd.particles.append(c.next())  # 'slide the middle drawer (back) in': shut
         elif t in ORDINAL_ADVERBS and not (t == "next" and c.peek(1) == "to") or (t in ("in", "on") and c.peek(1) is None and cmd.verb != "place"):
             c.next()  # 'press the smallest button first', 'screw it in'
 
@@ -456,6 +529,13 @@ def _clause_tail(c: _Cursor, cmd: Command) -> None:
             pass
         elif c.take("if", "it", "exists") or c.take("if", "there", "is", "one") or c.take("if", "present") \
                 or c.take("if", "any") or c.take("if", "possible") or c.take("if", "they", "exist"):
+            cmd.object.optional = True
+        elif t == "if" and c.peek(1) in ("a", "an", "the"):
+            # 'put the black cube on top if a black cube exists'
+            c.next()
+            cond = _noun_phrase(c)
+            if not c.take("exists") or cond.kind not in (cmd.object.kind, "one"):
+                raise GrammarError(f"cannot read the condition in {cmd.text!r}")
             cmd.object.optional = True
         elif t in ("from", "off", "out") and (c.peek(1) in DETERMINERS | {"of"} or c.peek(1) in KNOWN_NOUN_WORDS):
             c.next()
@@ -514,7 +594,22 @@ def _size_order(c: _Cursor) -> str | None:
     return "descending" if first in _LARGE | {"descending", "decreasing"} else "ascending"
 
 
+def _set_order(cmd: Command, order: str) -> None:
+    if cmd.object.by_size not in (None, order):
+        raise GrammarError(f"contradictory: {cmd.text!r} asks for both orders of size")
+    cmd.object.by_size = order
+
+
 def _set_destination(cmd: Command, relation: str, np: NounPhrase | None) -> None:
+    if cmd.destination is not None and np is not None and np.pronoun and cmd.relation in ("to", relation):
+        cmd.relation = relation  # 'push the block towards the target until it is on it': the same target
+        return
+    if cmd.destination is not None and np is not None and cmd.destination.kind in ("rack", "holder") \
+            and np.kind in ("slot", "well", "one") and not np.pronoun:
+        # 'in the rack, in the middle slot': the slot of that rack
+        np.kind, np.owner_kind = ("slot" if cmd.destination.kind == "rack" else "well"), cmd.destination.kind
+        cmd.relation, cmd.destination = relation, np
+        return
     if cmd.relation is not None and (cmd.relation, cmd.destination) != (relation, np):
         raise GrammarError(f"two destinations in {cmd.text!r}")
     cmd.relation, cmd.destination = relation, np
@@ -535,11 +630,13 @@ def _relation_word(c: _Cursor) -> str | None:
     return None
 
 
-def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False) -> NounPhrase:
+def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False, near: bool = False) -> NounPhrase:
     """A noun phrase; `possessive`: the owner in "the light's color" (no modifiers);
-    `destination`: where something goes ('the jar next to the banana' is one phrase there)."""
+    `destination`: where something goes ('the jar next to the banana' is one phrase there);
+    `near`: the object of a verb without a destination ('close the jar by the banana')."""
     start = c.i
     np = NounPhrase(text="")
+    ordinal = None
     if c.peek() == "that" and c.peek(1) == "color":
         c.i += 2
         return NounPhrase(text="that color", kind="noted_color")  # the colour a 'find' clause found
@@ -581,6 +678,14 @@ def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False
             np.sides.append(SIDES[c.next()])
         elif t in ("most", "more") and c.peek(1) in PLACEMENTS | SIDES:
             c.next()
+        elif t in ("next", "second") and c.peek(1) in SIZES:
+            c.next()  # 'the next smallest', 'the second largest'
+            np.size_rank = 1
+        elif t in ORDINALS and np.kind is None and _noun_after(c, 1):
+            ordinal = ORDINALS[c.next()]  # 'the second drawer from the top'
+        elif t == "open" and _noun_after(c, 1):
+            c.next()
+            np.state = "open"  # 'the open (middle) drawer'
         elif t in ("sized", "size") and np.sizes:
             c.next()  # 'the medium-sized one'
         elif t == "sized" and np.placements and np.placements[-1] == "middle":
@@ -597,9 +702,6 @@ def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False
             c.next()
             np.kind = "one"
             break
-        elif t == "open" and noun_for_word(c.peek(1) or "") is not None:
-            c.next()
-            np.state = "open"  # 'the open drawer'
         elif t == "color" and np.colors:
             c.next()  # 'the red colored button'
         elif t in (None, "if", "first", "then") or (t in (",", ";") and np.sizes):
@@ -619,7 +721,7 @@ def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False
                 np.owner_kind, np.kind = np.kind, n.kind
             if np.owner_kind == np.kind:
                 np.owner_kind = None  # 'the wine bottle'
-            if c.peek() == "'s" and noun_for_word(c.peek(1) or "") is not None:
+            if c.peek() == "'s" and _noun_after(c, 1):
                 c.next()  # "the cabinet's middle drawer", "the middle drawer's handle"
                 owner = dataclasses.replace(np, placements=list(np.placements), colors=list(np.colors))
                 part = _noun_phrase(c, possessive=True)
@@ -629,11 +731,15 @@ def _noun_phrase(c: _Cursor, possessive: bool = False, destination: bool = False
             break
     if np.kind is None and (np.sizes or np.colors):
         np.kind = "one"  # 'then the largest': the kind carries over
+    if ordinal is not None:
+        if not (c.take("from", "the") and c.peek() in ("top", "bottom", "left", "right")):
+            raise GrammarError(f"the {ordinal}th from where, in {' '.join(c.tokens)!r}?")
+        np.rank = (c.next(), ordinal)
     if np.kind is None:
         got = c.peek() or "the end of the instruction"
         raise GrammarError(f"expected an object after {' '.join(c.tokens[start:c.i]) or 'the verb'!r}, got {got!r}")
     if not possessive:
-        _post_modifiers(c, np, destination)
+        _post_modifiers(c, np, destination or near)
     np.text = " ".join(c.tokens[start:c.i])
     return np
 
@@ -644,6 +750,10 @@ def _post_modifiers(c: _Cursor, np: NounPhrase, destination: bool = False) -> No
             pass  # 'the bottle of wine'
         elif c.take("that", "is", "open") or c.take("which", "is", "open"):
             np.state = "open"
+        elif any(c.take(*w) for w in (("that", "is", "on"), ("which", "is", "on"), ("that", "is", "sitting", "on"),
+                                      ("sitting", "on"), ("lying", "on"), ("that", "sits", "on"), ("that", "lies", "on"),
+                                      ("that", "is", "lying", "on"), ("resting", "on"))):
+            np.resting_on = _noun_phrase(c)  # 'the steak that is on the grill'
         elif c.peek() in ("that", "which") and c.peek(1) == "is" and \
                 _is_attribute(c.peek(4) if c.peek(2) == "in" and c.peek(3) == "the" else c.peek(2)):
             # 'the jar that is maroon', 'the drawer that is in the middle'
@@ -676,7 +786,9 @@ def _post_modifiers(c: _Cursor, np: NounPhrase, destination: bool = False) -> No
             np.closer_to = _noun_phrase(c)  # 'the jar that is next to the banana': the nearer one
         elif destination and (c.take("next", "to") or c.take("that", "is", "nearest", "to")
                               or c.take("that", "is", "closest", "to") or c.take("that", "is", "next", "to")
-                              or c.take("beside")):
+                              or c.take("beside") or c.take("near") or (c.peek(1) == "the" and c.take("by"))
+                              or c.take("that", "is", "near")
+                              or c.take("that", "is", "by") or c.take("that", "is", "beside")):
             np.closer_to = _noun_phrase(c)
         elif c.take("matching", "the", "color", "of") or c.take("that", "matches", "the", "color", "of") \
                 or c.take("with", "the", "color", "of") or c.take("in", "the", "color", "of") \
@@ -702,6 +814,16 @@ def _post_modifiers(c: _Cursor, np: NounPhrase, destination: bool = False) -> No
             np.same_color_as = ref
         else:
             return
+
+
+ORDINALS = {"first": 1, "second": 2, "third": 3, "2nd": 2, "3rd": 3}
+
+
+def _noun_after(c: _Cursor, k: int) -> bool:
+    """Whether a noun follows c.peek(k), past colour, placement, size and side words."""
+    while _is_attribute(c.peek(k)):
+        k += 1
+    return noun_for_word(c.peek(k) or "") is not None
 
 
 def _is_attribute(t: str | None) -> bool:
@@ -746,7 +868,7 @@ def _own(np: NounPhrase, owner: NounPhrase) -> bool:
         np.colors += owner.colors  # 'the lid of the red jar': as 'the red jar lid'
         np.owner_kind = "jar"
         return True
-    if np.kind in ("slot", "one") and owner.kind == "rack":
+    if np.kind in ("slot", "one", "target") and owner.kind == "rack":
         np.kind, np.owner_kind = "slot", "rack"
         return True
     return False

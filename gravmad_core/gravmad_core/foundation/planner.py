@@ -83,6 +83,14 @@ class Resolver:
                 candidates = [o for o in candidates if self._attr(o, attr) == values[0]]
         if np_.state == "open":
             candidates = [o for o in candidates if self._is_open(o)]
+        if np_.resting_on is not None:
+            support = self.one(np_.resting_on, previous, kind)
+            candidates = [o for o in candidates if o is not support and _rests_on(o, support)]
+        if np_.rank is not None and len(candidates) > 1:
+            candidates = [self._ranked(candidates, *np_.rank)]
+        if np_.kind == "one" and len(candidates) > 1:
+            # 'the middle one' with nothing named before: a part goes with its whole (a drawer, not its handle)
+            candidates = [o for o in candidates if not any(o.name.startswith(w.name + "/") for w in candidates)]
         if kind in ("drawer", "handle") and len(candidates) > 1 and previous and not np_.placements \
                 and previous[0].kind in ("drawer", "handle") and "placement" in previous[0].attributes:
             # 'grab the middle handle and pull the drawer open': that handle's drawer
@@ -106,7 +114,10 @@ class Resolver:
             raise PlanningError(f"contradictory: {np_.text!r} cannot be both small and large")
         if np_.sizes and len(candidates) > 1:
             by_volume = sorted(candidates, key=lambda o: o.volume)
-            candidates = [by_volume[{"small": 0, "medium": len(by_volume) // 2, "large": -1}[np_.sizes[0]]]]
+            if np_.size_rank >= len(by_volume) or (np_.size_rank and np_.sizes[0] == "medium"):
+                raise PlanningError(f"{np_.text!r}: there are only {len(by_volume)} {kind}s")
+            at = {"small": np_.size_rank, "medium": len(by_volume) // 2, "large": -1 - np_.size_rank}[np_.sizes[0]]
+            candidates = [by_volume[at]]
         if len(set(np_.sides)) > 1:
             raise PlanningError(f"contradictory: {np_.text!r} cannot be both left and right")
         if np_.sides and len(candidates) > 1:
@@ -131,6 +142,23 @@ class Resolver:
             raise PlanningError(f"{what}: {len(candidates)} objects match {np_.text!r} ({_listing(candidates)}), "
                                 f"{want} wanted")
         return candidates
+
+    @staticmethod
+    def _ranked(candidates: list[SceneObject], end: str, k: int) -> SceneObject:
+        """The k-th (1 = first) of the candidates counted from an end: top/bottom by their
+        placement or height, left/right by y (the robot's left is +y)."""
+        order = {"top": 0, "middle": 1, "bottom": 2}
+        if end in ("top", "bottom"):
+            if all(o.attributes.get("placement") in order for o in candidates):
+                ranked = sorted(candidates, key=lambda o: order[o.attributes["placement"]])
+            else:
+                ranked = sorted(candidates, key=lambda o: -o.position[2])
+            ranked = ranked if end == "top" else ranked[::-1]
+        else:
+            ranked = sorted(candidates, key=lambda o: -o.position[1] if end == "left" else o.position[1])
+        if k > len(ranked):
+            raise PlanningError(f"there are only {len(ranked)} of them, no number {k} from the {end}")
+        return ranked[k - 1]
 
     def color_of(self, np_: NounPhrase, previous: list[SceneObject], previous_kind: str | None) -> str:
         """The colour a phrase names: one object's, the most common of several ('the most
@@ -207,8 +235,23 @@ class OfflinePlanner:
         state = _PlanState()
         commands = parse(instruction)
         for k, cmd in enumerate(commands):
+            if cmd.verb == "ignore":
+                continue
             if cmd.verb == "note":
+                if cmd.object.pronoun:
+                    # 'look at the blocks, find their most common colour'
+                    if resolver.noted is None:
+                        raise PlanningError(f"{cmd.text!r}: whose colour?")
+                    cmd.object = dataclasses.replace(resolver.noted, most_common_color=True, count=0)
                 resolver.noted = cmd.object
+                continue
+            if cmd.verb in ("look", "find"):
+                # 'look at the light': its colour is 'that colour'; 'find the button ...': 'it' next
+                if cmd.verb == "look":
+                    resolver.noted = cmd.object
+                found = resolver.resolve(cmd.object, previous, previous_kind)
+                if cmd.verb == "find" or len(found) == 1:
+                    previous, previous_kind = found, found[0].kind if found else previous_kind
                 continue
             after = commands[k + 1] if k + 1 < len(commands) else None
             objects, dest = self._ground(cmd, after, resolver, previous, previous_kind, state)
@@ -220,7 +263,7 @@ class OfflinePlanner:
                 notes.append(f"skipped {cmd.text!r}: no {cmd.object.text!r} in the scene")
                 continue
             if cmd.source is not None and cmd.source.kind != "table" and cmd.object.kind != "liquid":
-                src = resolver.one(cmd.source, previous, previous_kind)
+                src = self._source(cmd, resolver, previous, previous_kind)
                 for o in objects:
                     support[o.name] = src
             for o in objects:
@@ -276,7 +319,7 @@ class OfflinePlanner:
         if cmd.source is not None and cmd.source.kind not in ("table",) and cmd.object.kind != "liquid" \
                 and np_.count is None:
             # 'the light bulb from the red holder': the one on it
-            src = resolver.one(cmd.source, previous, previous_kind)
+            src = self._source(cmd, resolver, previous, previous_kind)
             found = resolver.resolve(dataclasses.replace(np_, count=0), previous, previous_kind)
             on = [o for o in found if _rests_on(o, src)]
             if len(on) != 1:
@@ -296,10 +339,27 @@ class OfflinePlanner:
                 if state.tower_top is None:
                     raise PlanningError(f"{cmd.text!r}: there is no tower to put it on")
                 dest = state.tower_top
+            elif dest_np.other and not dest_np.pronoun:
+                # 'pour the red cup into the other cup': the one that is not the object
+                others = [o for o in resolver.resolve(dataclasses.replace(dest_np, count=0, other=False), objects,
+                                                      objects[0].kind if objects else None) if o not in objects]
+                if len(others) != 1:
+                    raise PlanningError(f"{dest_np.text!r} must name one object, found {len(others)}")
+                dest = others[0]
             else:
                 # a pronoun destination is what the clause before named ('place the block inside of it')
-                dest = resolver.one(dest_np, previous if dest_np.pronoun else objects,
-                                    objects[0].kind if objects else None)
+                try:
+                    dest = resolver.one(dest_np, previous if dest_np.pronoun else objects,
+                                        objects[0].kind if objects else None)
+                except PlanningError:
+                    if dest_np.kind != "one" or not (dest_np.colors or dest_np.sizes or dest_np.placements):
+                        raise
+                    # 'push the block to the blue one': the one thing of that colour that is not the block
+                    fits = [o for o in resolver.resolve(dataclasses.replace(dest_np, count=0), objects, None)
+                            if o not in objects]
+                    if len(fits) != 1:
+                        raise
+                    dest = fits[0]
         if np_.other or (dest is not None and len(objects) > 1):
             objects = [o for o in objects if o is not dest]  # 'the other cups'
         if np_.by_size:
@@ -330,6 +390,21 @@ class OfflinePlanner:
             state.tower_top = objects[0]  # the base stays where it is
             objects = objects[1:]
         return objects, dest
+
+    @staticmethod
+    def _source(cmd: Command, resolver: Resolver, previous: list[SceneObject], previous_kind: str | None
+                ) -> SceneObject:
+        """What a command takes its object from ('off the grill'); where the words fit several
+        ('from the holder', 'from its holder'), the one of them that the object rests on."""
+        try:
+            return resolver.one(cmd.source, previous, previous_kind)
+        except PlanningError:
+            supports = resolver.resolve(dataclasses.replace(cmd.source, count=0), previous, previous_kind)
+            found = resolver.resolve(dataclasses.replace(cmd.object, count=0), previous, previous_kind)
+            pairs = [(o, s) for o in found for s in supports if _rests_on(o, s)]
+            if len(found) != 1 or len(pairs) != 1:
+                raise
+            return pairs[0][1]
 
     def _expand(self, cmd: Command, o: SceneObject, dest: SceneObject | None, held: SceneObject | None,
                 support: dict[str, SceneObject], resolver: Resolver, state: _PlanState | None = None
@@ -412,6 +487,9 @@ class OfflinePlanner:
         if verb in ("place", "stack", "take", "move", "grasp") or (verb in ("slide", "push", "cover") and dest):
             if cmd.relation is None and cmd.verb_word == "add" and dest is not None:
                 cmd = dataclasses.replace(cmd, relation="on")  # 'add a black block': to the tower
+            if cmd.relation is None and verb == "place" and o.name in support and held is o:
+                # 'take the steak off the grill and put it down': down beside what it was taken from
+                return [("place_beside", o, support[o.name], False)]
             if cmd.relation is None:
                 raise PlanningError(f"{cmd.text!r}: where to? (say on, in, to or beside what)")
             if (verb in ("slide", "push", "cover") and (dest is None or dest.kind == "target")) \
@@ -443,7 +521,10 @@ class OfflinePlanner:
         except (InstructionError, GrammarError, PlanningError, ComposeError) as e:
             return Plan.refused(instruction if isinstance(instruction, str) else repr(instruction), self.name, str(e))
         if not subtasks:
-            notes.append("nothing to do")
+            if any(w.startswith("skipped") for w in notes):
+                notes.append("nothing to do")
+            else:
+                return Plan.refused(text, self.name, "nothing to do: the instruction asks for no action on the scene")
         return Plan(instruction=text, subtasks=tuple(subtasks), subgoals=goals, backend=self.name,
                     warnings=tuple(notes))
 
