@@ -221,3 +221,16 @@ def test_reports_average_and_rank_each_task_group():
     assert expand_tasks(["novel", "close_drawer", "base"]) == TASK_GROUPS["novel"] + TASK_GROUPS["base"]
     with pytest.raises(KeyError, match="no_such_task"):
         expand_tasks(["base", "no_such_task"])
+
+
+def test_a_run_starts_from_another_checkpoints_weights(tmp_path, recordings, capsys):
+    first = train(load_train_config(write_config(tmp_path / "a.yaml", recordings, tmp_path / "a", steps=2)))
+    config = write_config(tmp_path / "b.yaml", recordings, tmp_path / "b", steps=1, init_from=str(first), lr=0.0)
+    second = train(load_train_config(config))
+    assert f"starting clean in {tmp_path / 'b'} from the weights of {first}\n" in capsys.readouterr().out
+    # lr 0: the one step leaves the weights where the first run left them.
+    assert (second / "model.safetensors").read_bytes() == (first / "model.safetensors").read_bytes()
+    other = write_config(tmp_path / "c.yaml", recordings, tmp_path / "c", steps=1, init_from=str(first),
+                         policy={**TINY_POLICY, "num_layers": 2})
+    with pytest.raises(ValueError, match=r"another configuration \(differs in \['num_layers'\]\)"):
+        train(load_train_config(other))

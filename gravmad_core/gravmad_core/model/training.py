@@ -50,6 +50,7 @@ class TrainConfig:
     gravmap: dict[str, Any] = field(default_factory=dict)  # GravMapConfig overrides (not 'maps': the preset's)
     augment: dict[str, float] = field(default_factory=dict)  # Augmentation fields (data/augmentation.py); none by default
     subgoals: str = "demo"  # what conditions each sample: the demo's sub-goal keyposes or the plan's (DatasetConfig)
+    init_from: str | None = None  # a checkpoint folder whose weights start the run (fine-tuning); same policy config
     num_points: int = 2048
     batch_size: int = 8
     steps: int = 2000
@@ -240,12 +241,18 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     if resume and ckpt_dir.exists():
         policy, meta = load_checkpoint(ckpt_dir, expect=policy_cfg)
         start_step = int(meta["step"])
+    elif cfg.init_from:
+        policy, _ = load_checkpoint(cfg.init_from, expect=policy_cfg)  # CheckpointError (a ValueError) names it
+        bounds = data_cfg.bounds_for("")
+        if not (np.allclose(policy.ws_lower.numpy(), bounds.lower) and np.allclose(policy.ws_upper.numpy(), bounds.upper)):
+            raise ValueError(f"init_from {cfg.init_from}: its workspace bounds differ from this data's")
     else:
         bounds = data_cfg.bounds_for("")
         policy = GravMADPolicy(policy_cfg, bounds.lower, bounds.upper)
     if rank == 0:  # say which: the next run of a killed one resumes or starts clean
         what = (f"resuming {out} from its checkpoint at step {start_step} of {cfg.steps}" if start_step
-                else f"starting clean in {out}" + (" (no checkpoint to resume from)" if resume else ""))
+                else f"starting clean in {out}" + (" (no checkpoint to resume from)" if resume else "")
+                + (f" from the weights of {cfg.init_from}" if cfg.init_from else ""))
         print("; ".join([what, *notes]), flush=True)
     policy.train()
     model = torch.nn.parallel.DistributedDataParallel(policy) if distributed else policy
