@@ -83,6 +83,9 @@ def test_invalid_json_is_sent_back_and_retried(llm_server, buttons):
     '{"subtasks": [], "refusal": null}',  # neither
     '{"subtasks": [{"action": "press", "object": "button_red", "text": "x", "code": "import os"}]}',  # extra key
     '[1, 2, 3]',
+    # the offline planner's own checks: a fixed object carried, a pour from what holds no liquid
+    '{"subtasks": [{"action": "grasp", "object": "button_red", "text": "x"}]}',
+    '{"subtasks": [{"action": "pour", "object": "button_red", "reference": "button_blue", "text": "x"}]}',
 ])
 def test_schema_breaking_answers_end_in_a_refusal_without_fallback(llm_server, buttons, bad):
     llm_server.script = [("content", bad)] * 3

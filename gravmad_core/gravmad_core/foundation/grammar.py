@@ -15,8 +15,9 @@ What is meant by each word against a scene is the resolver's business (planner.p
 
 from __future__ import annotations
 
-import re
 import dataclasses
+import itertools
+import re
 from dataclasses import dataclass, field
 
 from .rewrites import rewrite
@@ -77,7 +78,7 @@ VERBS: dict[str, str] = {
     "install": "screw", "twist": "screw",
     "tip": "pour", "decant": "pour",
     "figure": "note", "determine": "note", "look": "note", "locate": "note",
-    "slam": "push", "tuck": "place", "plunk": "place", "plop": "place",
+    "slam": "push", "tuck": "place", "stash": "place", "plunk": "place", "plop": "place",
     "ignore": "ignore",
 }
 PLACING = ("place", "stack", "move", "slide", "push", "screw", "pour")  # verbs that take the object along
@@ -152,7 +153,7 @@ def tokenize(text: str) -> list[str]:
         text = re.sub(pattern, repl, text)
     text = re.sub(r"\bcolor(ed|s)?\b", "color", text)
     text = re.sub(r"\b([a-z]+s)'(?=\s|$)", r"\1 's", text)  # "the blocks' colour"
-    text = re.sub(r"\s[-\u2013\u2014:]+\s", " , ", text)  # a spaced dash or colon: a pause
+    text = re.sub(r"\s[-\u2013\u2014]+\s|:", " , ", text)  # a spaced dash or a colon: a pause
     tokens = re.findall(r"[a-z]+(?:'t)?|\d+|'s|[,;.]", text)
     leftover = re.sub(r"[a-z]+(?:'t)?|\d+|'s|[,;.!?:\-\"()]|\s", "", text)
     if leftover:
@@ -216,6 +217,12 @@ def _coordinated(clause: list[str]) -> list[list[str]]:
     """'press the red, green and blue buttons' -> one clause a button, in order; 'open the top
     and the bottom drawer' likewise; a part without its noun takes the last part's ('the red',
     'green', 'blue buttons'). Only for verbs without a destination, which could not be shared."""
+    if clause[0] not in VERBS and "and" in clause and not any(t in VERBS for t in clause):
+        # 'then cyan, and blue last': a list whose verb carries over from the clause before
+        parts = [list(g) for k, g in itertools.groupby(clause, lambda t: t == "and") if not k]
+        if len(parts) > 1 and all(any(_is_attribute(t) or noun_for_word(t) for t in p) for p in parts):
+            return parts
+        return [clause]
     if clause[0] in VERBS and VERBS[clause[0]] in ("place", "stack") and "and" in clause:
         return _shared_destination(clause)
     if clause[0] not in VERBS or VERBS[clause[0]] not in LISTABLE or "and" not in clause:
@@ -231,6 +238,8 @@ def _coordinated(clause: list[str]) -> list[list[str]]:
         elif t != "and":
             part.append(t)
     parts.append(part)
+    if any(p and p[0] in ("from", "in", "by", "starting", "going", "ending") for p in parts[1:]):
+        return [clause]  # '... from the smallest to the largest and from the largest ...': one clause's order
     nouns = [t for t in parts[-1] if noun_for_word(t) is not None]
     bare = [p for p in parts if not any(noun_for_word(t) for t in p)]
     if len(parts) > 2 and parts[0][-1:] and noun_for_word(parts[0][-1]) is not None \
@@ -444,8 +453,8 @@ def _parse_verb_clause(c: _Cursor, tokens: list[str], previous: Command | None) 
     while c.peek() in PARTICLES and (c.peek() not in ("in", "open") or c.peek(1) in DETERMINERS) \
             and c.peek(1) is not None:
         cmd.particles.append(c.next())
-    if cmd.verb in ("press", "push"):
-        c.take("on")  # 'press (down) on the red button'
+    if cmd.verb in ("press", "push", "pull"):
+        c.take("on")  # 'press (down) on the red button', 'pull on the handle'
 
     if verb_word == "cover":
         # 'cover the green target with the block (by pushing the block ...)'
@@ -589,6 +598,15 @@ def _size_order(c: _Cursor) -> str | None:
         return None
     if words[-1] == "and":
         c.i -= 1
+    directions = set()
+    for k, segment in itertools.groupby(words, lambda w: w == "and"):
+        segment = list(segment)
+        sized_in = [w for w in segment if w in _SMALL | _LARGE | {"ascending", "increasing", "descending", "decreasing"}]
+        if k or not (len(sized_in) >= 2 or set(sized_in) & {"ascending", "increasing", "descending", "decreasing"}):
+            continue  # only a whole order ('from the smallest to the largest', 'ascending') says a direction
+        directions.add(sized_in[0] in _SMALL | {"ascending", "increasing"})
+    if len(directions) > 1:
+        raise GrammarError(f"contradictory: {' '.join(words)!r} asks for both orders of size")
     first = next((w for w in words if w in _SMALL | _LARGE | {"ascending", "increasing", "descending", "decreasing"}),
                  "ascending")
     return "descending" if first in _LARGE | {"descending", "decreasing"} else "ascending"

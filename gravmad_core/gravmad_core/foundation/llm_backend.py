@@ -24,7 +24,7 @@ from .composer import ACTIONS, TargetSpec, realize
 from .context import Plan, SceneContext, SubGoal, SubTask
 from .instruction import InstructionError, check_instruction
 from .llm import LlmClient, LlmError
-from .planner import OfflinePlanner, Planner
+from .planner import OfflinePlanner, Planner, check_subtask
 from .prompts import (
     COMPOSER_EXAMPLES,
     COMPOSER_SYSTEM,
@@ -88,6 +88,8 @@ def _planner_answer(data: object, ctx: SceneContext) -> PlannerAnswer:
         for name in (t.object, t.reference):
             if name is not None and name not in names:
                 raise ValueError(f"{name!r} is not an object of the scene; objects: {sorted(names)}")
+        # the offline planner's own checks (PlanningError is a ValueError: the reason goes back to the model)
+        check_subtask(t.action, ctx.get(t.object), ctx.get(t.reference) if t.reference is not None else None)
     return answer
 
 

@@ -272,7 +272,7 @@ class OfflinePlanner:
                         and steps and steps[-1].task == SubTask("grasp", held.name, None, _text("grasp", held, None)):
                     steps.pop()  # 'pick up the block and put it in the drawer': open the drawer first
                 for action, obj, ref, implied in expansion:
-                    _check_movable(action, obj)
+                    check_subtask(action, obj, ref)
                     steps.append(_Step(SubTask(action, obj.name, ref.name if ref else None,
                                                _text(action, obj, ref)), implied))
                     # an implied set-down may be replaced by a later clause: the object stays held
@@ -440,6 +440,8 @@ class OfflinePlanner:
             # 'transfer the liquid from the red cup to the blue cup': a pour
             if dest is None:
                 raise PlanningError(f"{cmd.text!r}: pour it into what?")
+            if dest.kind not in CONTAINERS or o.kind not in CONTAINERS:
+                raise PlanningError(f"{cmd.text!r}: only a {' or '.join(CONTAINERS)} holds liquid to pour")
             return grasp + [("pour", o, dest, False)]
         # a detected scene knows a drawer by its handle: 'in the bottom drawer' is still a drawer
         named = cmd.destination.kind if cmd.destination is not None else None
@@ -510,6 +512,8 @@ class OfflinePlanner:
                                     "anything in it")
             if dest is o:
                 raise PlanningError(f"contradictory: {cmd.text!r} puts an object on itself")
+            if SEATS.get(dest.kind) == o.kind:
+                raise PlanningError(f"{cmd.text!r} is the wrong way round: a {dest.kind} goes onto a {o.kind}")
             return steps + [("place_in" if cmd.relation == "in" else "place_on", o, dest, False)]
         raise PlanningError(f"unsupported: cannot {cmd.verb_word} a {o.kind} ({cmd.text!r})")
 
@@ -538,6 +542,9 @@ class _PlanState:
     tower_top: SceneObject | None = None
 
 
+CONTAINERS = ("cup", "jar")  # what holds liquid: what is poured from and into
+SEATS = {"lid": "jar", "bulb": "lamp", "ring": "spoke", "bottle": "rack"}  # what goes onto / into what
+
 ON_TABLE = 0.02  # m: an object whose bottom is this close to the table top stands on it
 SUPPORT_MARGIN = 0.01  # m: an object rests on a support when its centre is over the support's footprint grown by this
 
@@ -549,6 +556,20 @@ def _rests_on(o: SceneObject, support: SceneObject) -> bool:
         return True
     inside = np.all(np.abs(o.position[:2] - support.position[:2]) <= support.extent[:2] / 2 + SUPPORT_MARGIN)
     return bool(inside and o.position[2] > support.lower[2])
+
+
+def check_subtask(action: str, o: SceneObject, ref: SceneObject | None) -> None:
+    """What no plan may hold, whichever backend wrote it (PlanningError): a fixed object
+    carried or pushed, a placing the wrong way round (a jar onto its lid), a pour from or
+    into what holds no liquid, an object put onto itself."""
+    _check_movable(action, o)
+    if ref is not None and action.startswith("place") and action != "place_beside":
+        if ref.name == o.name:
+            raise PlanningError(f"contradictory: the {describe(o)} cannot go onto itself")
+        if SEATS.get(ref.kind) == o.kind:
+            raise PlanningError(f"the wrong way round: a {ref.kind} goes onto a {o.kind}, not a {o.kind} onto a {ref.kind}")
+    if action == "pour" and (ref is None or o.kind not in CONTAINERS or ref.kind not in CONTAINERS or ref.name == o.name):
+        raise PlanningError(f"only a {' or '.join(CONTAINERS)} holds liquid to pour, into another one")
 
 
 def _check_movable(action: str, o: SceneObject) -> None:

@@ -63,7 +63,14 @@ def _topic(text: str, verbs: dict[str, str]) -> str:
 
 
 def _events(text: str, verbs: dict[str, str]) -> str:
-    """'once the maroon jar is closed, press the button' -> 'close the maroon jar then press the button'."""
+    """'once the maroon jar is closed, press the button' -> 'close the maroon jar then press the button';
+    'before closing X, do Y' -> 'Y then close X'; 'do Y after closing X' -> 'close X then Y'."""
+    m = re.match(r"^before (\w+) (.*?) , (.*)$", text)
+    if m and m.group(1) in verbs:
+        return f"{m.group(3)} then {m.group(1)} {m.group(2)}"
+    m = re.match(r"^(\w+ .*?)(?: ,)? (?:after|once you have|once|when you have) (\w+) (.*)$", text)
+    if m and m.group(2) in verbs and m.group(1).split()[0] in verbs and " then " not in m.group(3):
+        return f"{m.group(2)} {m.group(3)} then {m.group(1)}"
     m = re.match(r"^(?:once|when|after) (the .*?) (?:is|are|has been|have been) (\w+) ,? (.*)$", text)
     if not m:
         return text
@@ -94,7 +101,7 @@ RULES: tuple[tuple[str, str | Callable[[re.Match], str]], ...] = (
     (r" ?,? (?:and )?(?:once|when|after) (?:that is|that has been|you are|you have|it is) (?:done|finished|over)\b ?,?",
      " then "),
     (r" ?,? (?:and )?(?:followed by|and after it|after which)\b", " then"),
-    (r"\bbefore (\w+) (?=the |it )", r"then \1 "),
+    (r"(?<=\w )before (\w+) (?=the |it )", r"then \1 "),
     (r" ?,? (?:and )?(?:next|second|secondly|third|thirdly|last)(?= (?:the|press|push|hit|tap|put|place|close|open) )",
      " then"),
     (r"\b(first|second|third|last)(?= ,| and| then|$)", ""),
@@ -108,9 +115,11 @@ RULES: tuple[tuple[str, str | Callable[[re.Match], str]], ...] = (
     (r"\bto (open|shut|close) (?:it|them)$", lambda m: "open" if m.group(1) == "open" else "shut"),
     (r"\b(?:top|cap) (it|them|the tower|the stack) (?:off )?with (the .*?|an? .*?)(?= if|$)", r"put \2 on top"),
     (r"\bto the top\b(?! of)", "on top"),
+    (r"^go (?=\w+ (?:the|a|an|it|on|up|down|in|out|two|2)\b)", ""),
+    (r"\bcolor the same as\b", "the same color as"),
     (r"\b(?:finish|end) (?:it |the tower |the stack )?(?:off )?with (the .*?|an? .*?) on top\b", r"put \1 on top"),
     # placements said after the noun, and ordinals of three
-    (r"\bthe ((?:" + _MOD[3:-2] + r" )*)(" + _PART + r") (?:that is |which is |located |sitting )?(?:in|at) the ("
+    (r"\bthe ((?:" + _MOD[3:-2] + r" )*)(" + _PART + r") (?:that is |which is |located |sitting |that sits |which sits |that is located )?(?:in|at) the ("
      + _PLACE + r")\b(?! (?:\w+ )?" + _NOUN + r")", r"the \3 \1\2"),
     (r"\bthe ((?:" + _MOD[3:-2] + r" )*)(" + _NOUN + r") (?:that is |which is )?between the top and (?:the )?bottom"
      r"(?: ones| one| " + _NOUN + r")?", r"the middle \1\2"),
@@ -132,7 +141,8 @@ RULES: tuple[tuple[str, str | Callable[[re.Match], str]], ...] = (
     (r"\b(?:out|over) (into|onto)\b", r"\1"),
     (r"\band (onto|into|on to)\b", r"\1"),
     (r"^((?!cover\b).*?\bjars?\b(?:(?! then | , ).)*?) (?:with|using) (?:the|a) (?:lid|cap)\b", r"\1"),
-    (r"\b(close|seal|shut|cap) (the (?:\w+ ){0,4}?jars?) (?:with|using) (?:it|that)(?= then| and|$| ,)", r"\1 \2"),
+    (r"\b(close|seal|shut|cap) (the (?:\w+ ){0,4}?jars?(?: \w+){0,4}?) (?:with|using) (?:it|that)(?= then| and|$| ,)",
+     r"\1 \2"),
     (r"\busing (the (?:\w+ ){0,3}?" + _NOUN + r") as (?:its|the|a) base\b", r"with \1 as its base"),
     # counts and stacks
     (r"\b(?:a|one) (?:pair|couple) of\b", "two"),
