@@ -1,6 +1,10 @@
 """The offline planner on hand-written paraphrases of every task (issue 16).
 
-    .venv/bin/python benchmarks/paraphrases.py [--data benchmarks/data/paraphrases.yaml] [--tasks a,b]
+    .venv/bin/python benchmarks/paraphrases.py [--data benchmarks/data/paraphrases.yaml] [--tasks a,b] [--name paraphrases]
+
+Data sets (hand-written, each committed before the parser was tuned on it, see their headers):
+paraphrases.yaml (40 a task, 149 must-refuse), paraphrases_fresh.yaml (10 a task, 45),
+paraphrases_heldout.yaml (5 a task, 26; never used for tuning).
 
 For each task of the data file: its scene (variation, seed 0), the manual detector's context
 (the simulator's ground truth), and the plan of the task's own template instruction there:
@@ -12,7 +16,8 @@ the reference is not one). Each hand-written instruction is then planned in the 
 - wrong: a plan with other sub-goals (the worst outcome: something else would be done).
 Each must-refuse instruction must give a refused plan with a reason.
 
-Writes benchmarks/results/paraphrases.{json,md}: figures by task, every miss with its reason.
+Writes benchmarks/results/NAME.{json,md}: figures by task, every miss with its reason, the
+command and the machine.
 """
 
 from __future__ import annotations
@@ -20,6 +25,8 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shlex
+import sys
 import time
 from pathlib import Path
 
@@ -81,7 +88,7 @@ def run_task(world, planner: OfflinePlanner, name: str, spec: dict, refuse: list
             "refusals": refusals}
 
 
-def report(results: list[dict], elapsed_s: float) -> tuple[dict, str]:
+def report(results: list[dict], elapsed_s: float, data: Path | None = None) -> tuple[dict, str]:
     n = sum(r["n"] for r in results)
     correct = sum(r["correct"] for r in results)
     wrong = sum(r["wrong"] for r in results)
@@ -90,11 +97,15 @@ def report(results: list[dict], elapsed_s: float) -> tuple[dict, str]:
     summary = {"instructions": n, "correct": correct, "refused": n - correct - wrong, "wrong": wrong,
                "accuracy": correct / max(n, 1), "worst_task_accuracy": min(r["accuracy"] for r in results),
                "must_refuse": must, "refused_with_reason": refused, "elapsed_s": round(elapsed_s, 1),
-               "machine": platform.platform()}
+               "machine": f"{platform.platform()}, {platform.processor() or platform.machine()}",
+               "command": " ".join(shlex.quote(a) for a in [".venv/bin/python", "benchmarks/paraphrases.py", *sys.argv[1:]]),
+               "data": str(data) if data is not None else None}
     lines = [
         "# Offline planner on hand-written paraphrases (benchmarks/paraphrases.py)", "",
         f"Manual detector (ground truth), seed {SEED}, one scene a task; a paraphrase is correct when its "
         "sub-goals are those of the task's template instruction in that scene.", "",
+        f"Data: `{summary['data']}`. Command: `{summary['command']}`. Machine: {summary['machine']}; "
+        f"{summary['elapsed_s']} s.", "",
         f"**Overall: {correct}/{n} correct ({100 * summary['accuracy']:.1f}%), {wrong} wrong plans, "
         f"{n - correct - wrong} refused; worst task {100 * summary['worst_task_accuracy']:.1f}%; "
         f"must-refuse: {refused}/{must} refused with a reason.**", "",
@@ -121,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=DATA)
     ap.add_argument("--tasks", default="", help="comma-separated task names (default: every task in the data)")
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--name", default="paraphrases", help="the results' file name, without .json/.md")
     args = ap.parse_args(argv)
     data = yaml.safe_load(args.data.read_text())
     names = [t for t in args.tasks.split(",") if t] or list(data["tasks"])
@@ -132,11 +144,11 @@ def main(argv: list[str] | None = None) -> int:
         results = [run_task(world, planner, n, data["tasks"][n], data.get("refuse", {}).get(n, [])) for n in names]
     finally:
         world.close()
-    summary, md = report(results, time.time() - start)
+    summary, md = report(results, time.time() - start, args.data)
     args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(args.out / "paraphrases.json",
+    atomic_write_bytes(args.out / f"{args.name}.json",
                        json.dumps({"summary": summary, "tasks": results}, indent=1).encode())
-    atomic_write_bytes(args.out / "paraphrases.md", md.encode())
+    atomic_write_bytes(args.out / f"{args.name}.md", md.encode())
     print(md.split("\n## Misses")[0])
     return 0
 
