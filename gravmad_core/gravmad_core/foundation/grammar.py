@@ -563,6 +563,9 @@ def _clause_tail(c: _Cursor, cmd: Command) -> None:
             c.take("is")
             while c.peek() in POSTURES or c.peek() in ("sits", "lands", "ends", "up", "rests", "stands"):
                 c.next()
+            if c.peek() in ("open", "out", "shut", "closed") and c.peek(1) is None:
+                cmd.particles.append(c.next())  # 'pull the handle until it is open'
+                continue
             rel = "on" if c.take("cover") or c.take("covers") else ("to" if c.take("reaches") else _relation_word(c))
             if rel is None:
                 raise GrammarError(f"cannot read 'until {c.rest()}' in {cmd.text!r}")
