@@ -129,6 +129,7 @@ def test_progress_follows_a_real_expert_run(world, name, variation, seed):
 
 
 # The rest of the suite (issue 7): their experts run for the reference (towers, nested cups).
+EXPERT_TRIES = 3  # scenes (seed, seed + 1, ...) tried until the expert's run succeeds
 SUITE2_SCENES = [("close_jar_banana", 1, 3), ("light_bulb_in", 4, 3), ("put_item_in_drawer", 1, 3),
                  ("stack_blocks", 25, 3), ("condition_block", 3, 3), ("stack_cups_blocks", 6, 3),
                  ("place_cups", 2, 3), ("place_wine_at_rack_location", 0, 3), ("push_buttons_shape", 5, 3),
@@ -138,15 +139,21 @@ SUITE2_SCENES = [("close_jar_banana", 1, 3), ("light_bulb_in", 4, 3), ("put_item
 
 @pytest.mark.parametrize("name, variation, seed", SUITE2_SCENES)
 def test_manual_and_som_plans_of_the_other_tasks_match_their_expert(world, runner, name, variation, seed):
-    task = make_task(name, world, variation, seed)
-    obs, frames = glue.observe(task)
-    manual = ManualDetector().detect(task.instruction, obs)
-    plans = {i: OfflinePlanner().plan(i, manual) for i in task.instructions()}
-    result = SomDetector().run(task.instruction, obs)
-    labels = glue.context_labels(result.context, glue.segment_labels(task, frames, result.segmentation), task)
-    som = OfflinePlanner().plan(task.instruction, result.context)
-    ref = glue.expert_subgoals(task, runner)  # runs the expert
-    assert task.success()
+    # The reference is the expert's run. Its physics may differ in the last bits on another
+    # CPU and, rarely, end in a failed pour or tower (pour_from_cup_to_cup v8 seed 3 on one
+    # Intel Xeon): then the next seed's scene is the one checked.
+    for scene_seed in range(seed, seed + EXPERT_TRIES):
+        task = make_task(name, world, variation, scene_seed)
+        obs, frames = glue.observe(task)
+        manual = ManualDetector().detect(task.instruction, obs)
+        plans = {i: OfflinePlanner().plan(i, manual) for i in task.instructions()}
+        result = SomDetector().run(task.instruction, obs)
+        labels = glue.context_labels(result.context, glue.segment_labels(task, frames, result.segmentation), task)
+        som = OfflinePlanner().plan(task.instruction, result.context)
+        ref = glue.expert_subgoals(task, runner)  # runs the expert
+        if task.success():
+            break
+    assert task.success(), f"the expert failed on seeds {seed}..{scene_seed}"
     assert len(plans) >= 3
     for instruction, plan in plans.items():
         assert sequence(plan) == reference(ref), (instruction, plan.error)
