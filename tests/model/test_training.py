@@ -63,8 +63,8 @@ def test_train_validate_checkpoint_resume(tmp_path, recordings, capsys):
     assert [int(r["step"]) for r in rows] == [1, 2, 3, 4, 5]
 
 
-def _losses(run) -> list[str]:
-    return [r["loss"] for r in csv.DictReader(open(run / "log.csv"))]
+def _losses(run) -> list[float]:
+    return [float(r["loss"]) for r in csv.DictReader(open(run / "log.csv"))]
 
 
 def _checkpoint_step(run) -> int:
@@ -88,7 +88,10 @@ def test_a_killed_run_resumes_with_the_uninterrupted_losses(tmp_path, recordings
     killed_at = _checkpoint_step(tmp_path / "killed")
     assert 4 <= killed_at < 20
     train(load_train_config(config), resume=True)
-    assert _losses(tmp_path / "killed") == _losses(tmp_path / "whole")
+    # The same batches and noise give the same losses to float32 rounding: on some CPUs the
+    # BLAS sums in another order from run to run (seen in the 7th digit); a wrong batch or
+    # noise after the resume differs by percent.
+    assert _losses(tmp_path / "killed") == pytest.approx(_losses(tmp_path / "whole"), rel=1e-4)
 
 
 def test_a_run_killed_inside_a_checkpoint_save_resumes_from_the_previous_checkpoint(tmp_path, recordings, capsys):

@@ -104,3 +104,21 @@ def make_tiny_checkpoint(folder) -> str:
                                   contrastive_negatives=2), WORKSPACE.lower, WORKSPACE.upper)
     extra = {"train_config": {"num_points": 128}, "gravmap": dataclasses.asdict(GravMapConfig())}
     return str(save_checkpoint(folder, policy, extra=extra))
+
+
+def get_result(handle, timeout: float, what: str, ask_again_after: float = 3.0):
+    """The result response of an accepted goal, asked again every ``ask_again_after`` s while
+    unanswered: rclpy 7.1.6's ActionClient can lose the response when the executor thread takes
+    it before the request's future is registered (rclpy#1123), and Fast DDS may drop it just
+    after discovery. Asking for a result again is harmless: the server keeps it."""
+    deadline = time.monotonic() + timeout
+    futures = []
+    while time.monotonic() < deadline:
+        futures.append(handle.get_result_async())
+        again = min(deadline, time.monotonic() + ask_again_after)
+        while time.monotonic() < again:
+            done = next((f for f in futures if f.done()), None)
+            if done is not None:
+                return done.result()
+            time.sleep(0.02)
+    pytest.fail(f"timed out after {timeout} s waiting for {what} ({len(futures)} requests sent)")

@@ -24,7 +24,7 @@ from rclpy.action import ActionClient, ActionServer
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
-from ros_helpers import wait_for, wait_future
+from ros_helpers import get_result, wait_for, wait_future
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Header
 
@@ -284,7 +284,7 @@ def test_the_in_process_ports_and_the_graph_ports_make_the_same_calls(graph, rec
         time.sleep(1.0)  # the previous episode's last frames land before this one starts
         goal = RunEpisode.Goal(instruction=rec.instruction, seed=rec.seed, max_steps=rec.max_steps)
         handle = wait_future(client.send_goal_async(goal), 30.0, "goal acceptance")
-        result = wait_future(handle.get_result_async(), 300.0, "the replayed episode").result
+        result = get_result(handle, 300.0, "the replayed episode").result
         assert not replay.errors, replay.errors
         assert (result.success, result.message, result.steps) == \
             (rec.outcome.success, rec.outcome.reason, rec.outcome.steps)

@@ -14,7 +14,7 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from ros_helpers import send_goal, wait_for, wait_future
+from ros_helpers import get_result, send_goal, wait_for, wait_future
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
 
@@ -81,7 +81,7 @@ def test_executor_over_dds_and_clean_shutdown(graph, bringup) -> None:
         # Sent again while unanswered: the refused goals come first, just after discovery.
         handle = send_goal(action, goal, 20.0, "goal acceptance")
         assert handle.accepted
-        return wait_future(handle.get_result_async(), timeout, "the result").result
+        return get_result(handle, timeout, "the result").result
 
     q_start = joints[-1].copy()
     for goal, reason in ((_goal((1.5, 0.0, 0.2), top_down()), "outside the workspace"),
@@ -133,7 +133,7 @@ def test_executor_over_dds_and_clean_shutdown(graph, bringup) -> None:
     wait_for(lambda: "moving" in feedback, 30.0, "the motion to start")
     time.sleep(0.3)
     wait_future(handle.cancel_goal_async(), 10.0, "the cancel response")
-    outcome = wait_future(handle.get_result_async(), 30.0, "the cancelled result")
+    outcome = get_result(handle, 30.0, "the cancelled result")
     assert outcome.status == GoalStatus.STATUS_CANCELED and "canceled" in outcome.result.message
     time.sleep(1.0)  # position control brakes the arm to the hold target within this
     q_stop = joints[-1].copy()

@@ -10,7 +10,7 @@ import pytest
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from ros_helpers import send_goal, wait_for, wait_future
+from ros_helpers import get_result, send_goal, wait_for
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -116,7 +116,7 @@ def test_the_executor_refuses_and_counts_targets_outside_the_workspace(arm) -> N
         n = len(seen["executor"])
         handle = send_goal(action, goal, 20.0, "goal acceptance")  # the first, just after discovery
         assert handle.accepted
-        result = wait_future(handle.get_result_async(), 60.0, "the result").result
+        result = get_result(handle, 60.0, "the result").result
         wait_for(lambda: len(seen["executor"]) > n, 10.0, "the executor's status line")
         return result
 

@@ -20,7 +20,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
-from ros_helpers import call, wait_for, wait_future
+from ros_helpers import call, get_result, wait_for, wait_future
 from sensor_msgs.msg import JointState
 
 from gravmad_core.motion import panda
@@ -162,7 +162,7 @@ def test_a_slow_simulation_is_waited_for(graph) -> None:
     bridge, action, _ = _arm(graph, 0.2, arrival_timeout_s=arrival_s, gripper_timeout_s=gripper_s)
     ticks = bridge._tick_count
     handle = wait_future(action.send_goal_async(_goal((0.45, -0.1, 0.3), gripper_open=0.0)), 10.0, "acceptance")
-    result = wait_future(handle.get_result_async(), 90.0, "the result").result
+    result = get_result(handle, 90.0, "the result").result
     world_s = (bridge._tick_count - ticks) * CONTROL_DT
     assert result.success, result.message
     width = np.mean(joint_arrays(result.final_state, panda.FINGER_JOINT_NAMES)[0])
@@ -184,7 +184,7 @@ def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> N
     time.sleep(0.3)
     tick.cancel()  # the simulator freezes mid-motion: its clock stands still
     stalled = time.monotonic()
-    result = wait_future(handle.get_result_async(), 10.0, "the result").result
+    result = get_result(handle, 10.0, "the result").result
     assert not result.success
     assert result.message.startswith("the simulator stalled: its clock has not advanced"), result.message
     assert "while the arm moved" in result.message
@@ -199,5 +199,5 @@ def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> N
     # A goal while the simulator stands still: the wait for a fresh joint state names the stall.
     tick.cancel()
     handle = wait_future(action.send_goal_async(_goal((0.45, -0.1, 0.3), gripper_open=1.0)), 10.0, "acceptance")
-    result = wait_future(handle.get_result_async(), 10.0, "the result").result
+    result = get_result(handle, 10.0, "the result").result
     assert not result.success and result.message.startswith("the simulator stalled"), result.message
