@@ -3,6 +3,8 @@ and bad input (a refusal with a reason, never sub-goals, never an exception)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from foundation_helpers import BUTTON, context, obj
@@ -79,7 +81,7 @@ def test_pick_and_place_skills(kitchen):
     np.testing.assert_allclose(grasp.position, steak.position)
     assert (grasp.gripper_before, grasp.gripper_at, grasp.holding_after) == (1.0, 0.0, True)
     assert (release.gripper_before, release.gripper_at, release.holding_after) == (0.0, 1.0, False)
-    # beside: on the table, on the lateral side nearer the robot's midline, clear of the grill
+    # beside: on the table, towards -y (the experts' side), clear of the grill
     assert release.position[1] < grill.lower[1] - 0.1
     assert release.position[2] == pytest.approx(steak.extent[2] / 2 + PLACE_CLEARANCE)
     stack = PLANNER.plan("stack the small block on the red block", kitchen)
@@ -93,6 +95,27 @@ def test_pick_and_place_skills(kitchen):
     # "put it down to the side" replaces the set-down that "remove ... from" implies
     two = PLANNER.plan("remove the steak from the grill and set it down to the side", kitchen)
     assert [g.action for g in two.subgoals] == ["grasp", "place_beside"]
+
+
+def test_the_spot_beside_a_support_moves_with_it(kitchen):
+    """As the grill moves sideways the spot beside it follows in steps of the move; it switches
+    sides only where the preferred one leaves the workspace."""
+    def spot(dy: float) -> np.ndarray:
+        moved = dataclasses.replace(kitchen, objects=tuple(
+            dataclasses.replace(o, position=o.position + [0.0, dy, 0.0]) if o.name in ("grill", "steak") else o
+            for o in kitchen.objects))
+        return PLANNER.plan("take the steak off the grill", moved).subgoals[1].position
+
+    grill_y = kitchen.get("grill").position[1]
+    shifts = np.arange(-0.30, 0.30, 0.01) - grill_y  # the grill from y = -0.30 to 0.29
+    spots = np.array([spot(d) for d in shifts])
+    jumps = np.linalg.norm(np.diff(spots, axis=0), axis=1)
+    switched = np.flatnonzero(jumps > 0.03)
+    # Once: from the +y side to the -y one, where the -y spot comes into the workspace (y >= -0.5).
+    assert len(switched) == 1
+    before, after = spots[switched[0]], spots[switched[0] + 1]
+    assert before[1] > grill_y + shifts[switched[0]] and -0.5 <= after[1] < -0.49
+    assert np.all(jumps[jumps <= 0.03] == pytest.approx(0.01, abs=1e-6))
 
 
 def test_what_is_screwed_is_put_down_in_its_seat() -> None:

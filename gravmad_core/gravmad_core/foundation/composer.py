@@ -27,6 +27,7 @@ from .context import SceneContext, SceneObject, SubGoal, SubTask
 GRASP_DEPTH = 0.018  # the fingers close this far below an object's top face (not below its centre)
 PLACE_CLEARANCE = 0.01  # a released object's bottom starts this far above the surface
 BESIDE_CLEARANCE = 0.13  # gap between a support's edge and the spot "to the side" of it
+BESIDE_SIDE = -1.0  # "to the side" is towards -y (the robot's right), where this suite's experts set things down
 PULL_DISTANCE = 0.17  # how far a drawer is pulled out along its outward normal
 PULL_FOR_ITEM = 0.21  # ... when an item goes into it: room for the hand that holds the item over the tray
 FINGERTIP_REACH = 0.015  # closed fingertips reach this far beyond the grasp point (horizontal)
@@ -275,12 +276,13 @@ def offline_spec(subtask: SubTask, ctx: SceneContext, later: Sequence[SubTask] =
     if a == "pour":
         return TargetSpec(ref.name, "top", offset=(-POUR_BACK, 0.0, POUR_ABOVE), **g)
     if a == "place_beside":
-        # On the table beside the support, on the lateral side nearer the robot's midline
-        # (better reach), clear of the support's edge.
-        side = -1.0 if ref.position[1] >= 0 else 1.0
-        dy = side * (ref.extent[1] / 2 + BESIDE_CLEARANCE)
+        # On the table beside the support, clear of its edge: on the BESIDE_SIDE side, the other
+        # only where that spot leaves the workspace, so that the spot moves with the support
+        # (choosing the side nearer the robot's midline made it jump 56 cm as the support crossed it).
+        reach = ref.extent[1] / 2 + BESIDE_CLEARANCE
+        side = BESIDE_SIDE if WORKSPACE.contains(ref.position + [0.0, BESIDE_SIDE * reach, 0.0]) else -BESIDE_SIDE
         z = ctx.table_height + grasp_height(obj) + PLACE_CLEARANCE
-        return TargetSpec(ref.name, "center", offset=(0.0, dy, 0.0), z=z, **g)
+        return TargetSpec(ref.name, "center", offset=(0.0, side * reach, 0.0), z=z, **g)
     if a == "push_to":
         u = _horizontal_unit(ref.position - obj.position)
         if u is None:
