@@ -24,7 +24,7 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import GetParameters
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from ros_helpers import Graph, call, get_result, make_tiny_checkpoint, wait_for, wait_future
+from ros_helpers import Graph, call, make_tiny_checkpoint, wait_for, wait_future
 from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -176,7 +176,7 @@ def test_an_episode_runs_end_to_end_over_dds(procs, client) -> None:
     feedback: list[str] = []
     n = len(client.results)
     handle = client.goal(max_steps=2, feedback_callback=lambda f: feedback.append(f.feedback.stage))
-    outcome = get_result(handle, 180.0, "the episode's result")
+    outcome = wait_future(handle.get_result_async(), 180.0, "the episode's result")
     result = outcome.result
     # An untrained policy: the plumbing is under test, not success.
     assert result.message == "success" or result.message == "step limit" or "unreachable" in result.message, \
@@ -212,7 +212,7 @@ def test_bad_instructions_are_refused_and_the_arm_stays(procs, client) -> None:
     client.status_with("planner", "error: plan refused")
     bad_goal = RunEpisode.Goal(instruction=INSTRUCTION, task=TASK, seed=-1)
     handle = wait_future(client.action.send_goal_async(bad_goal), 20.0, "goal acceptance")
-    outcome = get_result(handle, 30.0, "the refused goal's result")
+    outcome = wait_future(handle.get_result_async(), 30.0, "the refused goal's result")
     assert outcome.status == GoalStatus.STATUS_ABORTED and outcome.result.message.startswith("refused: seed")
     client.arm_still_during(0.5)
     procs.assert_alive()
@@ -224,7 +224,7 @@ def test_a_new_instruction_preempts_the_running_episode(procs, client) -> None:
     wait_for(lambda: "gravmap" in feedback, 120.0, "the episode's loop to start")
     n = len(client.results)
     client.say(INSTRUCTION)
-    outcome = get_result(handle, 60.0, "the preempted result")
+    outcome = wait_future(handle.get_result_async(), 60.0, "the preempted result")
     assert outcome.status == GoalStatus.STATUS_ABORTED
     assert outcome.result.message == "preempted by a new instruction", outcome.result.message
     # The new instruction runs next, on the scene as it is.
@@ -344,14 +344,14 @@ def test_sim_bridge_restarted(procs, client) -> None:
     handle = client.goal(max_steps=5, feedback_callback=lambda f: feedback.append(f.feedback.stage))
     wait_for(lambda: "execute" in feedback, 120.0, "the episode's first execution")
     procs.kill("sim_bridge")
-    outcome = get_result(handle, 120.0, "the episode's end without the bridge")
+    outcome = wait_future(handle.get_result_async(), 120.0, "the episode's end without the bridge")
     assert not outcome.result.success and outcome.result.message, outcome.result.message
     procs.assert_alive("sim_bridge")
     client.status_with("policy", "error: episode failed")
     procs.start("sim_bridge")
     n = len(client.joints)
     wait_for(lambda: len(client.joints) > n + 10, 120.0, "joint states from the restarted bridge")
-    outcome = get_result(client.goal(max_steps=1), 180.0, "an episode after the restart")
+    outcome = wait_future(client.goal(max_steps=1).get_result_async(), 180.0, "an episode after the restart")
     assert outcome.result.steps == 1, outcome.result.message
     procs.assert_alive()
 
@@ -362,7 +362,7 @@ def test_executor_killed_mid_keypose(procs, client) -> None:
     wait_for(lambda: "execute" in feedback, 120.0, "the episode's first execution")
     procs.kill("executor")
     killed = time.monotonic()
-    outcome = get_result(handle, 60.0, "the episode's end without the executor")
+    outcome = wait_future(handle.get_result_async(), 60.0, "the episode's end without the executor")
     # Ended because the server went away (DDS notices a killed participant within its 20 s
     # lease), or, killed between two keyposes, was not there for the next one; not by the 60 s
     # execute_timeout_s of this graph.
@@ -371,7 +371,7 @@ def test_executor_killed_mid_keypose(procs, client) -> None:
                                            or "not available" in outcome.result.message), outcome.result.message
     procs.assert_alive("executor")
     procs.start("executor")
-    outcome = get_result(client.goal(max_steps=1), 180.0, "an episode after the restart")
+    outcome = wait_future(client.goal(max_steps=1).get_result_async(), 180.0, "an episode after the restart")
     assert outcome.result.steps == 1, outcome.result.message
     procs.assert_alive()
 
