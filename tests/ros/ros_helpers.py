@@ -61,22 +61,28 @@ def wait_future(future, timeout: float, what: str):
     return future.result()
 
 
-def send_goal(action, goal, timeout: float, what: str, resend_after: float = 3.0):
-    """The goal handle of the first answer to ``goal``, sent again every ``resend_after`` s
-    while unanswered: just after discovery Fast DDS may drop the server's response
-    (rmw_fastrtps#704, see gravmad_nodes.service_call). Only for goals that the server may
-    receive twice: ones it refuses, or runs again harmlessly."""
+def first_answer(send, timeout: float, what: str, again_after: float = 3.0):
+    """The result of the first of the futures ``send()`` returns to complete, ``send()`` called
+    again every ``again_after`` s while none has; fails the test after ``timeout`` s."""
     deadline = time.monotonic() + timeout
     futures = []
     while time.monotonic() < deadline:
-        futures.append(action.send_goal_async(goal))
-        resend = min(deadline, time.monotonic() + resend_after)
-        while time.monotonic() < resend:
+        futures.append(send())
+        again = min(deadline, time.monotonic() + again_after)
+        while time.monotonic() < again:
             done = next((f for f in futures if f.done()), None)
             if done is not None:
                 return done.result()
             time.sleep(0.02)
-    pytest.fail(f"timed out after {timeout} s waiting for {what} ({len(futures)} goals sent)")
+    pytest.fail(f"timed out after {timeout} s waiting for {what} ({len(futures)} requests sent)")
+
+
+def send_goal(action, goal, timeout: float, what: str):
+    """The goal handle of the first answer to ``goal``, sent again while unanswered: just after
+    discovery Fast DDS may drop the server's response (rmw_fastrtps#704, see
+    gravmad_nodes.service_call). Only for goals that the server may receive twice: ones it
+    refuses, or runs again harmlessly."""
+    return first_answer(lambda: action.send_goal_async(goal), timeout, what)
 
 
 def call(client, request, timeout: float, what: str):
@@ -106,19 +112,9 @@ def make_tiny_checkpoint(folder) -> str:
     return str(save_checkpoint(folder, policy, extra=extra))
 
 
-def get_result(handle, timeout: float, what: str, ask_again_after: float = 3.0):
-    """The result response of an accepted goal, asked again every ``ask_again_after`` s while
-    unanswered: rclpy 7.1.6's ActionClient can lose the response when the executor thread takes
-    it before the request's future is registered (rclpy#1123), and Fast DDS may drop it just
-    after discovery. Asking for a result again is harmless: the server keeps it."""
-    deadline = time.monotonic() + timeout
-    futures = []
-    while time.monotonic() < deadline:
-        futures.append(handle.get_result_async())
-        again = min(deadline, time.monotonic() + ask_again_after)
-        while time.monotonic() < again:
-            done = next((f for f in futures if f.done()), None)
-            if done is not None:
-                return done.result()
-            time.sleep(0.02)
-    pytest.fail(f"timed out after {timeout} s waiting for {what} ({len(futures)} requests sent)")
+def get_result(handle, timeout: float, what: str):
+    """The result response of an accepted goal, asked again while unanswered: rclpy 7.1.6's
+    ActionClient can lose the response when the executor thread takes it before the request's
+    future is registered (rclpy#1123), and Fast DDS may drop it just after discovery. Asking
+    for a result again is harmless: the server keeps it."""
+    return first_answer(handle.get_result_async, timeout, what)
