@@ -12,7 +12,7 @@ from gravmad_core.keyposes import (
     SubgoalError, SubgoalParams, discover_keyposes, discover_subgoal_keyposes, gripper_change, segment_episode,
     touch_change, touch_signal,
 )
-from gravmad_core.keyposes.subgoals import TOUCH_WINDOW, Segmentation
+from gravmad_core.keyposes.subgoals import PUSH_MIN_FRAMES, TOUCH_WINDOW, Segmentation, contact_starts
 from sim_bridge.expert import ExpertRunner
 from sim_bridge.recording import record_episode
 from sim_bridge.world.world import World
@@ -75,12 +75,39 @@ def test_a_touch_tasks_contact_that_ends_before_the_next_keypose_makes_a_subgoal
     touch[5:20, 0] = 0.011  # a slide_block push's friction, from well before the keypose at 15
     keyposes = [3, 15, 29]
     g = np.ones(30)
-    assert discover_subgoal_keyposes(keyposes, g, touch, "touch") == [15, 29]
+    assert discover_subgoal_keyposes(keyposes, g, touch, "touch") == [3, 15, 29]  # 3: the push starts there
     assert discover_subgoal_keyposes(keyposes, g, touch, "grasping") == [29]
-    touch[20:, 0] = 0.011  # the contact goes on to the next keypose: no sub-goal
-    assert discover_subgoal_keyposes(keyposes, g, touch, "touch") == [29]
+    touch[20:, 0] = 0.011  # the contact goes on to the next keypose: no sub-goal at 15
+    assert discover_subgoal_keyposes(keyposes, g, touch, "touch") == [3, 29]
     touch[:, 0] = 0.004  # within delta of zero all along: no contact
     assert discover_subgoal_keyposes(keyposes, g, touch, "touch") == [29]
+
+
+def test_a_touch_tasks_push_start_is_a_subgoal_and_a_press_approach_is_not():
+    """A push (slide_block's ~0.45 N friction from 3 frames after the keypose behind the block
+    to the push end) makes its contactless start keypose a sub-goal; the approach above a
+    button, whose press starts 4 frames before the press keypose (as measured), does not."""
+    T = 40
+    force = np.zeros((T, 2))
+    force[13:26, 0] = 0.45  # push: keyposes 10 (behind the block), 25 (push end), 39 (lift)
+    touch = touch_signal(force)
+    assert contact_starts(touch, 10, 25) and not contact_starts(touch, 25, 39)
+    assert discover_subgoal_keyposes([10, 25, 39], np.zeros(T), touch, "touch") == [10, 25, 39]
+    assert discover_subgoal_keyposes([10, 25, 39], np.zeros(T), touch, "grasping") == [39]
+    press = np.zeros((T, 2))
+    press[21:, 0] = 3.8  # press: keyposes 10 (above the cap), 25 (pressed)
+    touch = touch_signal(press)
+    assert not contact_starts(touch, 10, 25)
+    assert discover_subgoal_keyposes([10, 25], np.zeros(T), touch, "touch") == [25]
+
+
+@pytest.mark.parametrize("frames", [PUSH_MIN_FRAMES - 1, PUSH_MIN_FRAMES])
+def test_push_start_needs_push_min_frames_in_contact(frames):
+    touch = np.zeros((30, 2))
+    touch[21 - frames:21, 1] = 0.011
+    assert contact_starts(touch, 5, 20) == (frames >= PUSH_MIN_FRAMES)
+    touch[5] = 0.011  # in contact at the keypose already: not a start
+    assert not contact_starts(touch, 5, 20)
 
 
 @settings(max_examples=30, deadline=None)
@@ -173,12 +200,17 @@ def test_grasping_subgoals_are_grasp_and_release(demos):
         assert all(min(abs(k - c) for c in changes) <= 2 for k in seg.subgoals)
 
 
-def test_push_tasks_end_their_push_at_a_subgoal(demos):
+def test_push_tasks_start_and_end_their_push_at_a_subgoal(demos):
     low, seg = demos["close_drawer"]
-    assert _contact(low, seg.keyposes[-1]) and seg.subgoals[-1] == seg.keyposes[-1]
+    pushed = seg.keyposes[-1]
+    assert _contact(low, pushed) and seg.subgoals[-1] == pushed
+    start = seg.keyposes[-2]  # out in front of the handle: the push starts there
+    assert not _contact(low, start) and seg.subgoals == [start, pushed]
     low, seg = demos["slide_block_to_color_target"]
     pushing = [k for k in seg.keyposes if _contact(low, k)]
     assert len(pushing) == 1 and seg.keyposes.index(pushing[0]) == len(seg.keyposes) - 2  # push end, then lift
-    assert seg.subgoals == [pushing[0], seg.keyposes[-1]]  # the push end (its contact ends), the lift
-    assert all(not _contact(low, k) for k in seg.keyposes[:-2])  # approach keyposes are never sub-goals
-    assert not set(seg.keyposes[:-2]) & set(seg.subgoals)
+    start = seg.keyposes[-3]  # down behind the block
+    # the push start, the push end (its contact ends), the lift
+    assert seg.subgoals == [start, pushing[0], seg.keyposes[-1]]
+    assert all(not _contact(low, k) for k in seg.keyposes[:-2])
+    assert not set(seg.keyposes[:-3]) & set(seg.subgoals)  # the approach above the block is no sub-goal

@@ -28,13 +28,23 @@ finger in newtons; it saturates at the finger motor force (40 N) while squeezing
   a steady ~0.45 N friction force (0.011 on this scale), so its push end changed the signal
   on arrival in only 6 of 20 demos.
 
-Departure from Algorithm 4, for touch tasks only: a keypose is also a sub-goal when the
-contact held at it ends before the next keypose (`contact_ends`: touch above `delta` at the
-keypose, within `delta` of zero at the next). In a touch task the contact is the task; the
-keypose where it ends is where the push or press did its work (the slide_block push end in
-19 of 20 demos, benchmarks/keyposes_subgoals.py). Without it the push end was a sub-goal in
-a third of the demos, while the composer always plans it: the policy was trained on the lift
-above the push end and failed every slide_block episode at the composer's sub-goal.
+Departures from Algorithm 4, for touch tasks only (in a touch task the contact is the task):
+  - a keypose is a sub-goal when the contact held at it ends before the next keypose
+    (`contact_ends`: touch above `delta` at the keypose, within `delta` of zero at the next):
+    where a push or press did its work (the slide_block push end in 19 of 20 demos,
+    benchmarks/keyposes_subgoals.py). Without it the push end was a sub-goal in a third of
+    the demos while the composer always plans it, and the policy failed every slide_block
+    episode at the composer's sub-goal;
+  - a keypose is a sub-goal when a push starts from it (`contact_starts`: no contact at the
+    keypose, contact over at least PUSH_MIN_FRAMES frames up to the next keypose): the spot
+    behind the block, or in front of the drawer's handle, that the push needs. Without it the
+    policy, whose keypose is an offset from the current sub-goal, went straight to the push end
+    and never pushed (0% on slide_block). A press is no push start: its contact is made on
+    arrival, in the braking phase. Frames above `delta` from a contactless keypose to the next,
+    on recorded demos: presses 3-5 (53 presses of push_buttons, push_button_light,
+    push_buttons_shape: 12 at 3, 33 at 4, 8 at 5), pushes 8-22 (20 slide_block pushes 8-16, 6
+    close_drawer pushes 13-22). PUSH_MIN_FRAMES = 7 is more than the 6-frame braking phase
+    (TOUCH_WINDOW), 2 frames above the longest press and 1 below the shortest push.
 """
 
 from __future__ import annotations
@@ -51,6 +61,7 @@ TOUCH_DELTA = 0.005  # tolerance on the touch signal (paper hyper-parameter tabl
 GRIPPER_THRESHOLD = 4  # frames (paper hyper-parameter table)
 TOUCH_FULL_SCALE_N = 40.0  # N: the simulated fingers' motor force, where a squeeze saturates
 TOUCH_WINDOW = 6  # frames of the touch signal's moving average (20 Hz: 0.3 s)
+PUSH_MIN_FRAMES = 7  # frames in contact after a contactless keypose that make it a push start (see above)
 KINDS = ("grasping", "touch")  # sim_bridge.tasks.TaskKind values
 
 
@@ -67,9 +78,10 @@ class SubgoalParams:
     gripper_threshold: int = GRIPPER_THRESHOLD
     touch_full_scale: float = TOUCH_FULL_SCALE_N
     touch_window: int = TOUCH_WINDOW
+    push_min_frames: int = PUSH_MIN_FRAMES
 
     def __post_init__(self) -> None:
-        for name in ("touch_threshold", "gripper_threshold", "touch_window"):
+        for name in ("touch_threshold", "gripper_threshold", "touch_window", "push_min_frames"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
         if not (self.delta > 0 and self.touch_full_scale > 0):
@@ -119,13 +131,22 @@ def contact_ends(touch: np.ndarray, k: int, k_next: int, delta: float = TOUCH_DE
     return bool(np.max(touch[k]) > delta and np.max(touch[k_next]) <= delta)
 
 
+def contact_starts(touch: np.ndarray, k: int, k_next: int, delta: float = TOUCH_DELTA,
+                   min_frames: int = PUSH_MIN_FRAMES) -> bool:
+    """Whether a push starts at frame k: no contact there (the touch signal within `delta` of
+    zero on every finger) and contact (above `delta` on a finger) in at least `min_frames` of
+    the frames after it up to k_next."""
+    touching = np.max(touch[k + 1:k_next + 1], axis=1) > delta
+    return bool(np.max(touch[k]) <= delta and np.count_nonzero(touching) >= min_frames)
+
+
 def discover_subgoal_keyposes(keyposes: Sequence[int], gripper_open: np.ndarray, touch: np.ndarray,
                               kind: str, params: SubgoalParams = SubgoalParams()) -> list[int]:
     """Algorithm 4: the sub-goal keyposes (frame indices, ascending) among `keyposes`.
 
     gripper_open: (T,) 1 open / 0 closed; touch: (T, F) the touch signal (`touch_signal`);
-    kind: 'touch' (touch without grasping: touch changes, and contacts that end before the
-    next keypose) or 'grasping'. The last keypose is always a sub-goal (once, even when it
+    kind: 'touch' (touch without grasping: touch changes, contacts that end before the next
+    keypose and pushes that start) or 'grasping'. The last keypose is always a sub-goal (once, even when it
     passed the test itself).
     """
     if kind not in KINDS:
@@ -135,7 +156,9 @@ def discover_subgoal_keyposes(keyposes: Sequence[int], gripper_open: np.ndarray,
     subgoals = []
     for k, k_next in zip(keyposes, [*keyposes[1:], None]):
         touched = touch_change(touch, k, params.touch_threshold, params.delta) or (
-            kind == "touch" and k_next is not None and contact_ends(touch, k, k_next, params.delta))
+            kind == "touch" and k_next is not None
+            and (contact_ends(touch, k, k_next, params.delta)
+                 or contact_starts(touch, k, k_next, params.delta, params.push_min_frames)))
         if touched or (kind == "grasping" and gripper_change(gripper_open, k, params.gripper_threshold)):
             subgoals.append(int(k))
     if subgoals[-1:] != [keyposes[-1]]:
