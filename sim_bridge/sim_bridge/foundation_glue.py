@@ -18,7 +18,7 @@ from gravmad_core.foundation.context import CameraView, GroundTruthObject, Obser
 from gravmad_core.foundation.som import Segmentation
 from gravmad_core.foundation.vocabulary import kind_for_name
 
-from .tasks import CORE_TASKS, Task, TaskKind
+from .tasks import CORE_TASKS, Task, TaskKind, Waypoint
 from .tasks.blocks import ConditionBlock, StackBlocks
 from .tasks.bulb import LightBulbIn
 from .tasks.button_shapes import PushButtonsShape
@@ -127,11 +127,11 @@ def _objects_acted_on(task: Task) -> list[tuple[str, str | None]]:
         return [(f"button_{c}", None) for c in colors]
     if isinstance(task, _DrawerTask):
         handle = f"cabinet/drawer_{task.drawer}/handle"
-        return [(handle, None)] if task.kind is TaskKind.TOUCH else [(handle, None), (handle, None)]
+        return [(handle, None), (handle, None)]  # grasp and pull, or push_start and push_shut
     if isinstance(task, _GrillTask):
         return [(task.meat, None), (task.meat, "grill")]
     if isinstance(task, SlideBlockToColorTarget):
-        return [("block", f"target_{task.color}")]
+        return [("block", f"target_{task.color}")] * 2  # push_start, push_to
     raise TypeError(f"no reference sub-goals for task {task.name}")
 
 
@@ -142,7 +142,10 @@ def expert_subgoals(task: Task, runner=None, on_tick=lambda: None) -> list[Refer
     foundation stage's tasks (STATIC_TASKS), whose experts read the scene only at the start,
     from the waypoints without running them: a waypoint is a sub-goal when the gripper
     changes there (grasping tasks) or when contact with a new set of objects starts there (a
-    straight-line move allowed to touch them). The other tasks' experts run in the task's
+    straight-line move allowed to touch them); in touch tasks, the waypoint a push starts
+    from is one too (`_pushes`; as keyposes.subgoals.contact_starts), with the push's gripper
+    before and at it (the fingers must be closed there; close_drawer's close on arrival). The
+    other tasks' experts run in the task's
     world with `runner` (an ExpertRunner; ExpertFailed passes through; `on_tick` as in
     ExpertRunner.run), and their sub-goals are where the gripper changes (grasping tasks),
     a closing in free air counting at the contact that follows it (a press), or where a
@@ -153,19 +156,29 @@ def expert_subgoals(task: Task, runner=None, on_tick=lambda: None) -> list[Refer
         return _run_subgoals(task, runner, on_tick)
     out: list[tuple[np.ndarray, float, float]] = []
     gripper, allowed = 1.0, ()
+    previous = None
     for wp in task.expert():
         if wp.recovery:
             continue
         g = 1.0 if wp.gripper == "open" else 0.0
         gripper_change = task.kind is TaskKind.GRASPING and g != gripper
         contact = wp.motion == "linear" and bool(wp.allowed) and set(wp.allowed) != set(allowed)
+        if task.kind is TaskKind.TOUCH and contact and previous is not None and _pushes(previous, wp):
+            out.append((np.asarray(previous.position, dtype=float), g, g))
         if gripper_change or contact:
             out.append((np.asarray(wp.position, dtype=float), gripper, g))
-        gripper, allowed = g, wp.allowed
+        gripper, allowed, previous = g, wp.allowed, wp
     names = _objects_acted_on(task)
     if len(names) != len(out):
         raise RuntimeError(f"{task.name}: {len(out)} expert sub-goals but {len(names)} objects")
     return [ReferenceSubGoal(pos, before, at, o, r) for (pos, before, at), (o, r) in zip(out, names)]
+
+
+def _pushes(start: Waypoint, end: Waypoint) -> bool:
+    """Whether a move into contact is a push (along the table, or a drawer's normal) rather
+    than a press (down onto a button): more horizontal than vertical."""
+    d = np.subtract(end.position, start.position)
+    return bool(np.linalg.norm(d[:2]) > abs(d[2]))
 
 
 def _run_subgoals(task: Task, runner, on_tick) -> list[ReferenceSubGoal]:
@@ -181,7 +194,7 @@ def _run_subgoals(task: Task, runner, on_tick) -> list[ReferenceSubGoal]:
 
     runner.run_waypoints(task, recorded(), on_tick)
     out: list[tuple[np.ndarray, float, float]] = []
-    gripper, allowed, pending = 1.0, (), False
+    gripper, allowed, pending, previous = 1.0, (), False, None
     for wp in done:
         if wp.recovery:
             continue
@@ -189,6 +202,8 @@ def _run_subgoals(task: Task, runner, on_tick) -> list[ReferenceSubGoal]:
         pos = np.asarray(wp.position, dtype=float)
         contact = wp.motion == "linear" and bool(wp.allowed) and set(wp.allowed) != set(allowed)
         if task.kind is TaskKind.TOUCH:
+            if contact and previous is not None and _pushes(previous, wp):
+                out.append((np.asarray(previous.position, dtype=float), g, g))
             if contact:
                 out.append((pos, gripper, g))
         elif g != gripper and g == 0.0 and not wp.allowed:
@@ -199,7 +214,7 @@ def _run_subgoals(task: Task, runner, on_tick) -> list[ReferenceSubGoal]:
         elif isinstance(task, PourFromCupToCup) and g == 0.0 and wp.motion == "linear" and not wp.allowed \
                 and len(out) == 1:
             out.append((pos, 0.0, 0.0))  # tipped over the target
-        gripper, allowed = g, wp.allowed
+        gripper, allowed, previous = g, wp.allowed, wp
     if len(names) != len(out):
         raise RuntimeError(f"{task.name}: {len(out)} expert sub-goals but {len(names)} objects")
     return [ReferenceSubGoal(pos, before, at, o, r) for (pos, before, at), (o, r) in zip(out, names)]

@@ -9,7 +9,9 @@ import time
 
 import numpy as np
 import pytest
+from foundation_helpers import context, obj
 
+from gravmad_core.foundation.composer import TargetSpec
 from gravmad_core.foundation.llm import LlmClient, LlmConfig, LlmError
 from gravmad_core.foundation.llm_backend import LlmPlanner
 from gravmad_core.foundation.planner import OfflinePlanner
@@ -75,6 +77,32 @@ def test_invalid_json_is_sent_back_and_retried(llm_server, buttons):
     retry = llm_server.requests[1]["messages"]
     assert retry[-2]["role"] == "assistant" and retry[-2]["content"].startswith("Sure!")
     assert "not valid" in retry[-1]["content"]
+
+
+def test_a_push_without_its_push_start_is_sent_back_and_the_plans_agree(llm_server):
+    """The model must plan a push as the offline planner does, push_start then push_to; the
+    composer answers put it where the offline composer does."""
+    scene = context(obj("block", "block", (0.47, 0.0, 0.025), (0.05, 0.05, 0.05)),
+                    obj("target_blue", "target", (0.47, 0.15, 0.0005), (0.1, 0.1, 0.001), "blue"))
+    instruction = "slide the block onto the blue target"
+    offline = OfflinePlanner().plan(instruction, scene)
+    push = {"action": "push_to", "object": "block", "reference": "target_blue", "text": "push the block onto it"}
+    start = {"action": "push_start", "object": "block", "reference": "target_blue", "text": "get behind the block"}
+    composed = [TargetSpec("block", offset=(0.0, -0.067, 0.0), gripper_before=0, gripper_at=0),
+                TargetSpec("target_blue", direction="toward", toward="block", distance=0.037, z=0.025,
+                           gripper_before=0, gripper_at=0)]
+    llm_server.script = [("content", json.dumps({"subtasks": [push], "refusal": None})),
+                         ("content", json.dumps({"subtasks": [start, push], "refusal": None}))] + [
+        ("content", json.dumps({"object": c.object, "anchor": c.anchor, "offset_m": c.offset, "direction": c.direction,
+                                "toward": c.toward, "distance_m": c.distance, "z_m": c.z, "gripper_before": 0,
+                                "gripper_at": 0})) for c in composed]
+    plan = LlmPlanner(client(llm_server, max_retries=1), fallback=None).plan(instruction, scene)
+    assert plan.ok, plan.error
+    assert "push_start" in llm_server.requests[1]["messages"][-1]["content"]  # the reason went back
+    assert [g.action for g in plan.subgoals] == [g.action for g in offline.subgoals] == ["push_start", "push_to"]
+    for a, b in zip(plan.subgoals, offline.subgoals):
+        np.testing.assert_allclose(a.position, b.position, atol=1e-9)
+        assert (a.gripper_before, a.gripper_at) == (b.gripper_before, b.gripper_at)
 
 
 @pytest.mark.parametrize("bad", [

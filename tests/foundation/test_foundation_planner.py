@@ -11,11 +11,12 @@ from foundation_helpers import BUTTON, context, obj
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gravmad_core.foundation.composer import (DRAWER_DROP_OUT, DRAWER_DROP_SHIFT, GRASP_DEPTH, NEST_GAP, NEST_RISE,
-                                             PLACE_CLEARANCE, PULL_DISTANCE, PULL_FOR_ITEM, SEAT_CLEARANCE, SEAT_DEPTHS,
-                                             TargetSpec, grasp_height, realize)
+from gravmad_core.foundation.composer import (DRAWER_DROP_OUT, DRAWER_DROP_SHIFT, FINGER_HALF_THICKNESS, GRASP_DEPTH,
+                                             NEST_GAP, NEST_RISE, PLACE_CLEARANCE, PULL_DISTANCE, PULL_FOR_ITEM,
+                                             PUSH_RUN_UP, PUSH_SHUT_STANDOFF, SEAT_CLEARANCE, SEAT_DEPTHS, TargetSpec,
+                                             grasp_height, realize)
 from gravmad_core.foundation.context import SubTask
-from gravmad_core.foundation.planner import OfflinePlanner
+from gravmad_core.foundation.planner import OfflinePlanner, PlanningError, check_pushes
 
 PLANNER = OfflinePlanner()
 
@@ -90,8 +91,16 @@ def test_pick_and_place_skills(kitchen):
     held = block_blue.upper[2] - GRASP_DEPTH - block_blue.lower[2]
     assert stack.subgoals[1].position[2] == pytest.approx(kitchen.get("block_red").upper[2] + held + PLACE_CLEARANCE)
     slide = PLANNER.plan("slide the red block onto the green target", kitchen)
-    # the push ends with the fingers behind the block's far side when it covers the target
-    np.testing.assert_allclose(slide.subgoals[0].position, [0.55 - 0.025 - 0.012, -0.20, 0.025])
+    assert [(g.action, g.gripper_before, g.gripper_at, g.holding_after) for g in slide.subgoals] == [
+        ("push_start", 0.0, 0.0, False), ("push_to", 0.0, 0.0, False)]
+    # the push starts behind the block, on its side away from the target, at its centre's height ...
+    block = kitchen.get("block_red").position
+    u = np.array([0.55, -0.20, 0.0]) - [block[0], block[1], 0.0]
+    u /= np.linalg.norm(u)
+    back = 0.025 + FINGER_HALF_THICKNESS + PUSH_RUN_UP  # along an axis: the block's half size
+    np.testing.assert_allclose(slide.subgoals[0].position, block - back * u, atol=1e-9)
+    # ... and ends with the fingers behind the block's far side when it covers the target
+    np.testing.assert_allclose(slide.subgoals[1].position, [0.55 - 0.025 - 0.012, -0.20, 0.025])
     # "put it down to the side" replaces the set-down that "remove ... from" implies
     two = PLANNER.plan("remove the steak from the grill and set it down to the side", kitchen)
     assert [g.action for g in two.subgoals] == ["grasp", "place_beside"]
@@ -281,11 +290,13 @@ def three_drawers():
 def test_coordinated_actions_are_planned_in_order(three_drawers, text):
     plan = PLANNER.plan(text, three_drawers)
     assert [(g.action, g.object) for g in plan.subgoals] == [
-        ("grasp", "handle_top"), ("pull_open", "handle_top"), ("push_shut", "handle_top")], plan.error
-    # the push starts from where the pull left the drawer and ends near the closed handle
+        ("grasp", "handle_top"), ("pull_open", "handle_top"), ("push_start", "handle_top"),
+        ("push_shut", "handle_top")], plan.error
+    # the push starts in front of where the pull left the handle and ends near the closed handle
     closed = three_drawers.get("handle_top").position
     assert plan.subgoals[1].position[1] == pytest.approx(closed[1] - PULL_DISTANCE)
-    assert abs(plan.subgoals[2].position[1] - closed[1]) < 0.03
+    assert plan.subgoals[2].position[1] == pytest.approx(closed[1] - PULL_DISTANCE - PUSH_SHUT_STANDOFF)
+    assert abs(plan.subgoals[3].position[1] - closed[1]) < 0.03
 
 
 @pytest.mark.parametrize("text, reason", [
@@ -327,3 +338,21 @@ def test_an_ambiguous_object_on_a_support_is_refused(kitchen):
                                         category="meat"))
     plan = PLANNER.plan("take the meat off the grill", two)
     assert not plan.ok and "ambiguous" in plan.error
+
+
+def _pushing(*steps: tuple[str, str, str | None]) -> list[SubTask]:
+    return [SubTask(a, o, r, f"{a} {o}") for a, o, r in steps]
+
+
+def test_every_push_starts_at_its_push_start():
+    """The check both backends' plans pass: a push right after the push_start of the same
+    object and reference, and a push_start followed by its push."""
+    check_pushes(_pushing(("push_start", "block", "target"), ("push_to", "block", "target")))
+    check_pushes(_pushing(("push_start", "handle", None), ("push_shut", "handle", None)))
+    for steps in [(("push_to", "block", "target"),),  # no push_start: the policy would skip the run-up
+                  (("push_start", "block", "target_2"), ("push_to", "block", "target")),
+                  (("push_start", "block", "target"), ("press", "button", None), ("push_to", "block", "target")),
+                  (("push_start", "handle", None),),
+                  (("push_shut", "handle", None), ("push_start", "handle", None))]:
+        with pytest.raises(PlanningError, match="push_start"):
+            check_pushes(_pushing(*steps))

@@ -13,8 +13,11 @@ from gravmad_core.foundation.planner import OfflinePlanner
 from gravmad_core.foundation.progress import ProgressTracker
 from gravmad_core.foundation.som import segment
 from sim_bridge import foundation_glue as glue
+from gravmad_core.keyposes import segment_episode
 from sim_bridge.expert import ExpertRunner
+from sim_bridge.recording import record_episode
 from sim_bridge.tasks import make_task
+from sim_bridge.world.world import World
 
 # (task, variation, seed): seeds unlike the benchmark's (1000+)
 SCENES = [("open_drawer", 2, 3), ("slide_block_to_color_target", 1, 3), ("push_buttons", 47, 3),
@@ -126,6 +129,29 @@ def test_progress_follows_a_real_expert_run(world, name, variation, seed):
     assert task.success() and tracker.done
     assert [i for i, _ in advanced] == list(range(1, len(plan.subgoals) + 1))
     assert [h for _, h in advanced] == [g.holding_after for g in plan.subgoals]
+
+
+@pytest.mark.parametrize("name, variation, seed", [("slide_block_to_color_target", 1, 3),
+                                                   ("slide_block_to_color_target", 2, 4), ("close_drawer", 2, 5)])
+def test_push_start_is_where_the_recorded_push_starts(runner, name, variation, seed):
+    """The composer's push_start against the demo: the sub-goal keypose from which the push
+    starts (keyposes.subgoals.contact_starts) is within 1 cm of it, and the plan's sub-goals
+    are the demo's sub-goals one to one (slide_block's last: the lift after the push)."""
+    world = World(("front",), 16)
+    try:
+        task = make_task(name, world, variation, seed)
+        obs, _ = glue.observe(task)
+        plan = OfflinePlanner().plan(task.instruction, ManualDetector().detect(task.instruction, obs))
+        episode, why = record_episode(world, runner, name, variation, seed)
+    finally:
+        world.close()
+    assert episode is not None, why
+    low = episode.low_dim
+    seg = segment_episode(low["gripper_open"], low["joint_velocities"], low["touch_force"], episode.meta["kind"])
+    assert [g.action for g in plan.subgoals] == ["push_start", "push_to" if name.startswith("slide") else "push_shut"]
+    assert len(seg.subgoals) == len(plan.subgoals) + int(name.startswith("slide"))
+    for goal, k in zip(plan.subgoals, seg.subgoals):
+        assert np.linalg.norm(goal.position - low["ee_position"][k]) <= 0.01, goal.text
 
 
 # The rest of the suite (issue 7): their experts run for the reference (towers, nested cups).

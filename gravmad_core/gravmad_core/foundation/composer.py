@@ -33,6 +33,11 @@ PULL_FOR_ITEM = 0.21  # ... when an item goes into it: room for the hand that ho
 FINGERTIP_REACH = 0.015  # closed fingertips reach this far beyond the grasp point (horizontal)
 SHUT_MARGIN = 0.01  # push a drawer in to this far from fully closed (the cabinet stops the rest)
 FINGER_HALF_THICKNESS = 0.012  # closed fingers' half size along a push
+# Where a push starts (the slide_block and close_drawer experts' spots): the fingers' centre
+# this far behind the object's near side, so that they come up to it at speed along the push ...
+PUSH_RUN_UP = 0.03
+# ... or this far out along a drawer's outward normal from its handle.
+PUSH_SHUT_STANDOFF = 0.08
 CLOSED_OPENING = 0.02  # a drawer out by less than this counts as closed
 NEST_GAP = 0.025  # a cup going into another is let go with its bottom this far above where it comes to rest
 NEST_RISE = 0.028  # a cup nested in another stands this much higher than it (the task suite's cups)
@@ -62,6 +67,7 @@ ACTIONS: dict[str, tuple[float, float, bool]] = {
     "place_beside": (0.0, 1.0, False),
     "place_in": (0.0, 1.0, False),
     "pull_open": (0.0, 1.0, False),  # pulled with closed fingers, released on arrival
+    "push_start": (0.0, 0.0, False),  # where a push_shut or push_to starts, fingers closed
     "push_shut": (0.0, 0.0, False),
     "push_to": (0.0, 0.0, False),
     "pour": (0.0, 0.0, True),  # tipped over the target, still held
@@ -242,6 +248,9 @@ def offline_spec(subtask: SubTask, ctx: SceneContext, later: Sequence[SubTask] =
         for_item = any(t.action == "place_in" and t.reference == obj.name for t in later)
         return TargetSpec(obj.name, "center", direction="outward", distance=PULL_FOR_ITEM if for_item else PULL_DISTANCE,
                           **g)
+    if a == "push_start" and ref is None:
+        # in front of a drawer's handle: the start of its push_shut
+        return TargetSpec(obj.name, "center", direction="outward", distance=PUSH_SHUT_STANDOFF, **g)
     if a == "push_shut":
         _, opening = drawer_state(obj, ctx)
         if opening < CLOSED_OPENING:
@@ -283,13 +292,17 @@ def offline_spec(subtask: SubTask, ctx: SceneContext, later: Sequence[SubTask] =
         side = BESIDE_SIDE if WORKSPACE.contains(ref.position + [0.0, BESIDE_SIDE * reach, 0.0]) else -BESIDE_SIDE
         z = ctx.table_height + grasp_height(obj) + PLACE_CLEARANCE
         return TargetSpec(ref.name, "center", offset=(0.0, side * reach, 0.0), z=z, **g)
-    if a == "push_to":
-        u = _horizontal_unit(ref.position - obj.position)
+    if a in ("push_start", "push_to"):
+        u = _horizontal_unit(ref.position - obj.position)  # the push's direction
         if u is None:
             raise ComposeError(f"{obj.name} is on {ref.name} already")
+        behind = _extent_along(obj, u) + FINGER_HALF_THICKNESS
+        if a == "push_start":
+            # behind the object on the side away from the reference, at its centre's height
+            return TargetSpec(obj.name, "center", offset=tuple((-(behind + PUSH_RUN_UP) * u).tolist()), **g)
         # The fingers stop behind the object's far side when it covers the target centre.
-        return TargetSpec(ref.name, "center", direction="toward", toward=obj.name,
-                          distance=_extent_along(obj, u) + FINGER_HALF_THICKNESS, z=float(obj.position[2]), **g)
+        return TargetSpec(ref.name, "center", direction="toward", toward=obj.name, distance=behind,
+                          z=float(obj.position[2]), **g)
     raise ComposeError(f"no skill for {a!r}")
 
 

@@ -24,7 +24,7 @@ from .composer import ACTIONS, TargetSpec, realize
 from .context import Plan, SceneContext, SubGoal, SubTask
 from .instruction import InstructionError, check_instruction
 from .llm import LlmClient, LlmError
-from .planner import OfflinePlanner, Planner, check_subtask
+from .planner import OfflinePlanner, Planner, check_pushes, check_subtask
 from .prompts import (
     COMPOSER_EXAMPLES,
     COMPOSER_SYSTEM,
@@ -90,6 +90,7 @@ def _planner_answer(data: object, ctx: SceneContext) -> PlannerAnswer:
                 raise ValueError(f"{name!r} is not an object of the scene; objects: {sorted(names)}")
         # the offline planner's own checks (PlanningError is a ValueError: the reason goes back to the model)
         check_subtask(t.action, ctx.get(t.object), ctx.get(t.reference) if t.reference is not None else None)
+    check_pushes([SubTask(t.action, t.object, t.reference, t.text) for t in answer.subtasks])
     return answer
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -287,7 +288,9 @@ class OfflinePlanner:
                         state.tower_top = obj
             previous = objects
             previous_kind = objects[0].kind if cmd.object.kind != "one" else previous_kind
-        return _tidy(steps), notes
+        subtasks = _tidy(steps)
+        check_pushes(subtasks)
+        return subtasks, notes
 
     def _ground(self, cmd: Command, after: Command | None, resolver: Resolver, previous: list[SceneObject],
                 previous_kind: str | None, state: _PlanState) -> tuple[list[SceneObject], SceneObject | None]:
@@ -475,7 +478,7 @@ class OfflinePlanner:
             if wants_open:
                 return [("grasp", handle, None, False), ("pull_open", handle, None, False)]
             if wants_close:
-                return [("push_shut", handle, None, False)]
+                return [("push_start", handle, None, False), ("push_shut", handle, None, False)]
             raise PlanningError(f"{cmd.text!r}: say whether the drawer should be opened or shut")
         if verb == "grasp" and dest is None and cmd.source is None:
             return [("grasp", resolver.handle_of(o) if drawer_like else o, None, False)]
@@ -498,7 +501,7 @@ class OfflinePlanner:
                     or (verb == "move" and dest is not None and dest.kind == "target"):
                 if dest is None:
                     raise PlanningError(f"{cmd.text!r}: slide it to what?")
-                return [("push_to", o, dest, False)]
+                return [("push_start", o, dest, False), ("push_to", o, dest, False)]
             steps = [] if held is o else [("grasp", o, None, False)]
             if dest is o and cmd.destination is not None and cmd.destination.pronoun and o.name in support:
                 dest = support[o.name]  # 'lift the steak off the grill and set it down next to it': the grill
@@ -572,6 +575,26 @@ def check_subtask(action: str, o: SceneObject, ref: SceneObject | None) -> None:
         raise PlanningError(f"only a {' or '.join(CONTAINERS)} holds liquid to pour, into another one")
 
 
+PUSHES = ("push_to", "push_shut")  # each starts at a push_start of the same object and reference
+
+
+def check_pushes(subtasks: Sequence[SubTask]) -> None:
+    """What no plan may hold, whichever backend wrote it (PlanningError): a push that does not
+    come right after its push_start (the same object and reference), or a push_start that no
+    push follows. The push_start is the spot behind the object the push needs; a plan
+    without it leads the policy straight to the push's end."""
+    for i, t in enumerate(subtasks):
+        before = subtasks[i - 1] if i else None
+        after = subtasks[i + 1] if i + 1 < len(subtasks) else None
+        if t.action in PUSHES and not (before is not None and before.action == "push_start"
+                                       and (before.object, before.reference) == (t.object, t.reference)):
+            raise PlanningError(f"{t.text!r} ({t.action}) must come right after a push_start of the same object "
+                                "and reference")
+        if t.action == "push_start" and not (after is not None and after.action in PUSHES
+                                             and (after.object, after.reference) == (t.object, t.reference)):
+            raise PlanningError(f"{t.text!r} (push_start) must be followed right away by its push_to or push_shut")
+
+
 def _check_movable(action: str, o: SceneObject) -> None:
     """Refuse to pick up, carry or push a fixed object (a grill, a rack, a target, a spoke)."""
     if action not in ("grasp", "place_on", "place_in", "place_beside", "push_to", "pour") or \
@@ -633,6 +656,8 @@ def _text(action: str, o: SceneObject, ref: SceneObject | None) -> str:
         "pull_open": f"pull the {o.attributes.get('placement', '')} drawer open".replace("  ", " "),
         "push_shut": f"push the {o.attributes.get('placement', '')} drawer shut".replace("  ", " "),
         "push_to": f"push the {describe(o)} onto the {r}",
+        "push_start": f"get behind the {describe(o)} to push it onto the {r}" if ref is not None
+        else f"get in front of the {describe(o)} to push it",
         "pour": f"pour from the {describe(o)} into the {r}",
     }[action]
 

@@ -23,9 +23,12 @@ scene context (use their exact "name" values):
 - place_in(object, reference): release the held object into reference.
 - place_beside(object, reference): release the held object on the table beside reference.
 - pull_open(object): pull the grasped drawer handle out, then let go.
+- push_start(object, reference): go with closed fingers to where a push starts: behind object, on its side away from
+  reference (before push_to), or, with reference null, in front of a drawer's handle (before push_shut).
 - push_shut(object): push a drawer in by its handle with closed fingers.
 - push_to(object, reference): push object along the table until it covers reference.
-Opening a drawer is grasp(handle) then pull_open(handle). Taking something off X is grasp(it) then
+Opening a drawer is grasp(handle) then pull_open(handle); closing it is push_start(handle) then push_shut(handle).
+Sliding X onto Y is push_start(X, Y) then push_to(X, Y). Taking something off X is grasp(it) then
 place_beside(it, X). Putting something on X is grasp(it) then place_on(it, X).
 Answer with one JSON object and nothing else:
 {{"subtasks": [{{"action": "<skill>", "object": "<name>", "reference": "<name or null>", "text": "<short description>"}}],
@@ -68,6 +71,11 @@ _DRAWER = {"table_height_m": 0.0, "objects": [
     {"name": "handle_top", "mark": 2, "kind": "handle", "placement": "top", "position_m": [0.45, 0.24, 0.38],
      "extent_m": [0.015, 0.1, 0.015]},
 ]}
+_BLOCK = {"table_height_m": 0.0, "objects": [
+    {"name": "block", "mark": 1, "kind": "block", "position_m": [0.47, 0.0, 0.025], "extent_m": [0.05, 0.05, 0.05]},
+    {"name": "target_blue", "mark": 2, "kind": "target", "color": "blue", "position_m": [0.47, 0.15, 0.0005],
+     "extent_m": [0.1, 0.1, 0.001]},
+]}
 _GRILL = {"table_height_m": 0.0, "objects": [
     {"name": "grill", "mark": 1, "kind": "grill", "position_m": [0.54, 0.06, 0.05], "extent_m": [0.18, 0.3, 0.1]},
     {"name": "steak", "mark": 2, "kind": "steak", "category": "meat", "position_m": [0.54, -0.01, 0.11],
@@ -89,6 +97,11 @@ PLANNER_EXAMPLES: list[tuple[str, dict, dict]] = [
         {"action": "grasp", "object": "handle_top", "reference": None, "text": "grasp the top drawer's handle"},
         {"action": "pull_open", "object": "handle_top", "reference": None, "text": "pull the top drawer open"},
     ], "refusal": None}),
+    ("slide the block onto the blue target", _BLOCK, {"subtasks": [
+        {"action": "push_start", "object": "block", "reference": "target_blue",
+         "text": "get behind the block to push it onto the blue target"},
+        {"action": "push_to", "object": "block", "reference": "target_blue", "text": "push the block onto the blue target"},
+    ], "refusal": None}),
     ("take the steak off the grill", _GRILL, {"subtasks": [
         {"action": "grasp", "object": "steak", "reference": None, "text": "grasp the steak"},
         {"action": "place_beside", "object": "steak", "reference": "grill", "text": "set the steak down beside the grill"},
@@ -106,6 +119,10 @@ COMPOSER_EXAMPLES: list[tuple[str, dict, dict]] = [
     ("push a point 30 cm into the top drawer from its handle", _DRAWER, {
         "object": "handle_top", "anchor": "center", "offset_m": [0, 0, 0], "direction": "inward", "toward": None,
         "distance_m": 0.3, "z_m": None, "gripper_before": 0, "gripper_at": 0}),
+    ("get behind the block to push it onto the blue target", _BLOCK, {
+        # 2.5 cm (half the block) + 1.2 cm (half the closed fingers) + a 3 cm run-up, away from the target
+        "object": "block", "anchor": "center", "offset_m": [0, -0.067, 0], "direction": "none", "toward": None,
+        "distance_m": 0, "z_m": None, "gripper_before": 0, "gripper_at": 0}),
     ("set the steak down 3 cm above the grill", _GRILL, {"object": "grill", "anchor": "top", "offset_m": [0, 0, 0.03],
                                                          "direction": "none", "toward": None, "distance_m": 0,
                                                          "z_m": None, "gripper_before": 0, "gripper_at": 1}),
