@@ -40,7 +40,7 @@ from gravmad_core.motion import panda
 from gravmad_core.motion.collision import Obstacle
 from gravmad_core.motion.keypose import (KeyposePlanner, LimitViolation, OutsideWorkspace, PlanningError,
                                         TargetRefused, check_target)
-from gravmad_core.motion.scene import RobotShape, SceneConfig, scene_from_obstacles, scene_from_points, target_region
+from gravmad_core.motion.scene import RobotShape, SceneConfig, ground_truth_scene, scene_from_points, target_region
 from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.msg import Keypose
 
@@ -203,7 +203,6 @@ class ExecutorNode(Node):
         q_all, _ = self._wait_joints(after=accepted)
         q_now, width = q_all[:panda.ARM_DOF], float(np.mean(q_all[panda.ARM_DOF:]))
         region = target_region(target.position, target.orientation)
-        robot_boxes = self._robot_shape.link_aabbs(q_now, width)
         source = self.get_parameter("scene_source").value
         if target.ignore_collisions or source == "none":
             obstacles = [self._scene_config.table()]
@@ -212,10 +211,10 @@ class ExecutorNode(Node):
                 known = self._obstacles
             if known is None:
                 raise GoalFailed(f"no ground-truth obstacles on {self.get_parameter('obstacles_topic').value}")
-            obstacles = scene_from_obstacles(known, robot_boxes, region, self._scene_config)
+            obstacles = ground_truth_scene(known, self._planner.checker, q_now, width, region, config=self._scene_config)
         else:
             points = self._wait_cloud(after=accepted)
-            obstacles = scene_from_points(points, robot_boxes, region, self._scene_config)
+            obstacles = scene_from_points(points, self._robot_shape.link_aabbs(q_now, width), region, self._scene_config)
 
         feedback.stage = "planning"
         goal_handle.publish_feedback(feedback)

@@ -30,13 +30,14 @@ from gravmad_core.foundation.pipeline import FoundationSettings, build_foundatio
 from gravmad_core.foundation.planner import OfflinePlanner, Planner
 from gravmad_core.model.checkpoint import read_checkpoint_meta
 from gravmad_core.model.inference import KeyposePredictor, PredictedKeypose
-from gravmad_core.motion import PlannerConfig
+from gravmad_core.motion import LimitViolation, PlannerConfig, PlanningError
+from gravmad_core.motion.keypose import TargetRefused, check_target
+from gravmad_core.motion.scene import ground_truth_scene, target_region
 
 from . import foundation_glue as glue
-from .expert import ExpertFailed, ExpertRunner
+from .expert import ExpertRunner
 from .tasks import TASK_GROUPS, Task, UnknownTaskError, make_task, task_class
-from .tasks.base import Waypoint
-from .world.world import World
+from .world.world import CONTROL_DT, World
 
 GIF_EVERY = 8  # control ticks between GIF frames (about 12 frames per simulated second)
 FIRST_SEED = 10_000  # the first episode of each task (seed set 0, episode 0)
@@ -46,6 +47,10 @@ FIRST_SEED = 10_000  # the first episode of each task (seed set 0, episode 0)
 # as the graph's executor waits for the gripper to settle.
 FINGER_SETTLE_TICKS = 20
 FINGER_STILL_M = 1e-4
+# The executor node's defaults (goal_tolerance_rad, arrival_timeout_s): a keypose is reached
+# when every joint is this close to the trajectory's end within this long after it.
+GOAL_TOLERANCE_RAD = 0.02
+ARRIVAL_TIMEOUT_S = 3.0
 
 
 @dataclass
@@ -70,8 +75,7 @@ class SimPorts:
     def __init__(self, task: Task, runner: ExpertRunner, detector: Detector,
                  on_tick: Callable[[], None] = lambda: None) -> None:
         self.task, self.world, self.runner, self.detector, self.on_tick = task, task.world, runner, detector, on_tick
-        # Anything but the table may be touched: the policy's keyposes grasp and push objects.
-        self.allowed = tuple(name for name in self.world.names.values() if name != "table")
+        self._moves = 0
 
     def observe(self) -> tuple[CameraView, RobotState]:
         state = self.world.robot.state()
@@ -84,14 +88,47 @@ class SimPorts:
         return self.detector.detect(instruction, observation)
 
     def execute(self, keypose: PredictedKeypose) -> MotionResult:
-        waypoint = Waypoint(tuple(keypose.position), tuple(keypose.quat_xyzw),
-                            "open" if keypose.gripper_open > 0.5 else "close", "plan", self.allowed)
-        gripper_before = self.world.robot.state().gripper_open
+        """The executor node's motion (scene_source ground_truth): the keypose checked, a plan
+        around the world's obstacles but those the arm touches now and those at the target
+        (`ground_truth_scene`; the held object, known here from the fingers' contacts, moves with
+        the hand), the
+        trajectory followed, arrival awaited for ARRIVAL_TIMEOUT_S of simulated time, then the
+        gripper; a failure at any stage leaves the keypose unreached."""
+        state = self.world.robot.state()
         try:
-            self.runner.run_waypoints(self.task, [waypoint], self.on_tick)
-        except ExpertFailed as e:
-            return MotionResult(False, str(e))
-        if self.world.robot.state().gripper_open != gripper_before:
+            target = check_target(keypose.position, keypose.quat_xyzw, float(keypose.gripper_open))
+        except TargetRefused as e:
+            return MotionResult(False, f"refused: {e}")
+        width = float(np.mean(state.finger_positions))
+        # What the fingers hold moves with the hand: checked with it, not as an obstacle.
+        held_body = self.runner.grasped(self.task)
+        everything = self.world.obstacles()
+        held = [o for o in everything if self.world.owner(o.name) == held_body]
+        planner = self.runner.keypose_planner
+        obstacles = ground_truth_scene([o for o in everything if self.world.owner(o.name) != held_body], planner.checker,
+                                       state.joint_positions, width, target_region(target.position, target.orientation), held)
+        self._moves += 1
+        try:
+            trajectory = planner.plan(state.joint_positions, width, target, obstacles,
+                                      seed=self.task.seed * 100 + self._moves, held=held)
+            self.world.follow(trajectory, self.on_tick)
+        except (PlanningError, TargetRefused) as e:
+            return MotionResult(False, f"no motion ({len(obstacles)} obstacles): {e}")
+        except LimitViolation as e:
+            return MotionResult(False, f"refused: the planned trajectory leaves the Panda's limits: {e}")
+        q_end = trajectory.positions[-1]
+        for _ in range(int(ARRIVAL_TIMEOUT_S / CONTROL_DT) + 1):
+            error = float(np.max(np.abs(self.world.robot.state().joint_positions - q_end)))
+            if error <= GOAL_TOLERANCE_RAD:
+                break
+            self.world.tick()
+            self.on_tick()
+        else:
+            return MotionResult(False, f"the arm did not arrive within {trajectory.duration + ARRIVAL_TIMEOUT_S:.1f} s "
+                                       f"(joint error {error:.3f} rad > {GOAL_TOLERANCE_RAD} rad)")
+        want_open = target.gripper_open >= 0.5
+        if want_open != bool(self.world.robot.state().gripper_open):
+            self.world.robot.command_gripper(want_open)
             self._settle_fingers()
         state = self.world.robot.state()
         return MotionResult(True, ee_position=state.ee_position, gripper_open=state.gripper_open,

@@ -6,12 +6,14 @@ The planner (gravmad_core.motion) is the same code the executor node uses.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from functools import cached_property
 
 import numpy as np
 import pybullet as p
 
 from gravmad_core.motion import (CollisionChecker, LimitViolation, MotionPlanner, PlannerConfig, PlanningError,
                                  time_parameterize)
+from gravmad_core.motion.keypose import KeyposePlanner
 
 from .tasks.base import Task, Waypoint
 
@@ -29,11 +31,19 @@ class ExpertRunner:
     """Owns the planning client; runs one task's expert per call."""
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
+        self.config = config
         self.checker = CollisionChecker()
         self.planner = MotionPlanner(self.checker, config)
 
+    @cached_property
+    def keypose_planner(self) -> KeyposePlanner:
+        """The executor node's planner, for keyposes that are not the expert's (policy roll-outs)."""
+        return KeyposePlanner(self.config)
+
     def close(self) -> None:
         self.checker.close()
+        if "keypose_planner" in self.__dict__:
+            self.__dict__.pop("keypose_planner").close()
 
     def run(self, task: Task, on_tick: Callable[[], None] = lambda: None) -> None:
         """Execute the task's expert; `on_tick` is called after each control period."""
@@ -69,7 +79,7 @@ class ExpertRunner:
                 for _ in range(GRIPPER_TICKS):
                     world.tick()
                     on_tick()
-                held = None if want_open else self._grasped(task)
+                held = None if want_open else self.grasped(task)
 
     def _prepare_checker(self, task: Task, held: str | None) -> None:
         world = task.world
@@ -92,7 +102,7 @@ class ExpertRunner:
         ))
 
     @staticmethod
-    def _grasped(task: Task) -> str | None:
+    def grasped(task: Task) -> str | None:
         """The free body touched by both fingers, if any (articulated links stay in place)."""
         world = task.world
         robot = world.robot.body_id

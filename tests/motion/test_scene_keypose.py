@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from gravmad_core.motion import HOME_Q, panda
-from gravmad_core.motion.collision import Obstacle
+from gravmad_core.motion.collision import CollisionChecker, Obstacle
 from gravmad_core.motion.keypose import (KeyposePlanner, LimitViolation, OutsideWorkspace, TargetRefused, check_target,
                                         check_trajectory)
-from gravmad_core.motion.scene import (RobotShape, SceneConfig, near_segment, scene_from_obstacles, scene_from_points,
+from gravmad_core.motion.scene import (RobotShape, SceneConfig, ground_truth_scene, near_segment, scene_from_points,
                                        target_region, voxel_boxes)
 from gravmad_core.motion.trajectory import JointTrajectory
 
@@ -56,14 +56,27 @@ def test_scene_from_points_drops_table_robot_and_target(robot_shape) -> None:
     assert not near_segment(centres, *target, radius=0.05).any()
 
 
-def test_scene_from_obstacles_keeps_table_and_drops_target(robot_shape) -> None:
-    robot_boxes = robot_shape.link_aabbs(HOME_Q, panda.FINGER_MAX)
+def test_ground_truth_scene_keeps_table_and_far_obstacles_drops_target_and_touched() -> None:
     table = Obstacle("table", "box", (0.75, 0.8, 0.025), (0.45, 0.0, -0.025))
     handle = Obstacle("handle", "box", (0.01, 0.05, 0.01), (0.45, -0.2, 0.1))
     wall = Obstacle("wall", "box", (0.01, 0.3, 0.3), (0.7, 0.0, 0.3))
-    target = target_region(np.array([0.45, -0.2, 0.1]), np.array(DOWN))
-    kept = scene_from_obstacles([table, handle, wall], robot_boxes, target, SceneConfig())
-    assert [o.name for o in kept] == ["table", "wall"]
+    checker = CollisionChecker()
+    try:
+        ee, _ = checker.fk(HOME_Q)
+        # at the hand now (the arm rests against it), far from the target; a wide box just
+        # beside the arm's bounding boxes but not touching it stays
+        against = Obstacle("against", "box", (0.02, 0.02, 0.02), tuple(ee + [0.0, 0.0, 0.03]))
+        beside = Obstacle("beside", "box", (0.3, 0.01, 0.3), tuple(ee + [0.0, 0.15, 0.0]))
+        target = target_region(np.array([0.45, -0.2, 0.1]), np.array(DOWN))
+        kept = ground_truth_scene([table, handle, wall, against, beside], checker, HOME_Q, panda.FINGER_MAX, target)
+        assert [o.name for o in kept] == ["table", "wall", "beside"]
+        # a held object's support is dropped too: the block stands on it
+        block = Obstacle("block", "box", (0.02, 0.02, 0.02), tuple(ee - [0.0, 0.0, 0.02]))
+        support = Obstacle("support", "box", (0.05, 0.05, 0.01), tuple(ee - [0.0, 0.0, 0.05]))
+        kept = ground_truth_scene([table, support], checker, HOME_Q, panda.FINGER_MAX, target, held=[block])
+        assert [o.name for o in kept] == ["table"]
+    finally:
+        checker.close()
 
 
 @pytest.mark.parametrize("position, orientation, gripper, reason", [

@@ -191,6 +191,25 @@ class CollisionChecker:
                 return f"self-collision between links {a} and {b}"
         return None
 
+    def touching(self, q: np.ndarray) -> set[str]:
+        """Names of the obstacles within ``margin`` of a robot link (not the fixed base) or of the
+        held object at ``q`` (7,) rad."""
+        cid = self._cid
+        self._set_arm(np.asarray(q, dtype=float))
+        ee_pos, ee_rot = self._ee_pose()[0], Rotation.from_quat(self._ee_pose()[1])
+        held = []
+        for _, body, rel_pos, rel_rot in self._held:
+            pybullet.resetBasePositionAndOrientation(
+                body, ee_pos + ee_rot.apply(rel_pos), (ee_rot * rel_rot).as_quat(), physicsClientId=cid)
+            held.append(body)
+        out = set()
+        for name, body in self._obstacles.items():
+            near_arm = any(c[3] != _BASE_LINK for c in pybullet.getClosestPoints(self._robot, body, self.margin,
+                                                                              physicsClientId=cid))
+            if near_arm or any(pybullet.getClosestPoints(h, body, self.margin, physicsClientId=cid) for h in held):
+                out.add(name)
+        return out
+
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """EE_LINK pose at ``q`` (7,) rad: position (3,) m and xyzw quaternion (4,)."""
         self._set_arm(np.asarray(q, dtype=float))

@@ -6,6 +6,7 @@ frame: position m, orientation xyzw quaternion; joints rad.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -86,12 +87,16 @@ class KeyposePlanner:
         self.velocity_scale = velocity_scale
 
     def plan(self, q_now: np.ndarray, finger_width: float, target: KeyposeTarget,
-             obstacles: list[Obstacle], seed: int, dt: float = 0.05) -> JointTrajectory:
+             obstacles: list[Obstacle], seed: int, dt: float = 0.05, held: Sequence[Obstacle] = ()) -> JointTrajectory:
         """Trajectory (dt samples) from the measured ``q_now`` (7,) rad; PlanningError when
-        there is none, LimitViolation if the result would leave the Panda's limits."""
+        there is none, LimitViolation if the result would leave the Panda's limits. ``held``:
+        the primitives of an object in the hand, when known: checked as moving with it."""
         self.checker.set_obstacles(obstacles)
         self.checker.set_gripper(finger_width)
-        self.checker.detach()
+        if held:
+            self.checker.attach(held, q_now)
+        else:
+            self.checker.detach()
         if target.motion == "linear":
             path = self.planner.plan_linear(q_now, target.position, target.orientation)
         else:

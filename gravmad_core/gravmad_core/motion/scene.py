@@ -16,7 +16,7 @@ import pybullet
 from scipy.spatial.transform import Rotation
 
 from gravmad_core.geometry.workspace import WORKSPACE, WorkspaceBounds
-from gravmad_core.motion.collision import Obstacle
+from gravmad_core.motion.collision import CollisionChecker, Obstacle
 from gravmad_core.motion.panda import ARM_DOF, FINGER_JOINTS, panda_urdf_path
 
 # The hand body sits this far behind the grasp target along the approach axis (hand z).
@@ -179,21 +179,25 @@ def scene_from_points(points: np.ndarray, robot_boxes: np.ndarray, target: tuple
     return [config.table(), *voxel_boxes(pts, config.voxel_size, config.bounds, config.min_points)]
 
 
-def scene_from_obstacles(obstacles: Sequence[Obstacle], robot_boxes: np.ndarray,
-                         target: tuple[np.ndarray, np.ndarray], config: SceneConfig = SceneConfig()) -> list[Obstacle]:
-    """Ground-truth obstacles filtered like a cloud: those the robot touches now (within
-    robot_padding, except the table) and those reaching into the target region are dropped."""
-    keep = []
+def ground_truth_scene(obstacles: Sequence[Obstacle], checker: CollisionChecker, q_now: np.ndarray, finger_width: float,
+                       target: tuple[np.ndarray, np.ndarray], held: Sequence[Obstacle] = (),
+                       config: SceneConfig = SceneConfig()) -> list[Obstacle]:
+    """Exact obstacles for a plan from ``q_now`` (7,) rad: those reaching into the target region
+    dropped, and those the arm or the ``held`` object touch now (within the checker's margin:
+    what it pushes, what the held object stands on) dropped, not every obstacle near a link's
+    bounding box (a cabinet's upper drawer above the hand that reaches into the lower one stays)."""
     a, b = target
+    samples = a + np.linspace(0.0, 1.0, 12)[:, None] * (b - a)
+    candidates = []
     for o in obstacles:
         lo, hi = obstacle_aabb(o)
-        touches_robot = bool(np.any(np.all(
-            (hi[None] >= robot_boxes[:, 0] - config.robot_padding) & (lo[None] <= robot_boxes[:, 1] + config.robot_padding),
-            axis=1)))
         # The nearest point of the AABB to the target segment, sampled along the segment.
-        samples = a + np.linspace(0.0, 1.0, 12)[:, None] * (b - a)
-        gap = np.linalg.norm(samples - np.clip(samples, lo, hi), axis=1).min()
-        in_target = gap <= config.target_clearance
-        if o.name == "table" or not (touches_robot or in_target):
-            keep.append(o)
-    return keep
+        if o.name == "table" or np.linalg.norm(samples - np.clip(samples, lo, hi), axis=1).min() > config.target_clearance:
+            candidates.append(o)
+    checker.set_obstacles(candidates)
+    checker.set_gripper(finger_width)
+    if held:
+        checker.attach(held, q_now)
+    touching = checker.touching(q_now)
+    checker.detach()
+    return [o for o in candidates if o.name == "table" or o.name not in touching]
