@@ -62,18 +62,24 @@ def expectation(task: str, low: dict[str, np.ndarray], keyposes: list[int], subg
             "others only beside a gripper change (<= 2 frames)": all(min(abs(k - c) for c in changes) <= 2
                                                                      for k in subgoals),
         }
+    # a push starts at the keypose before the first one in contact (behind the block, in front of the handle)
+    first = keyposes.index(contact[0]) if contact else 0
+    push_start = keyposes[first - 1] if first else None
+    approach = set(keyposes[:max(first - 1, 0)])
     if task == "slide_block_to_color_target":
         push_end = keyposes[-2] if len(keyposes) >= 2 else None
         return {
+            "push start is a sub-goal": push_start in subgoals,
             "push end in contact": push_end in contact,
             "push end is a sub-goal": push_end in subgoals,
             "lift after the push is a sub-goal": subgoals[-1] == keyposes[-1],
-            "no approach keypose is a sub-goal": not set(keyposes[:-2]) & set(subgoals),
+            "no approach keypose is a sub-goal": not approach & set(subgoals),
         }
     if task == "close_drawer":
         return {
+            "push start is a sub-goal": push_start in subgoals,
             "push end (last keypose, in contact) is a sub-goal": keyposes[-1] in contact and subgoals[-1] == keyposes[-1],
-            "no approach keypose is a sub-goal": not set(k for k in keyposes if k not in contact) & set(subgoals),
+            "no approach keypose is a sub-goal": not approach & set(subgoals),
         }
     return {}
 
