@@ -95,6 +95,7 @@ class CollisionChecker:
         self._obstacles: dict[str, int] = {}
         # The held object's primitives: (name, body, position and rotation relative to the EE).
         self._held: list[tuple[str, int, np.ndarray, Rotation]] = []
+        self._lifted_off: set[str] = set()  # obstacles the held object may touch (attach)
         self._finger = FINGER_MAX
         self.set_gripper(FINGER_MAX)
 
@@ -133,10 +134,12 @@ class CollisionChecker:
         for j in FINGER_JOINTS:
             pybullet.resetJointState(self._robot, j, self._finger, physicsClientId=self._cid)
 
-    def attach(self, obstacle_in_world: Obstacle | Iterable[Obstacle], q: np.ndarray) -> None:
+    def attach(self, obstacle_in_world: Obstacle | Iterable[Obstacle], q: np.ndarray, lifted_off: bool = False) -> None:
         """Hold an object (one primitive, or several that form one rigid object such as a cup):
         it moves rigidly with the EE from its pose relative to the EE at configuration ``q``
-        (7,) rad. Obstacles of the same names are ignored while held."""
+        (7,) rad. Obstacles of the same names are ignored while held. ``lifted_off``: the
+        obstacles the object touches at ``q`` (what it stands on as it is picked up) are ignored
+        for the held object, not for the arm."""
         self.detach()
         parts = [obstacle_in_world] if isinstance(obstacle_in_world, Obstacle) else list(obstacle_in_world)
         ee_pos, ee_quat = self.fk(q)
@@ -145,12 +148,15 @@ class CollisionChecker:
             rel_pos = ee_rot_inv.apply(np.asarray(part.position) - ee_pos)
             rel_rot = ee_rot_inv * Rotation.from_quat(part.orientation)
             self._held.append((part.name, self._create_body(part), rel_pos, rel_rot))
+        if lifted_off:
+            self._lifted_off = self._held_touching()
 
     def detach(self) -> None:
         """Release the held object, if any."""
         for _, body, _, _ in self._held:
             pybullet.removeBody(body, physicsClientId=self._cid)
         self._held = []
+        self._lifted_off = set()
 
     # ----------------------------------------------------------------- queries
     def is_valid(self, q: np.ndarray, allowed: Collection[str] = ()) -> bool:
@@ -194,21 +200,26 @@ class CollisionChecker:
     def touching(self, q: np.ndarray) -> set[str]:
         """Names of the obstacles within ``margin`` of a robot link (not the fixed base) or of the
         held object at ``q`` (7,) rad."""
-        cid = self._cid
         self._set_arm(np.asarray(q, dtype=float))
-        ee_pos, ee_rot = self._ee_pose()[0], Rotation.from_quat(self._ee_pose()[1])
-        held = []
+        near_arm = {name for name, body in self._obstacles.items()
+                    if any(c[3] != _BASE_LINK for c in pybullet.getClosestPoints(self._robot, body, self.margin,
+                                                                              physicsClientId=self._cid))}
+        return near_arm | self._held_touching()
+
+    def _place_held(self) -> None:
+        """Pose the held object's bodies with the EE at the arm's current configuration."""
+        ee_pos, ee_quat = self._ee_pose()
+        ee_rot = Rotation.from_quat(ee_quat)
         for _, body, rel_pos, rel_rot in self._held:
             pybullet.resetBasePositionAndOrientation(
-                body, ee_pos + ee_rot.apply(rel_pos), (ee_rot * rel_rot).as_quat(), physicsClientId=cid)
-            held.append(body)
-        out = set()
-        for name, body in self._obstacles.items():
-            near_arm = any(c[3] != _BASE_LINK for c in pybullet.getClosestPoints(self._robot, body, self.margin,
-                                                                              physicsClientId=cid))
-            if near_arm or any(pybullet.getClosestPoints(h, body, self.margin, physicsClientId=cid) for h in held):
-                out.add(name)
-        return out
+                body, ee_pos + ee_rot.apply(rel_pos), (ee_rot * rel_rot).as_quat(), physicsClientId=self._cid)
+
+    def _held_touching(self) -> set[str]:
+        """Names of the obstacles within ``margin`` of the held object, the arm as it is set."""
+        self._place_held()
+        return {name for name, other in self._obstacles.items()
+                if any(pybullet.getClosestPoints(body, other, self.margin, physicsClientId=self._cid)
+                       for _, body, _, _ in self._held)}
 
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """EE_LINK pose at ``q`` (7,) rad: position (3,) m and xyzw quaternion (4,)."""
@@ -303,14 +314,10 @@ class CollisionChecker:
 
     def _held_collision(self, allowed: Collection[str], held_names: set[str]) -> str | None:
         cid = self._cid
-        ee_pos, ee_quat = self._ee_pose()
-        ee_rot = Rotation.from_quat(ee_quat)
-        for name, body, rel_pos, rel_rot in self._held:
-            pybullet.resetBasePositionAndOrientation(
-                body, ee_pos + ee_rot.apply(rel_pos), (ee_rot * rel_rot).as_quat(), physicsClientId=cid
-            )
+        self._place_held()
+        for name, body, _, _ in self._held:
             for other_name, other in self._obstacles.items():
-                if other_name in allowed or other_name in held_names:
+                if other_name in allowed or other_name in held_names or other_name in self._lifted_off:
                     continue
                 if pybullet.getClosestPoints(body, other, self.margin, physicsClientId=cid):
                     return f"held object {name!r} within {self.margin} m of obstacle {other_name!r}"

@@ -90,11 +90,12 @@ class KeyposePlanner:
              obstacles: list[Obstacle], seed: int, dt: float = 0.05, held: Sequence[Obstacle] = ()) -> JointTrajectory:
         """Trajectory (dt samples) from the measured ``q_now`` (7,) rad; PlanningError when
         there is none, LimitViolation if the result would leave the Panda's limits. ``held``:
-        the primitives of an object in the hand, when known: checked as moving with it."""
+        the primitives of an object in the hand, when known: checked as moving with it, but
+        against what it stands on now."""
         self.checker.set_obstacles(obstacles)
         self.checker.set_gripper(finger_width)
         if held:
-            self.checker.attach(held, q_now)
+            self.checker.attach(held, q_now, lifted_off=True)
         else:
             self.checker.detach()
         if target.motion == "linear":
