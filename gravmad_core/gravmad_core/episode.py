@@ -14,6 +14,7 @@ a preemption, a lost server, a timeout).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -25,7 +26,7 @@ import numpy as np
 from .foundation.context import CameraView, Plan, SceneContext, SubGoal
 from .foundation.detector import DetectionError
 from .foundation.llm import LlmError
-from .foundation.planner import Planner
+from .foundation.planner import PUSHES, Planner
 from .foundation.progress import ProgressTracker
 
 if TYPE_CHECKING:
@@ -166,6 +167,10 @@ def _run(instruction: str, max_steps: int, seed: int, ports: EpisodePorts, on_st
                 keypose = ports.policy.next_keypose(view, robot, instruction, goal)
             except ValueError as e:
                 raise EpisodeEnded(f"no keypose: {e}") from None
+        if goal.action in PUSHES:
+            # A push moves what is in its way (the block, the drawer): in a straight line, as the
+            # experts push, and planned against the table only (RLBench's ignore_collisions).
+            keypose = dataclasses.replace(keypose, motion="linear", ignore_collisions=True)
         outcome.steps = step + 1
         on_stage("execute", step, tracker.index, keypose)
         moved = ports.motion.execute(keypose)

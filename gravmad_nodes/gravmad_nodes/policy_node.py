@@ -72,6 +72,10 @@ HOLD_GAP = 0.002
 OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
 STALE_MARGIN_NS = 1_000_000_000  # clocks of the publisher's and this machine may differ by this much
 SERVER_GONE_S = 2.0  # s without the action server in the graph: it is gone, not late
+# rclpy 7.1.6's ActionClient can drop a result response that arrives before its future is
+# registered (rclpy#1123): the result is asked for again after this long unanswered (the
+# server keeps it, so asking twice is harmless).
+ASK_AGAIN_S = 3.0
 _RANGES = {"service_timeout_s": (0.0, 300.0), "execute_timeout_s": (0.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE}
 
 
@@ -268,7 +272,9 @@ class PolicyNode(Node):
     def _keypose(self, predicted: PredictedKeypose) -> Keypose:
         target = Keypose(header=Header(stamp=self.get_clock().now().to_msg(),
                                        frame_id=self.get_parameter("base_frame").value),
-                         gripper_open=1.0 if predicted.gripper_open > 0.5 else 0.0, motion=Keypose.MOTION_PLAN)
+                         gripper_open=1.0 if predicted.gripper_open > 0.5 else 0.0,
+                         motion=Keypose.MOTION_LINEAR if predicted.motion == "linear" else Keypose.MOTION_PLAN,
+                         ignore_collisions=predicted.ignore_collisions)
         p, q = target.pose.position, target.pose.orientation
         p.x, p.y, p.z = (float(v) for v in predicted.position)
         q.x, q.y, q.z, q.w = (float(v) for v in predicted.quat_xyzw)
@@ -296,13 +302,16 @@ class PolicyNode(Node):
 
     # -- calls ------------------------------------------------------------------------------
     def _wait(self, future: Future, timeout: float, episode: Episode, what: str,
-              server_ready: Callable[[], bool] | None = None) -> Any:
+              server_ready: Callable[[], bool] | None = None, ask_again: Callable[[], Future] | None = None) -> Any:
         """The future's result; EpisodeEnded on timeout, when the episode is stopped, or when
-        ``server_ready()`` has been False for SERVER_GONE_S (the server's node died)."""
+        ``server_ready()`` has been False for SERVER_GONE_S (the server's node died).
+        ``ask_again``: a request that is harmless to repeat, sent again every ASK_AGAIN_S while
+        unanswered (the first answer counts)."""
         done = threading.Event()
+        futures = [future]
         future.add_done_callback(lambda _: done.set())
         deadline = time.monotonic() + timeout
-        seen = time.monotonic()
+        seen = asked = time.monotonic()
         while not done.wait(0.05):
             if episode.stop_reason is not None:
                 raise EpisodeEnded(episode.stop_reason)
@@ -313,7 +322,11 @@ class PolicyNode(Node):
                 raise EpisodeEnded(f"{what}: the server went away while it worked (its node stopped?)")
             if now > deadline:
                 raise EpisodeEnded(f"{what}: no answer within {timeout:.0f} s")
-        return future.result()
+            if ask_again is not None and now - asked > ASK_AGAIN_S:
+                futures.append(ask_again())
+                futures[-1].add_done_callback(lambda _: done.set())
+                asked = now
+        return next(f for f in futures if f.done()).result()
 
     def _call(self, client: Client, request: Any, episode: Episode) -> Any:
         """A service call from the worker thread, answered through the executor (never spun here)."""
@@ -341,7 +354,8 @@ class PolicyNode(Node):
             time.sleep(0.5)
         try:
             return self._wait(handle.get_result_async(), max(0.0, deadline - time.monotonic()), episode,
-                              "execute_keypose", server_ready=self._executor_client.server_is_ready).result
+                              "execute_keypose", server_ready=self._executor_client.server_is_ready,
+                              ask_again=handle.get_result_async).result
         except EpisodeEnded:
             handle.cancel_goal_async()  # the executor stops the arm where it is
             raise

@@ -32,7 +32,7 @@ from gravmad_core.model.checkpoint import read_checkpoint_meta
 from gravmad_core.model.inference import KeyposePredictor, PredictedKeypose
 from gravmad_core.motion import LimitViolation, PlannerConfig, PlanningError
 from gravmad_core.motion.keypose import TargetRefused, check_target
-from gravmad_core.motion.scene import ground_truth_scene, target_region
+from gravmad_core.motion.scene import SceneConfig, ground_truth_scene, target_region
 
 from . import foundation_glue as glue
 from .expert import ExpertRunner
@@ -96,7 +96,8 @@ class SimPorts:
         gripper; a failure at any stage leaves the keypose unreached."""
         state = self.world.robot.state()
         try:
-            target = check_target(keypose.position, keypose.quat_xyzw, float(keypose.gripper_open))
+            target = check_target(keypose.position, keypose.quat_xyzw, float(keypose.gripper_open), keypose.motion,
+                                  keypose.ignore_collisions)
         except TargetRefused as e:
             return MotionResult(False, f"refused: {e}")
         width = float(np.mean(state.finger_positions))
@@ -105,7 +106,7 @@ class SimPorts:
         everything = self.world.obstacles()
         held = [o for o in everything if self.world.owner(o.name) == held_body]
         planner = self.runner.keypose_planner
-        obstacles = ground_truth_scene([o for o in everything if self.world.owner(o.name) != held_body], planner.checker,
+        obstacles = [SceneConfig().table()] if target.ignore_collisions else ground_truth_scene([o for o in everything if self.world.owner(o.name) != held_body], planner.checker,
                                        state.joint_positions, width, target_region(target.position, target.orientation), held)
         self._moves += 1
         try:

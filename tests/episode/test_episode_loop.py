@@ -23,10 +23,11 @@ class World:
     name = "scripted"
 
     def __init__(self, miss: float = 0.0, subgoals: tuple[SubGoal, ...] = GOALS, fail: dict[str, Exception] | None = None,
-                 unreachable_at: int | None = None, refuse: bool = False) -> None:
+                 unreachable_at: int | None = None, refuse: bool = False, grasps: bool = True) -> None:
         self.miss, self.subgoals, self.fail, self.unreachable_at = miss, subgoals, fail or {}, unreachable_at
-        self.refuse = refuse
+        self.refuse, self.grasps = refuse, grasps
         self.calls: list[tuple] = []
+        self.keyposes: list[PredictedKeypose] = []
         self.reached = 0
         self.executed = 0
 
@@ -61,12 +62,13 @@ class World:
 
     def execute(self, keypose: PredictedKeypose) -> MotionResult:
         self._call("execute")
+        self.keyposes.append(keypose)
         if self.executed == self.unreachable_at:
             return MotionResult(False, "no IK solution", stage_s={"planning": 0.5})
         self.executed += 1
         if self.miss == 0.0:
             self.reached += 1
-        holding = keypose.gripper_open < 0.5
+        holding = self.grasps and keypose.gripper_open < 0.5
         return MotionResult(True, ee_position=keypose.position, gripper_open=keypose.gripper_open, holding=holding,
                             stage_s={"planning": 0.5})
 
@@ -131,3 +133,15 @@ def test_every_stop_reason(world: World, reason: str, steps: int, last: str) -> 
     out = run_episode("put the block on the pad", 5, 0, ports(world))
     assert (out.success, out.reason, out.steps) == (False, reason, steps)
     assert world.calls[-1][0] == last, world.calls
+
+
+def test_the_keypose_of_a_push_goes_in_a_line_and_may_move_what_is_in_its_way() -> None:
+    pushing = (SubGoal(np.array([0.4, 0.0, 0.03]), 0.0, 0.0, "get behind the block", "block", "target", "push_start",
+                       False),
+               SubGoal(np.array([0.55, 0.0, 0.03]), 0.0, 0.0, "push the block onto the target", "block", "target",
+                       "push_to", False),
+               SubGoal(np.array([0.55, 0.0, 0.1]), 0.0, 0.0, "lift the hand", "block", None, "press", False))
+    world = World(subgoals=pushing, grasps=False)  # closed fingers that push hold nothing
+    assert run_episode("slide the block to the target", 10, 0, ports(world)).success
+    assert [(k.motion, k.ignore_collisions) for k in world.keyposes] == [("plan", False), ("linear", True),
+                                                                         ("plan", False)]

@@ -26,11 +26,15 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class PredictedKeypose:
-    """position (3,) base frame m; quat_xyzw (4,) of the grasp-target link; gripper_open in [0, 1]."""
+    """position (3,) base frame m; quat_xyzw (4,) of the grasp-target link; gripper_open in [0, 1];
+    how to get there: motion 'plan' (collision-free) or 'linear' (a straight line), and whether
+    the objects may be pushed out of the way (ignore_collisions: planned against the table only)."""
 
     position: np.ndarray
     quat_xyzw: np.ndarray
     gripper_open: float
+    motion: str = "plan"
+    ignore_collisions: bool = False
 
 
 class KeyposePredictor:
