@@ -341,3 +341,26 @@ def test_attached_box_collides(checker: CollisionChecker) -> None:
         checker.detach()
         checker.set_obstacles([])
     assert checker.is_valid(HOME_Q)
+
+
+def test_a_held_box_lifted_off_may_touch_its_support_and_nothing_else(checker: CollisionChecker) -> None:
+    pos, quat = checker.fk(HOME_Q)
+    held = Obstacle("held", "box", (0.02, 0.02, 0.02), tuple(pos - [0.0, 0.0, 0.02]), tuple(quat))
+    support = Obstacle("support", "box", (0.05, 0.05, 0.01), tuple(pos - [0.0, 0.0, 0.05]))  # under the box
+    beside = Obstacle("beside", "box", (0.01, 0.01, 0.01), tuple(pos + [0.0, 0.1, -0.02]))  # 8 cm from it
+    checker.set_obstacles([support, beside])
+    try:
+        checker.attach(held, HOME_Q)
+        assert "support" in checker.why_invalid(HOME_Q)
+        assert checker.touching(HOME_Q) == {"support"}
+        checker.attach(held, HOME_Q, lifted_off=True)
+        assert checker.is_valid(HOME_Q)
+        # only what it touched when it was taken is exempt: an obstacle it touches later counts
+        later = Obstacle("later", "box", (0.01, 0.01, 0.01), tuple(pos - [0.0, 0.0, 0.05]))
+        checker.set_obstacles([beside, later])
+        assert "held object 'held'" in checker.why_invalid(HOME_Q) and "later" in checker.why_invalid(HOME_Q)
+        checker.detach()
+        assert checker.touching(HOME_Q) == set()  # the hand alone touches neither
+    finally:
+        checker.detach()
+        checker.set_obstacles([])
