@@ -38,8 +38,8 @@ from visualization_msgs.msg import MarkerArray
 from gravmad_core.geometry.pointcloud import depth_to_points
 from gravmad_core.motion import panda
 from gravmad_core.motion.collision import Obstacle
-from gravmad_core.motion.keypose import (KeyposePlanner, LimitViolation, OutsideWorkspace, PlanningError,
-                                        TargetRefused, check_target)
+from gravmad_core.motion.keypose import (ARRIVAL_TIMEOUT_S, GOAL_TOLERANCE_RAD, KeyposePlanner, LimitViolation,
+                                        OutsideWorkspace, PlanningError, TargetRefused, check_target)
 from gravmad_core.motion.scene import RobotShape, SceneConfig, ground_truth_scene, scene_from_points, target_region
 from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.msg import Keypose
@@ -83,8 +83,8 @@ class ExecutorNode(Node):
         self.declare_parameter("obstacles_topic", "/sim_bridge/obstacles", read_only)
         self.declare_parameter("base_frame", "panda_link0", read_only)
         self.declare_parameter("scene_source", "pointcloud")
-        self.declare_parameter("goal_tolerance_rad", 0.02)
-        self.declare_parameter("arrival_timeout_s", 3.0)
+        self.declare_parameter("goal_tolerance_rad", GOAL_TOLERANCE_RAD)
+        self.declare_parameter("arrival_timeout_s", ARRIVAL_TIMEOUT_S)
         self.declare_parameter("gripper_timeout_s", 2.0)
         self.declare_parameter("input_timeout_s", 2.0)
         self.declare_parameter("planning_time_s", 5.0)

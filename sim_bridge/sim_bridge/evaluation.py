@@ -31,7 +31,7 @@ from gravmad_core.foundation.planner import OfflinePlanner, Planner
 from gravmad_core.model.checkpoint import read_checkpoint_meta
 from gravmad_core.model.inference import KeyposePredictor, PredictedKeypose
 from gravmad_core.motion import LimitViolation, PlannerConfig, PlanningError
-from gravmad_core.motion.keypose import TargetRefused, check_target
+from gravmad_core.motion.keypose import ARRIVAL_TIMEOUT_S, GOAL_TOLERANCE_RAD, TargetRefused, check_target
 from gravmad_core.motion.scene import SceneConfig, ground_truth_scene, target_region
 
 from . import foundation_glue as glue
@@ -47,10 +47,6 @@ FIRST_SEED = 10_000  # the first episode of each task (seed set 0, episode 0)
 # as the graph's executor waits for the gripper to settle.
 FINGER_SETTLE_TICKS = 20
 FINGER_STILL_M = 1e-4
-# The executor node's defaults (goal_tolerance_rad, arrival_timeout_s): a keypose is reached
-# when every joint is this close to the trajectory's end within this long after it.
-GOAL_TOLERANCE_RAD = 0.02
-ARRIVAL_TIMEOUT_S = 3.0
 
 
 @dataclass
@@ -91,9 +87,8 @@ class SimPorts:
         """The executor node's motion (scene_source ground_truth): the keypose checked, a plan
         around the world's obstacles but those the arm touches now and those at the target
         (`ground_truth_scene`; the held object, known here from the fingers' contacts, moves with
-        the hand), the
-        trajectory followed, arrival awaited for ARRIVAL_TIMEOUT_S of simulated time, then the
-        gripper; a failure at any stage leaves the keypose unreached."""
+        the hand), the trajectory followed, arrival awaited for ARRIVAL_TIMEOUT_S of simulated
+        time, then the gripper; a failure at any stage leaves the keypose unreached."""
         state = self.world.robot.state()
         try:
             target = check_target(keypose.position, keypose.quat_xyzw, float(keypose.gripper_open), keypose.motion,

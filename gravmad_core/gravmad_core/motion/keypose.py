@@ -20,6 +20,10 @@ from gravmad_core.motion.trajectory import JointTrajectory, time_parameterize
 
 # A policy's quaternion is normalised when its norm is this close to 1; farther is refused.
 QUATERNION_NORM_TOLERANCE = 0.05
+# A keypose is reached when every joint is within GOAL_TOLERANCE_RAD of the trajectory's end
+# within ARRIVAL_TIMEOUT_S after it (the executor node's defaults; in-process evaluation too).
+GOAL_TOLERANCE_RAD = 0.02
+ARRIVAL_TIMEOUT_S = 3.0
 
 
 class TargetRefused(ValueError):
@@ -110,5 +114,5 @@ class KeyposePlanner:
         self.checker.close()
 
 
-__all__ = ["KeyposePlanner", "KeyposeTarget", "LimitViolation", "OutsideWorkspace", "PlanningError", "TargetRefused",
+__all__ = ["ARRIVAL_TIMEOUT_S", "GOAL_TOLERANCE_RAD", "KeyposePlanner", "KeyposeTarget", "LimitViolation", "OutsideWorkspace", "PlanningError", "TargetRefused",
            "check_target", "check_trajectory"]
