@@ -204,6 +204,7 @@ class ExecutorNode(Node):
         q_now, width = q_all[:panda.ARM_DOF], float(np.mean(q_all[panda.ARM_DOF:]))
         region = target_region(target.position, target.orientation)
         source = self.get_parameter("scene_source").value
+        touched: list = []
         if target.ignore_collisions or source == "none":
             obstacles = [self._scene_config.table()]
         elif source == "ground_truth":
@@ -211,7 +212,8 @@ class ExecutorNode(Node):
                 known = self._obstacles
             if known is None:
                 raise GoalFailed(f"no ground-truth obstacles on {self.get_parameter('obstacles_topic').value}")
-            obstacles = ground_truth_scene(known, self._planner.checker, q_now, width, region, config=self._scene_config)
+            obstacles, touched = ground_truth_scene(known, self._planner.checker, q_now, width, region,
+                                                    config=self._scene_config)
         else:
             points = self._wait_cloud(after=accepted)
             obstacles = scene_from_points(points, self._robot_shape.link_aabbs(q_now, width), region, self._scene_config)
@@ -222,7 +224,8 @@ class ExecutorNode(Node):
         self._planner.velocity_scale = self.get_parameter("velocity_scale").value
         t0 = time.monotonic()
         try:
-            trajectory = self._planner.plan(q_now, width, target, obstacles, seed=self.get_parameter("seed").value + self._goals)
+            trajectory = self._planner.plan(q_now, width, target, obstacles, seed=self.get_parameter("seed").value + self._goals,
+                                            touched=touched)
         except (PlanningError, TargetRefused) as e:
             raise GoalFailed(f"no motion ({len(obstacles)} obstacles): {e}") from e
         except LimitViolation as e:

@@ -32,7 +32,7 @@ from gravmad_core.model.checkpoint import read_checkpoint_meta
 from gravmad_core.model.inference import KeyposePredictor, PredictedKeypose
 from gravmad_core.motion import LimitViolation, PlannerConfig, PlanningError
 from gravmad_core.motion.keypose import ARRIVAL_TIMEOUT_S, GOAL_TOLERANCE_RAD, TargetRefused, check_target
-from gravmad_core.motion.scene import SceneConfig, ground_truth_scene, target_region
+from gravmad_core.motion.scene import GroundTruthScene, SceneConfig, ground_truth_scene, target_region
 
 from . import foundation_glue as glue
 from .expert import ExpertRunner
@@ -101,12 +101,16 @@ class SimPorts:
         everything = self.world.obstacles()
         held = [o for o in everything if self.world.owner(o.name) == held_body]
         planner = self.runner.keypose_planner
-        obstacles = [SceneConfig().table()] if target.ignore_collisions else ground_truth_scene([o for o in everything if self.world.owner(o.name) != held_body], planner.checker,
+        if target.ignore_collisions:
+            scene = GroundTruthScene([SceneConfig().table()], [])
+        else:
+            scene = ground_truth_scene([o for o in everything if self.world.owner(o.name) != held_body], planner.checker,
                                        state.joint_positions, width, target_region(target.position, target.orientation), held)
+        obstacles = scene.obstacles
         self._moves += 1
         try:
             trajectory = planner.plan(state.joint_positions, width, target, obstacles,
-                                      seed=self.task.seed * 100 + self._moves, held=held)
+                                      seed=self.task.seed * 100 + self._moves, held=held, touched=scene.touched)
             self.world.follow(trajectory, self.on_tick)
         except (PlanningError, TargetRefused) as e:
             return MotionResult(False, f"no motion ({len(obstacles)} obstacles): {e}")

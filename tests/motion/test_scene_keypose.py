@@ -7,7 +7,7 @@ import pytest
 
 from gravmad_core.motion import HOME_Q, panda
 from gravmad_core.motion.collision import CollisionChecker, Obstacle
-from gravmad_core.motion.keypose import (KeyposePlanner, LimitViolation, OutsideWorkspace, TargetRefused, check_target,
+from gravmad_core.motion.keypose import (DEPART_M, KeyposePlanner, LimitViolation, OutsideWorkspace, TargetRefused, check_target,
                                         check_trajectory)
 from gravmad_core.motion.scene import (RobotShape, SceneConfig, ground_truth_scene, near_segment, scene_from_points,
                                        target_region, voxel_boxes)
@@ -68,13 +68,16 @@ def test_ground_truth_scene_keeps_table_and_far_obstacles_drops_target_and_touch
         against = Obstacle("against", "box", (0.02, 0.02, 0.02), tuple(ee + [0.0, 0.0, 0.03]))
         beside = Obstacle("beside", "box", (0.3, 0.01, 0.3), tuple(ee + [0.0, 0.15, 0.0]))
         target = target_region(np.array([0.45, -0.2, 0.1]), np.array(DOWN))
-        kept = ground_truth_scene([table, handle, wall, against, beside], checker, HOME_Q, panda.FINGER_MAX, target)
+        kept, touched = ground_truth_scene([table, handle, wall, against, beside], checker, HOME_Q, panda.FINGER_MAX,
+                                           target)
         assert [o.name for o in kept] == ["table", "wall", "beside"]
+        assert [o.name for o in touched] == ["against"]
         # a held object's support is dropped too: the block stands on it
         block = Obstacle("block", "box", (0.02, 0.02, 0.02), tuple(ee - [0.0, 0.0, 0.02]))
         support = Obstacle("support", "box", (0.05, 0.05, 0.01), tuple(ee - [0.0, 0.0, 0.05]))
-        kept = ground_truth_scene([table, support], checker, HOME_Q, panda.FINGER_MAX, target, held=[block])
+        kept, touched = ground_truth_scene([table, support], checker, HOME_Q, panda.FINGER_MAX, target, held=[block])
         assert [o.name for o in kept] == ["table"]
+        assert [o.name for o in touched] == ["support"]
     finally:
         checker.close()
 
@@ -115,5 +118,40 @@ def test_keypose_planner_reaches_around_a_box() -> None:
         pos, _ = planner.checker.fk(trajectory.positions[-1])
         assert np.linalg.norm(pos - target.position) < 1e-3
         assert all(planner.checker.is_valid(q) for q in trajectory.positions)
+    finally:
+        planner.close()
+
+
+def test_an_open_hand_backs_out_of_what_it_touches_before_moving_on() -> None:
+    """A block just released between the open fingers is not swept along: the hand first backs
+    out along its approach axis (up, for a hand pointing down), then plans around the block too;
+    a plan that is not told what the hand touches goes sideways at once, through the block."""
+    planner = KeyposePlanner()
+    try:
+        ee, quat = planner.checker.fk(HOME_Q)
+        table = Obstacle("table", "box", (0.75, 0.8, 0.025), (0.45, 0.0, -0.025))
+        block = Obstacle("block", "box", (0.036, 0.036, 0.01), tuple(ee))
+        target = check_target(ee + [0.0, 0.2, 0.0], quat, 1.0)
+        scene = ground_truth_scene([table, block], planner.checker, HOME_Q, panda.FINGER_MAX,
+                                   target_region(target.position, target.orientation))
+        assert [o.name for o in scene.touched] == ["block"]
+
+        def first_sideways_z(trajectory: JointTrajectory) -> float:
+            for q in trajectory.positions:
+                pos, _ = planner.checker.fk(q)
+                if np.linalg.norm(pos[:2] - ee[:2]) > 0.01:
+                    return float(pos[2])
+            raise AssertionError("the hand never left")
+
+        departing = planner.plan(HOME_Q, panda.FINGER_MAX, target, scene.obstacles, seed=0, touched=scene.touched)
+        assert first_sideways_z(departing) > ee[2] + DEPART_M - 0.005
+        out = next(i for i, q in enumerate(departing.positions) if planner.checker.fk(q)[0][2] > ee[2] + DEPART_M - 0.005)
+        planner.checker.set_obstacles([table, block])
+        assert all(planner.checker.is_valid(q) for q in departing.positions[out:])  # clear of the block once out
+        pos, _ = planner.checker.fk(departing.positions[-1])
+        assert np.linalg.norm(pos - target.position) < 1e-3
+
+        straight = planner.plan(HOME_Q, panda.FINGER_MAX, target, scene.obstacles, seed=0)
+        assert first_sideways_z(straight) < ee[2] + DEPART_M / 2
     finally:
         planner.close()

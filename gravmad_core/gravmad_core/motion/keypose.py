@@ -11,10 +11,11 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from gravmad_core.geometry.workspace import WORKSPACE, WorkspaceBounds
 from gravmad_core.motion.collision import CollisionChecker, Obstacle
-from gravmad_core.motion.panda import LimitViolation, check_limits
+from gravmad_core.motion.panda import FINGER_MAX, LimitViolation, check_limits
 from gravmad_core.motion.planner import MotionPlanner, PlannerConfig, PlanningError
 from gravmad_core.motion.trajectory import JointTrajectory, time_parameterize
 
@@ -24,6 +25,11 @@ QUATERNION_NORM_TOLERANCE = 0.05
 # within ARRIVAL_TIMEOUT_S after it (the executor node's defaults; in-process evaluation too).
 GOAL_TOLERANCE_RAD = 0.02
 ARRIVAL_TIMEOUT_S = 3.0
+# An open, empty hand that touches something (what it just released) first backs out this far
+# along its approach axis: a planned move from between the fingers drags the object along
+# (condition_block: the next pre-grasp swept the tower just built off the table).
+DEPART_M = 0.05
+DEPART_MIN_WIDTH = 0.9 * FINGER_MAX
 
 
 class TargetRefused(ValueError):
@@ -91,28 +97,51 @@ class KeyposePlanner:
         self.velocity_scale = velocity_scale
 
     def plan(self, q_now: np.ndarray, finger_width: float, target: KeyposeTarget,
-             obstacles: list[Obstacle], seed: int, dt: float = 0.05, held: Sequence[Obstacle] = ()) -> JointTrajectory:
+             obstacles: list[Obstacle], seed: int, dt: float = 0.05, held: Sequence[Obstacle] = (),
+             touched: Sequence[Obstacle] = ()) -> JointTrajectory:
         """Trajectory (dt samples) from the measured ``q_now`` (7,) rad; PlanningError when
         there is none, LimitViolation if the result would leave the Panda's limits. ``held``:
         the primitives of an object in the hand, when known: checked as moving with it, but
-        against what it stands on now."""
+        against what it stands on now. ``touched``: obstacles the arm touches now, left out of
+        ``obstacles``; an open, empty hand first backs out DEPART_M along its approach axis
+        and plans on around them too (when that backing out is possible)."""
         self.checker.set_obstacles(obstacles)
         self.checker.set_gripper(finger_width)
         if held:
             self.checker.attach(held, q_now, lifted_off=True)
         else:
             self.checker.detach()
-        if target.motion == "linear":
+        path = None
+        if touched and not held and finger_width >= DEPART_MIN_WIDTH and target.motion == "plan":
+            path = self._depart_then_plan(q_now, target, obstacles, touched, seed)
+        if path is None and target.motion == "linear":
             path = self.planner.plan_linear(q_now, target.position, target.orientation)
-        else:
+        elif path is None:
             path = self.planner.plan_pose(q_now, target.position, target.orientation, seed=seed)
         trajectory = time_parameterize(path, dt=dt, velocity_scale=self.velocity_scale)
         check_trajectory(trajectory)
         return trajectory
 
+    def _depart_then_plan(self, q_now: np.ndarray, target: KeyposeTarget, obstacles: list[Obstacle],
+                          touched: Sequence[Obstacle], seed: int) -> np.ndarray | None:
+        """A straight move DEPART_M back along the hand's approach axis, then a plan around every
+        obstacle; None (and the scene as it was) where either fails or the target is that close."""
+        p0, quat0 = self.checker.fk(q_now)
+        if float(np.linalg.norm(target.position - p0)) < DEPART_M:
+            return None
+        back = p0 - DEPART_M * Rotation.from_quat(quat0).apply([0.0, 0.0, 1.0])
+        try:
+            out = self.planner.plan_linear(q_now, back, quat0)
+            self.checker.set_obstacles([*obstacles, *touched])
+            on = self.planner.plan_pose(out[-1], target.position, target.orientation, seed=seed)
+        except PlanningError:
+            self.checker.set_obstacles(obstacles)
+            return None
+        return np.concatenate([out, on[1:]])
+
     def close(self) -> None:
         self.checker.close()
 
 
-__all__ = ["ARRIVAL_TIMEOUT_S", "GOAL_TOLERANCE_RAD", "KeyposePlanner", "KeyposeTarget", "LimitViolation", "OutsideWorkspace", "PlanningError", "TargetRefused",
+__all__ = ["ARRIVAL_TIMEOUT_S", "DEPART_M", "GOAL_TOLERANCE_RAD", "KeyposePlanner", "KeyposeTarget", "LimitViolation", "OutsideWorkspace", "PlanningError", "TargetRefused",
            "check_target", "check_trajectory"]

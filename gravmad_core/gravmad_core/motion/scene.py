@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pybullet
@@ -179,13 +180,21 @@ def scene_from_points(points: np.ndarray, robot_boxes: np.ndarray, target: tuple
     return [config.table(), *voxel_boxes(pts, config.voxel_size, config.bounds, config.min_points)]
 
 
+class GroundTruthScene(NamedTuple):
+    """The obstacles to plan around and those left out because the arm touches them now."""
+
+    obstacles: list[Obstacle]
+    touched: list[Obstacle]
+
+
 def ground_truth_scene(obstacles: Sequence[Obstacle], checker: CollisionChecker, q_now: np.ndarray, finger_width: float,
                        target: tuple[np.ndarray, np.ndarray], held: Sequence[Obstacle] = (),
-                       config: SceneConfig = SceneConfig()) -> list[Obstacle]:
+                       config: SceneConfig = SceneConfig()) -> GroundTruthScene:
     """Exact obstacles for a plan from ``q_now`` (7,) rad: those reaching into the target region
     dropped, and those the arm or the ``held`` object touch now (within the checker's margin:
-    what it pushes, what the held object stands on) dropped, not every obstacle near a link's
-    bounding box (a cabinet's upper drawer above the hand that reaches into the lower one stays)."""
+    what it pushes, what the held object stands on) set apart as ``touched``, not every obstacle
+    near a link's bounding box (a cabinet's upper drawer above the hand that reaches into the
+    lower one stays)."""
     a, b = target
     samples = a + np.linspace(0.0, 1.0, 12)[:, None] * (b - a)
     candidates = []
@@ -200,4 +209,5 @@ def ground_truth_scene(obstacles: Sequence[Obstacle], checker: CollisionChecker,
         checker.attach(held, q_now)
     touching = checker.touching(q_now)
     checker.detach()
-    return [o for o in candidates if o.name == "table" or o.name not in touching]
+    apart = [o.name != "table" and o.name in touching for o in candidates]
+    return GroundTruthScene([o for o, t in zip(candidates, apart) if not t], [o for o, t in zip(candidates, apart) if t])
