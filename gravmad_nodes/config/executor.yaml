@@ -11,7 +11,7 @@
     obstacles_topic: /sim_bridge/obstacles
     base_frame: panda_link0
     scene_source: pointcloud          # pointcloud | ground_truth (simulation) | none (table only)
-    goal_tolerance_rad: 0.02          # arrival: every joint this close to the trajectory's end
+    goal_tolerance_rad: 0.05          # arrival: every joint this close to the trajectory's end (franka_ros)
     arrival_timeout_s: 3.0            # s (node clock) after the trajectory's duration
     gripper_timeout_s: 2.0            # s (node clock) for the fingers to settle
     input_timeout_s: 2.0              # s (node clock) waiting for fresh joint states / a fresh depth frame

@@ -23,7 +23,10 @@ from gravmad_core.motion.trajectory import JointTrajectory, time_parameterize
 QUATERNION_NORM_TOLERANCE = 0.05
 # A keypose is reached when every joint is within GOAL_TOLERANCE_RAD of the trajectory's end
 # within ARRIVAL_TIMEOUT_S after it (the executor node's defaults; in-process evaluation too).
-GOAL_TOLERANCE_RAD = 0.02
+# 0.05 rad is franka_ros' goal tolerance for its joint trajectory controller: a hand pulling a
+# drawer a few mm off its rail, or pressing a held item on a drawer's floor, stops 0.03-0.05 rad
+# short, and a 0.02 rad check called that unreached (put_item_in_drawer, close_drawer).
+GOAL_TOLERANCE_RAD = 0.05
 ARRIVAL_TIMEOUT_S = 3.0
 # An open, empty hand that touches something (what it just released) first backs out this far
 # along its approach axis: a planned move from between the fingers drags the object along
