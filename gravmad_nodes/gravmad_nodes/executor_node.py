@@ -204,7 +204,7 @@ class ExecutorNode(Node):
         q_now, width = q_all[:panda.ARM_DOF], float(np.mean(q_all[panda.ARM_DOF:]))
         region = target_region(target.position, target.orientation)
         source = self.get_parameter("scene_source").value
-        touched: list = []
+        touched: list[Obstacle] = []
         if target.ignore_collisions or source == "none":
             obstacles = [self._scene_config.table()]
         elif source == "ground_truth":

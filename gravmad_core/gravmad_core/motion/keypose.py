@@ -114,13 +114,13 @@ class KeyposePlanner:
             self.checker.attach(held, q_now, lifted_off=True)
         else:
             self.checker.detach()
-        path = None
-        if touched and not held and finger_width >= DEPART_MIN_WIDTH and target.motion == "plan":
-            path = self._depart_then_plan(q_now, target, obstacles, touched, seed)
-        if path is None and target.motion == "linear":
+        if target.motion == "linear":
             path = self.planner.plan_linear(q_now, target.position, target.orientation)
-        elif path is None:
-            path = self.planner.plan_pose(q_now, target.position, target.orientation, seed=seed)
+        else:
+            departs = bool(touched) and not held and finger_width >= DEPART_MIN_WIDTH
+            path = self._depart_then_plan(q_now, target, obstacles, touched, seed) if departs else None
+            if path is None:
+                path = self.planner.plan_pose(q_now, target.position, target.orientation, seed=seed)
         trajectory = time_parameterize(path, dt=dt, velocity_scale=self.velocity_scale)
         check_trajectory(trajectory)
         return trajectory
