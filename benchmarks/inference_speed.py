@@ -73,6 +73,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--note", default="", help="about the machine's load, for the report")
+    parser.add_argument("--out", default="inference_speed", help="report name under benchmarks/results/")
     args = parser.parse_args()
     obs = observations(args.observations, args.seed)
     rows = []
@@ -88,12 +89,12 @@ def main() -> None:
             print(rows[-1])
     command = "benchmarks/inference_speed.py " + " ".join(
         f"--{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, list) else v}"
-        for k, v in vars(args).items() if k != "note" and k != "checkpoint")
+        for k, v in vars(args).items() if k not in ("note", "checkpoint", "out"))
     checkpoint = os.path.relpath(args.checkpoint, ROOT)
     report = {"command": f".venv/bin/python {command} --checkpoint {checkpoint}", "machine": platform.machine(),
               "cpus": os.cpu_count(), "note": args.note, "rows": rows}
     RESULTS.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(RESULTS / "inference_speed.json", json.dumps(report, indent=1).encode())
+    atomic_write_bytes(RESULTS / f"{args.out}.json", json.dumps(report, indent=1).encode())
     lines = ["# Policy inference: milliseconds per keypose", "",
              f"`{report['command']}` on {report['machine']}, {report['cpus']} CPUs. {args.note}", "",
              f"{args.observations} front-camera observations of the 8 first tasks, {args.repeats} timed calls each "
@@ -101,7 +102,7 @@ def main() -> None:
              "| torch threads | sampler | steps | median ms | mean ms | p95 ms |", "|---|---|---|---|---|---|"]
     lines += [f"| {r['threads']} | {r['sampler']} | {r['steps']} | {r['median_ms']:.1f} | {r['mean_ms']:.1f} | "
               f"{r['p95_ms']:.1f} |" for r in rows]
-    atomic_write_bytes(RESULTS / "inference_speed.md", ("\n".join(lines) + "\n").encode())
+    atomic_write_bytes(RESULTS / f"{args.out}.md", ("\n".join(lines) + "\n").encode())
 
 
 if __name__ == "__main__":

@@ -217,3 +217,17 @@ def test_anchored_frames_train_and_overfit(frame):
 def test_gravmap_frame_needs_a_cost_map(name):
     with pytest.raises(ValueError, match="lowest-cost point"):
         preset(name, position_frame="gravmap")
+
+
+def test_the_action_query_alone_reads_the_self_attention_as_the_whole_sequence_does():
+    from gravmad_core.model.layers import Block, Rotary3D
+
+    torch.manual_seed(0)
+    block, rotary = Block(60, 2), Rotary3D(30)
+    for p in block.parameters():  # FiLM starts as the identity: make it count
+        torch.nn.init.normal_(p, std=0.1)
+    x, cond = torch.randn(2, 9, 60), torch.randn(2, 60)
+    rot = rotary(torch.rand(2, 9, 3) * 2 - 1)
+    full = block(x, None, cond, x_rot=rot, context_rot=rot)
+    torch.testing.assert_close(block.self_attend_first(x, cond, 1, rot), full[:, :1])
+    torch.testing.assert_close(block.self_attend_first(x, cond, 4, rot), full[:, :4])

@@ -105,6 +105,15 @@ class Block(nn.Module):
         x = x + self.attn(h, context, **attn_kwargs)
         return x + self.ff(self.film2(self.norm2(x), cond))
 
+    def self_attend_first(self, x: torch.Tensor, cond: torch.Tensor, n: int,
+                          rot: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        """The first n tokens of x (B, N, D) after rotary self-attention over all of x: the same
+        as forward(x, None, cond, x_rot=rot, context_rot=rot)[:, :n], without the outputs of the
+        other tokens (keys and values only), which the caller would drop."""
+        h = self.film1(self.norm1(x), cond)
+        y = x[:, :n] + self.attn(h[:, :n], h, x_rot=tuple(a[:, :n] for a in rot), context_rot=rot)
+        return y + self.ff(self.film2(self.norm2(y), cond))
+
 
 def sinusoidal_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
     """(B,) diffusion steps -> (B, dim)."""

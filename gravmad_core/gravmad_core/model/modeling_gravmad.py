@@ -83,6 +83,9 @@ class GravMADPolicy(nn.Module):
                                                 prediction_type=c.prediction_type, clip_sample=True)
         self.rotation_scheduler = DDPMScheduler(num_train_timesteps=c.diffusion_steps, beta_schedule=c.rotation_schedule,
                                                 prediction_type=c.prediction_type, clip_sample=True)
+        # The fast sampler on the same noise schedules, made once: building one costs ~15 ms a keypose.
+        self.fast_schedulers = tuple(DDIMScheduler.from_config(s.config)
+                                     for s in (self.position_scheduler, self.rotation_scheduler))
 
     # -- normalization -------------------------------------------------------------------
     def normalize_position(self, xyz: torch.Tensor) -> torch.Tensor:
@@ -142,6 +145,11 @@ class GravMADPolicy(nn.Module):
         elif c.guidance == "raw_subgoal":
             raw = torch.cat([self.normalize_position(obs[K.SUBGOAL_POSITION]), obs[K.SUBGOAL_OPEN].view(-1, 1)], dim=-1)
             out["guidance"] = self.guidance_encoder(raw)[:, None]
+        # The heads' contexts do not change over the denoising steps either.
+        guide = language if c.guidance == "none" else out["guidance"]
+        out["position_kv"] = self.position_attn.context_kv(guide)
+        rot_context = torch.cat([out["fps"], out["guidance"]], dim=1) if c.guided_rotation else out["fps"]
+        out["rotation_kv"] = self.rotation_attn.context_kv(rot_context)
         return out
 
     def proprio_features(self, proprio: torch.Tensor) -> torch.Tensor:
@@ -156,8 +164,9 @@ class GravMADPolicy(nn.Module):
     # -- denoising network ------------------------------------------------------------------
     def denoise(self, ctx: dict[str, torch.Tensor], noisy_pos: torch.Tensor, noisy_rot: torch.Tensor,
                 t: torch.Tensor) -> dict[str, torch.Tensor]:
-        """noisy_pos (B, 3) in the position frame, noisy_rot (B, 6), t (B,) -> predictions (noise or
-        sample, by config.prediction_type) and logits."""
+        """noisy_pos (B, 3) in the position frame, noisy_rot (B, 6), t (B,) -> the diffusion heads'
+        predictions (noise or sample, by config.prediction_type), the features the other heads
+        read (`heads`) and the action state (the contrastive loss's query)."""
         c = self.config
         cond = self.time_mlp(sinusoidal_embedding(t, c.token_dim)) + ctx["proprio"]
         q = self.action_in(torch.cat([noisy_pos, noisy_rot], dim=-1))[:, None]  # (B, 1, D)
@@ -170,20 +179,20 @@ class GravMADPolicy(nn.Module):
             q = cross(q, None, cond, x_rot=q_rot, kv=scene_kv)
             joint = torch.cat([q, ctx["fps"]], dim=1)
             joint_rot = tuple(torch.cat([a, b], dim=1) for a, b in zip(q_rot, fps_rot))
-            joint = self_block(joint, None, cond, x_rot=joint_rot, context_rot=joint_rot)
-            q = joint[:, :1]
-        if c.guidance == "none":
-            guide, guide_mask = ctx["language"], ctx["language_mask"]
-        else:
-            guide, guide_mask = ctx["guidance"], None
-        pos_feat = (q + self.position_attn(q, guide, context_mask=guide_mask))[:, 0]
-        rot_context = torch.cat([ctx["fps"], ctx["guidance"]], dim=1) if c.guided_rotation else ctx["fps"]
-        rot_feat = (q + self.rotation_attn(q, rot_context))[:, 0]
-        out = {"position_pred": self.position_head(pos_feat), "rotation_pred": self.rotation_head(rot_feat),
-               "open_logit": self.open_head(pos_feat)[:, 0], "state": q[:, 0]}
-        if c.aux_losses:
-            out["aux_position"] = self.aux_position_head(pos_feat)
-            out["aux_open_logit"] = self.aux_open_head(pos_feat)[:, 0]
+            q = self_block.self_attend_first(joint, cond, 1, joint_rot)
+        mask = ctx["language_mask"] if c.guidance == "none" else None
+        pos_feat = (q + self.position_attn(q, None, context_mask=mask, kv=ctx["position_kv"]))[:, 0]
+        rot_feat = (q + self.rotation_attn(q, None, kv=ctx["rotation_kv"]))[:, 0]
+        return {"position_pred": self.position_head(pos_feat), "rotation_pred": self.rotation_head(rot_feat),
+                "features": pos_feat, "state": q[:, 0]}
+
+    def heads(self, features: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Openness logit (and the auxiliary sub-goal heads' outputs) from denoise's features:
+        apart, because inference reads openness only after the last denoising step."""
+        out = {"open_logit": self.open_head(features)[:, 0]}
+        if self.config.aux_losses:
+            out["aux_position"] = self.aux_position_head(features)
+            out["aux_open_logit"] = self.aux_open_head(features)[:, 0]
         return out
 
     # -- training ---------------------------------------------------------------------------
@@ -199,6 +208,7 @@ class GravMADPolicy(nn.Module):
         noisy_pos = self.position_scheduler.add_noise(pos, pos_noise, t)
         noisy_rot = self.rotation_scheduler.add_noise(rot, rot_noise, t)
         out = self.denoise(ctx, noisy_pos, noisy_rot, t)
+        out.update(self.heads(out["features"]))
         sample = c.prediction_type == "sample"
         terms = {
             "position": F.l1_loss(out["position_pred"], pos if sample else pos_noise),
@@ -244,7 +254,7 @@ class GravMADPolicy(nn.Module):
             schedulers = (self.position_scheduler, self.rotation_scheduler)
             steps = c.diffusion_steps
         else:
-            schedulers = tuple(DDIMScheduler.from_config(s.config) for s in (self.position_scheduler, self.rotation_scheduler))
+            schedulers = self.fast_schedulers
         for s in schedulers:
             s.set_timesteps(steps)
         pos = torch.randn(b, 3, generator=generator, device=device)
@@ -257,6 +267,6 @@ class GravMADPolicy(nn.Module):
         return {
             "position": self.decode_action_position(pos, ctx["anchor"]),
             "rotation": rot6d_to_matrix(rot),
-            "open": torch.sigmoid(out["open_logit"]),
+            "open": torch.sigmoid(self.heads(out["features"])["open_logit"]),
         }
 
