@@ -65,6 +65,20 @@ def test_a_rack_has_three_slots_named_from_the_robots_left():
     assert all(abs(s.extent[1] - 0.0933) < 0.005 and s.upper[2] > 0.075 for s in slots.values())
 
 
+def test_a_holders_wells_stand_on_its_base_plate_not_on_the_table():
+    # a 28 cm cup holder: a 1 cm base plate seen from above, walls 2.5 cm tall around and
+    # between its three wells
+    g = np.arange(-0.14, 0.14 + 1e-9, STEP)
+    plate = np.array([(0.5 + u, y, 0.01) for u in np.arange(-0.05, 0.05 + 1e-9, STEP) for y in g])
+    walls = np.concatenate([box((0.5, y, 0.0125), (0.1, 0.006, 0.025)) for y in (-0.14, -0.0467, 0.0467, 0.14)]
+                           + [box((x, 0.0, 0.0125), (0.006, 0.28, 0.025)) for x in (0.45, 0.55)])
+    ctx = build_context(segmentation((np.concatenate([plate, walls]), (0.6, 0.6, 0.1))), {1: "holder"}, "test")
+    wells = ctx.of_kind("well")
+    assert len(wells) == 3
+    for w in wells:
+        np.testing.assert_allclose([w.lower[2], w.upper[2]], [0.01, 0.025], atol=0.002)
+
+
 def test_instructions_imply_the_parts_they_need():
     assert {"jar", "lid"} <= relevant_kinds("close the red jar")
     assert {"bulb", "lamp", "holder"} <= relevant_kinds("screw in the red light bulb")

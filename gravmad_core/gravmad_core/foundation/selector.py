@@ -31,6 +31,8 @@ SLICE = 0.005  # m: the height of the horizontal slices in which a mark's width 
 NARROWING = 0.8  # a slice narrower than this times the mark's bottom slice is above its base
 COMPARTMENTS = ("right", "middle", "left")  # by increasing y: the robot's left is +y
 MIN_DIVIDED_LENGTH = 0.2  # m: a rack or a cup holder has compartments, a bulb's 5 cm holder none
+COMPARTMENT_CORE = 0.25  # the middle of a compartment's footprint, as a fraction of its size each way
+MIN_FLOOR_POINTS = 10  # points seen there to measure its floor (fewer: something stands in it)
 MAX_TOUCHING = 4  # the most touching objects of one kind and colour a mark is split into (a pile of blocks)
 
 IMPLIED: dict[str, tuple[str, ...]] = {
@@ -201,15 +203,32 @@ def _split_base(m: Mark) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarra
 
 
 def _compartments(m: Mark, kind: str) -> list[SceneObject]:
-    """Three compartments along the mark's long axis, named by increasing y."""
+    """Three compartments along the mark's long axis, named by increasing y, each from its
+    floor (what is put in one stands there: the base plate under a rack's slot or a holder's
+    well, not the table) up to the mark's top."""
     axis = m.axis / max(float(np.linalg.norm(m.axis)), 1e-9)
     across = np.array([-axis[1], axis[0], 0.0])
     third = m.length / 3
     extent = np.abs(axis) * third + np.abs(across) * m.width
-    extent[2] = m.extent[2]
     centres = sorted((m.position + k * third * axis for k in (-1, 0, 1)), key=lambda c: float(c[1]))
-    return [SceneObject(name=f"{kind}_{m.mark}_{name}", mark=m.mark, kind=kind, position=c, extent=extent,
-                        attributes={"placement": name}) for name, c in zip(COMPARTMENTS, centres)]
+    objects = []
+    for name, c in zip(COMPARTMENTS, centres):
+        floor = _floor(m, c, axis, across, third)
+        objects.append(SceneObject(
+            name=f"{kind}_{m.mark}_{name}", mark=m.mark, kind=kind,
+            position=np.array([c[0], c[1], (floor + m.upper[2]) / 2]),
+            extent=np.array([extent[0], extent[1], m.upper[2] - floor]), attributes={"placement": name}))
+    return objects
+
+
+def _floor(m: Mark, centre: np.ndarray, axis: np.ndarray, across: np.ndarray, third: float) -> float:
+    """The height of a compartment's floor: the median of the mark's points in the middle of
+    its footprint (the cameras look down into it), or the mark's bottom when too few are seen."""
+    d = m.points.astype(np.float64) - centre
+    inner = (np.abs(d @ axis) < COMPARTMENT_CORE * third) & (np.abs(d @ across) < COMPARTMENT_CORE * m.width)
+    if inner.sum() < MIN_FLOOR_POINTS:
+        return float(m.lower[2])
+    return float(np.median(m.points[inner, 2]))
 
 
 def _placements(handles: list[Mark], cabinet: Mark | None) -> dict[int, str]:
