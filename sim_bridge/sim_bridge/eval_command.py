@@ -11,19 +11,23 @@ from .tasks import TASK_GROUPS, expand_tasks
 
 
 def _eval(args: argparse.Namespace) -> None:
+    from .eval_journal import remove_journal
     from .evaluation import EvalSettings, evaluate, report_table, write_report  # torch loads only for this command
 
+    if args.resume and not args.out:
+        raise SystemExit("--resume continues the evaluation journaled in --out: name that folder")
     settings = EvalSettings(expand_tasks(args.tasks), episodes=args.episodes, seeds=args.seeds, workers=args.workers,
                             sampling_steps=args.sampling_steps,
                             foundation=FoundationSettings(args.detector, args.selector, args.planner, args.llm_config),
                             gif_dir=args.gifs, floor_lift_m=args.floor_lift_m)
-    report = evaluate(args.checkpoint, settings)
+    report = evaluate(args.checkpoint, settings, args.out, args.resume)
     print(report_table(report))
     for name, m in report["models"].items():
         print(f"{name}: arm trajectories refused for the Panda's limits: {m['limit_refusals']}")
     if args.out:
         for path in write_report(report, args.out):
             print(f"wrote {path}")
+        remove_journal(args.out)
 
 
 def add_eval_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -44,5 +48,8 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--planner", choices=PLANNERS, default="offline")
     p.add_argument("--llm-config", metavar="YAML", help="LLM settings for --planner llm / --selector vlm")
     p.add_argument("--gifs", metavar="DIR", help="save a GIF of each task's first episode here")
-    p.add_argument("--out", metavar="DIR", help="write report.json, report.md and success.png here")
+    p.add_argument("--out", metavar="DIR", help="write report.json, report.md and success.png here; each episode is "
+                   "journaled there as it finishes")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the unfinished evaluation journaled in --out (same settings and checkpoints)")
     p.set_defaults(func=_eval)

@@ -35,6 +35,7 @@ from gravmad_core.motion.keypose import ARRIVAL_TIMEOUT_S, GOAL_TOLERANCE_RAD, T
 from gravmad_core.motion.scene import GroundTruthScene, SceneConfig, ground_truth_scene, target_region
 
 from . import foundation_glue as glue
+from .eval_journal import EvalJournal
 from .expert import ExpertRunner
 from .tasks import TASK_GROUPS, Task, UnknownTaskError, make_task, task_class
 from .world.world import CONTROL_DT, World
@@ -246,21 +247,38 @@ def _episode(job: tuple[str, int, int]) -> EpisodeResult:
     return _rig.episode(job)
 
 
-def _roll_out(checkpoint: str, settings: EvalSettings, label: str) -> list[EpisodeResult]:
+def _roll_out(checkpoint: str, settings: EvalSettings, label: str, journal: EvalJournal | None) -> list[EpisodeResult]:
+    """Every episode of the protocol, in the jobs' order: those in the journal as they were,
+    the rest run (and journaled as each finishes)."""
     import multiprocessing as mp
 
     from tqdm import tqdm
 
     jobs = settings.jobs()
-    if settings.workers > 1:
+    done = {job: EpisodeResult(**e) for job, e in (journal.episodes(label) if journal else {}).items()}
+    todo = [j for j in jobs if j not in done]
+    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=f"eval {label}", unit="episode")
+
+    def keep(job: tuple[str, int, int], result: EpisodeResult) -> None:
+        done[job] = result
+        if journal is not None:
+            journal.record(label, job, asdict(result))
+        bar.update()
+
+    if todo and settings.workers > 1:
         with mp.get_context("forkserver").Pool(settings.workers, _init, (checkpoint, settings, label)) as pool:
-            return list(tqdm(pool.imap(_episode, jobs), total=len(jobs), desc=f"eval {label}", unit="episode"))
-    _init(checkpoint, settings, label)
-    try:
-        return [_episode(j) for j in tqdm(jobs, desc=f"eval {label}", unit="episode")]
-    finally:
-        _rig.world.close()
-        _rig.runner.close()
+            for job, result in zip(todo, pool.imap(_episode, todo)):
+                keep(job, result)
+    elif todo:
+        _init(checkpoint, settings, label)
+        try:
+            for job in todo:
+                keep(job, _episode(job))
+        finally:
+            _rig.world.close()
+            _rig.runner.close()
+    bar.close()
+    return [done[j] for j in jobs]
 
 
 def _summary(results: list[EpisodeResult], settings: EvalSettings) -> dict:
@@ -289,15 +307,33 @@ def model_name(checkpoint: str, taken: set[str]) -> str:
     return name if name not in taken else f"{name}-{len(taken) + 1}"
 
 
-def evaluate(checkpoints: list[str], settings: EvalSettings) -> dict:
+def evaluate(checkpoints: list[str], settings: EvalSettings, out_dir: str | Path | None = None,
+             resume: bool = False) -> dict:
     """Every checkpoint on the same episodes: per-task success (mean and std over the seed
     sets), the average success, the average rank across the models (1 = best, ties share),
-    timings, and every episode's outcome."""
-    models: dict[str, dict] = {}
+    timings, and every episode's outcome. With out_dir, each finished episode goes to its
+    journal first (eval_journal.py); resume: continue the unfinished evaluation found there."""
+    names: dict[str, str] = {}
     for ckpt in checkpoints:
-        name = model_name(ckpt, set(models))
-        models[name] = {"checkpoint": str(ckpt), **_summary(_roll_out(ckpt, settings, name), settings)}
-    return _ranked({"protocol": {**asdict(settings), "tasks": list(settings.tasks)}, "models": models})
+        names[model_name(ckpt, set(names))] = ckpt
+    journal = None
+    if out_dir is not None:
+        # Workers and GIFs do not change the episodes: a journal may be resumed with others.
+        same = {k: v for k, v in _protocol(settings).items() if k not in ("workers", "gif_dir")}
+        header = {"protocol": same, "models": {
+            name: {"checkpoint": str(ckpt), "weights_sha256": read_checkpoint_meta(ckpt).get("weights_sha256")}
+            for name, ckpt in names.items()}}
+        journal = EvalJournal(out_dir, header, resume)
+    elif resume:
+        raise ValueError("resume needs the folder of the evaluation's journal")
+    models = {name: {"checkpoint": str(ckpt), **_summary(_roll_out(ckpt, settings, name, journal), settings)}
+              for name, ckpt in names.items()}
+    return _ranked({"protocol": _protocol(settings), "models": models})
+
+
+def _protocol(settings: EvalSettings) -> dict:
+    """What the report says of how it was made (the settings, JSON-ready)."""
+    return {**asdict(settings), "tasks": list(settings.tasks)}
 
 
 SAME_PROTOCOL = ("tasks", "episodes", "seeds", "foundation")  # what makes evaluations comparable

@@ -134,14 +134,19 @@ def test_an_interrupted_recording_is_not_trained_on(tmp_path, recordings):
         train(load_train_config(write_config(tmp_path / "train.yaml", partial, tmp_path / "run", steps=1)))
 
 
-def test_checkpoints_roll_out_and_compare(tmp_path, recordings):
+def test_checkpoints_roll_out_and_compare(tmp_path, recordings, monkeypatch):
     """The evaluation loop (detect, plan, GravMap, policy keypose, motion planner, simulator)
-    for two checkpoints on the same episodes, and the report: table, ranks, chart, GIF."""
+    for two checkpoints on the same episodes, and the report: table, ranks, chart, GIF; a
+    resumed evaluation takes its episodes from the journal and runs none again."""
+    import sim_bridge.evaluation as evaluation
     from sim_bridge.evaluation import EvalSettings, evaluate, report_table, write_report
 
     ckpt = train(load_train_config(write_config(tmp_path / "train.yaml", recordings, tmp_path / "run", steps=1)))
     settings = EvalSettings(("push_button_light",), episodes=1, seeds=1, sampling_steps=2, gif_dir=str(tmp_path / "gifs"))
-    report = evaluate([str(ckpt), str(ckpt)], settings)
+    report = evaluate([str(ckpt), str(ckpt)], settings, tmp_path / "journaled")
+    monkeypatch.setattr(evaluation, "_episode", lambda job: pytest.fail(f"{job} ran again"))
+    resumed = evaluate([str(ckpt), str(ckpt)], settings, tmp_path / "journaled", resume=True)
+    assert resumed == report
     assert list(report["models"]) == ["gravmad", "gravmad-2"]
     first, second = report["models"].values()
     (episode,) = first["episodes"]
