@@ -289,8 +289,11 @@ class Probe:
 
     def capture(self, topic: str, cls, timeout: float = 20.0):
         """One real message the graph published on a topic, or None."""
+        from rclpy.qos import qos_profile_sensor_data
+
         got = []
-        sub = self.node.create_subscription(cls, topic, got.append, 1)
+        # best effort, volatile: it matches every publisher (the cameras' are best effort)
+        sub = self.node.create_subscription(cls, topic, got.append, qos_profile_sensor_data)
         deadline = time.monotonic() + timeout
         while not got and time.monotonic() < deadline:
             time.sleep(0.05)
@@ -338,7 +341,11 @@ def responsive(probe: Probe, nodes: list[str], timeout: float) -> dict[str, bool
 def fuzz_topic(probe: Probe, g: Generator, topic: str, cls, n: int, make=None) -> dict:
     """n messages on a topic; the arm's motion is not measured while /joint_states itself is fuzzed
     (the probe would read the fuzzed positions)."""
-    pub = probe.node.create_publisher(cls, topic, 10)
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    # reliable, transient local: it matches every subscriber (the ground truth's is latched)
+    pub = probe.node.create_publisher(cls, topic, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                                             durability=DurabilityPolicy.TRANSIENT_LOCAL))
     probe.fuzzing_joints = topic == "/joint_states"
     time.sleep(1.0)  # matched
     sample = probe.samples.get(topic)
@@ -541,6 +548,7 @@ def main(argv: list[str] | None = None) -> None:
         graph.start()
         probe = Probe(nodes)
         results: dict[str, dict] = {}
+        final, idle_lines = "not run", 0.0
         try:
             if not probe.action_client(RunEpisode, "run_episode").wait_for_server(timeout_sec=300):
                 raise RuntimeError(f"the graph did not come up (log: {log})")
@@ -551,6 +559,9 @@ def main(argv: list[str] | None = None) -> None:
             from geometry_msgs.msg import PoseStamped
 
             probe.samples["/camera/pose"] = probe.capture("/camera/pose", PoseStamped)
+            probe.take_lines()
+            time.sleep(10.0)
+            idle_lines = probe.take_lines() / 10.0  # status and log lines a second with no input
             q = lambda: probe.q if probe.q is not None else np.zeros(7)  # noqa: E731
             n, t = args.inputs, args.answer_timeout
             endpoints = {
@@ -601,7 +612,7 @@ def main(argv: list[str] | None = None) -> None:
             graph.stop()
     report = {"command": "benchmarks/fuzz_graph.py " + " ".join(argv if argv is not None else sys.argv[1:]),
               "machine": f"{platform.machine()}, {os.cpu_count()} CPUs", "seed": args.seed,
-              "endpoints": results, "final_episode": final, "log": str(log.relative_to(ROOT))}
+              "endpoints": results, "final_episode": final, "idle_lines_per_s": idle_lines, "log": str(log.relative_to(ROOT))}
     write(report, Path(args.out))
 
 
@@ -624,6 +635,8 @@ def write(report: dict, out: Path) -> None:
                      f"{'n/a' if r['arm_motion_rad'] is None else format(r['arm_motion_rad'], '.4f')}"
                      f"{' (moves the arm)' if r['moves_arm'] else ''} | "
                      f"{', '.join(r['crashed']) or 0} | {', '.join(r['unresponsive']) or 0} | {r['seconds']:.0f} |")
+    lines += ["", f"With no input the graph wrote {report['idle_lines_per_s']:.2f} status and log lines a second "
+              "(the baseline of the topics' refusal counts)."]
     lines += ["", f"After the fuzzing, one real episode (push_button_light v0 s0): {report['final_episode']}."]
     accepted = {k: r["accepted_examples"] for k, r in rows.items() if r.get("accepted_examples")}
     if accepted:
