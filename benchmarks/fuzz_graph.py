@@ -228,7 +228,9 @@ def broken_instruction(g: Generator):
 
 # -- the harness ------------------------------------------------------------------------------
 class Probe:
-    """The fuzzer's node: the arm's joint positions, status and log lines, and clients."""
+    """The fuzzer's node: the arm's joint positions, status and log lines, and clients. Nothing
+    it creates is destroyed before the end: destroying an entity while the executor waits on it
+    kills the executor's thread (rclpy's "cannot use Destroyable")."""
 
     def __init__(self, graph_nodes: list[str]) -> None:
         import rclpy
@@ -293,11 +295,10 @@ class Probe:
 
         got = []
         # best effort, volatile: it matches every publisher (the cameras' are best effort)
-        sub = self.node.create_subscription(cls, topic, got.append, qos_profile_sensor_data)
+        self.node.create_subscription(cls, topic, lambda m: got or got.append(m), qos_profile_sensor_data)
         deadline = time.monotonic() + timeout
         while not got and time.monotonic() < deadline:
             time.sleep(0.05)
-        self.node.destroy_subscription(sub)
         return got[0] if got else None
 
     def action_client(self, cls, name: str):
@@ -334,7 +335,6 @@ def responsive(probe: Probe, nodes: list[str], timeout: float) -> dict[str, bool
         ok = client.wait_for_service(timeout_sec=timeout) and wait_future(
             client.call_async(ListParameters.Request()), timeout)
         out[n] = bool(ok)
-        probe.node.destroy_client(client)
     return out
 
 
@@ -364,7 +364,6 @@ def fuzz_topic(probe: Probe, g: Generator, topic: str, cls, n: int, make=None) -
             probe.node.get_logger().debug(f"not sent: {e}")
         time.sleep(0.01)
     time.sleep(2.0)
-    probe.node.destroy_publisher(pub)
     probe.fuzzing_joints = False
     motion = None if topic == "/joint_states" else probe.arm_motion()
     return {"sent": n, "refused_with_reason": probe.take_lines(), "accepted": None, "unanswered": 0,
@@ -394,7 +393,6 @@ def fuzz_service(probe: Probe, g: Generator, name: str, cls, n: int, timeout: fl
             counts["refused_with_reason"] += 1
         else:
             counts["refused_without_reason"] += 1
-    probe.node.destroy_client(client)
     probe.take_lines()
     return {**counts, "arm_motion_rad": probe.arm_motion(), "moves_arm": make is not None, "accepted_examples": examples}
 
@@ -491,8 +489,6 @@ def fuzz_parameters(probe: Probe, g: Generator, node_name: str, n: int, timeout:
             counts["refused_with_reason"] += 1
         else:
             counts["refused_without_reason"] += 1
-    for c in (lister, describer, setter):
-        probe.node.destroy_client(c)
     probe.take_lines()
     return {**counts, "arm_motion_rad": probe.arm_motion(), "moves_arm": False, "accepted_examples": examples}
 
