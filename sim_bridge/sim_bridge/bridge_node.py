@@ -62,6 +62,23 @@ class TrajectoryRejected(ValueError):
     """A command that is not executed; the message says why."""
 
 
+def _check_points(msg: JointTrajectoryMsg, names: list[str]) -> None:
+    """Every point whole and finite: as many positions as joints, velocities, accelerations and
+    efforts empty or one per joint, no NaN or inf anywhere (unused fields too: a message with
+    garbage in it is refused whole, not half used)."""
+    if len(set(names)) != len(names):
+        raise TrajectoryRejected(f"joint_names has duplicates: {names}")
+    for k, point in enumerate(msg.points):
+        if len(point.positions) != len(names):
+            raise TrajectoryRejected(f"point {k} has {len(point.positions)} positions, expected {len(names)}")
+        for field in ("positions", "velocities", "accelerations", "effort"):
+            values = np.asarray(getattr(point, field), dtype=float)
+            if field != "positions" and len(values) not in (0, len(names)):
+                raise TrajectoryRejected(f"point {k} has {len(values)} {field}, expected 0 or {len(names)}")
+            if not np.all(np.isfinite(values)):
+                raise TrajectoryRejected(f"point {k} has non-finite {field}")
+
+
 def parse_arm_trajectory(msg: JointTrajectoryMsg, q_now: np.ndarray) -> JointTrajectory | None:
     """The commanded trajectory from the measured ``q_now`` (7,) rad; None for an empty one (stop).
 
@@ -73,11 +90,10 @@ def parse_arm_trajectory(msg: JointTrajectoryMsg, q_now: np.ndarray) -> JointTra
     names = list(msg.joint_names)
     if sorted(names) != sorted(panda.ARM_JOINT_NAMES) or len(set(names)) != len(names):
         raise TrajectoryRejected(f"joint_names must be {list(panda.ARM_JOINT_NAMES)} (any order), got {names}")
+    _check_points(msg, names)
     order = [names.index(n) for n in panda.ARM_JOINT_NAMES]
     times, positions = [], []
-    for k, point in enumerate(msg.points):
-        if len(point.positions) != panda.ARM_DOF:
-            raise TrajectoryRejected(f"point {k} has {len(point.positions)} positions, expected {panda.ARM_DOF}")
+    for point in msg.points:
         t = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
         times.append(t)
         positions.append(np.asarray(point.positions, dtype=float)[order])
@@ -106,8 +122,12 @@ def parse_gripper_command(msg: JointTrajectoryMsg) -> bool:
     names = list(msg.joint_names)
     if not names or any(n not in panda.FINGER_JOINT_NAMES for n in names):
         raise TrajectoryRejected(f"gripper joint_names must be among {list(panda.FINGER_JOINT_NAMES)}, got {names}")
-    if not msg.points or len(msg.points[-1].positions) != len(names):
+    if not msg.points:
         raise TrajectoryRejected("gripper command needs a last point with one position per joint")
+    _check_points(msg, names)
+    times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points]
+    if np.any(np.diff(times) <= 0.0):
+        raise TrajectoryRejected("time_from_start must increase strictly from point to point")
     width = np.asarray(msg.points[-1].positions, dtype=float)
     if not np.all(np.isfinite(width)) or np.any(width < -1e-6) or np.any(width > panda.FINGER_MAX + 1e-6):
         raise TrajectoryRejected(f"finger positions {width.tolist()} outside 0..{panda.FINGER_MAX} m")

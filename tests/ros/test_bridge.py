@@ -112,3 +112,33 @@ def test_reset_and_success_services(bridge) -> None:
     assert ok.success and "button" in ok.instruction and ok.variation_count == 50 and ok.objects
     done = call(check, CheckSuccess.Request(), 20.0, "check")
     assert done.task_loaded and done.task == "push_buttons" and not done.success
+
+
+def test_commands_with_garbage_in_any_field_are_refused_whole() -> None:
+    """Found by benchmarks/fuzz_graph.py: a gripper command with a duplicated joint or time running
+    backwards closed the fingers, and NaN velocities rode along an arm trajectory that was run."""
+    from sim_bridge.bridge_node import TrajectoryRejected, parse_arm_trajectory, parse_gripper_command
+
+    q0 = np.zeros(7)
+
+    def msg(names, *points) -> JointTrajectory:
+        return JointTrajectory(joint_names=list(names), points=[
+            JointTrajectoryPoint(time_from_start=seconds_to_duration(t), **fields) for t, fields in points])
+
+    arm = [(1.0, {"positions": [0.1] * 7})]
+    assert parse_arm_trajectory(msg(panda.ARM_JOINT_NAMES, *arm), q0) is not None  # valid as it stands
+    fingers = list(panda.FINGER_JOINT_NAMES)
+    assert parse_gripper_command(msg(fingers, (1.0, {"positions": [0.0, 0.0]}))) is False
+    bad_arm = [(1.0, {"positions": [0.1] * 7, "velocities": [float("nan")] * 7}),
+               (1.0, {"positions": [0.1] * 7, "accelerations": [1.0] * 3}),
+               (1.0, {"positions": [0.1] * 7, "effort": [float("inf")] * 7})]
+    for point in bad_arm:
+        with pytest.raises(TrajectoryRejected):
+            parse_arm_trajectory(msg(panda.ARM_JOINT_NAMES, point), q0)
+    bad_gripper = [msg(fingers + fingers[:1], (1.0, {"positions": [0.0, 0.0, 0.0]})),
+                   msg(fingers, (2.0, {"positions": [0.04, 0.04]}), (1.0, {"positions": [0.0, 0.0]})),
+                   msg(fingers, (1.0, {"positions": [0.0, 0.0], "velocities": [1e308, float("nan")]})),
+                   msg(fingers, (1.0, {"positions": [float("nan"), 0.0]}), (2.0, {"positions": [0.0, 0.0]}))]
+    for m in bad_gripper:
+        with pytest.raises(TrajectoryRejected):
+            parse_gripper_command(m)
