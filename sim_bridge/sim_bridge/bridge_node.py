@@ -101,6 +101,12 @@ def parse_arm_trajectory(msg: JointTrajectoryMsg, q_now: np.ndarray) -> JointTra
     t = np.array(times)
     if not np.all(np.isfinite(q)):
         raise TrajectoryRejected("trajectory has non-finite positions")
+    for k, point in enumerate(msg.points):
+        # The bridge times the motion from the positions; velocities given beside them must
+        # still be ones a Panda could follow, or the message is not a Panda trajectory.
+        v = np.asarray(point.velocities, dtype=float)
+        if len(v) and np.any(np.abs(v[order]) > panda.VELOCITY_LIMITS * (1 + 1e-6) + panda.VELOCITY_TOLERANCE):
+            raise TrajectoryRejected(f"point {k} has velocities over the Panda's limits: {np.round(v, 3).tolist()}")
     if t[0] <= 0.0:
         if np.max(np.abs(q[0] - q_now)) > START_TOLERANCE:
             raise TrajectoryRejected(f"the first point (t=0) is {np.max(np.abs(q[0] - q_now)):.3f} rad from the "

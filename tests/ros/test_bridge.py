@@ -116,7 +116,8 @@ def test_reset_and_success_services(bridge) -> None:
 
 def test_commands_with_garbage_in_any_field_are_refused_whole() -> None:
     """Found by benchmarks/fuzz_graph.py: a gripper command with a duplicated joint or time running
-    backwards closed the fingers, and NaN velocities rode along an arm trajectory that was run."""
+    backwards closed the fingers, and NaN or 1000 rad/s velocities rode along an arm trajectory
+    that was run."""
     from sim_bridge.bridge_node import TrajectoryRejected, parse_arm_trajectory, parse_gripper_command
 
     q0 = np.zeros(7)
@@ -131,7 +132,8 @@ def test_commands_with_garbage_in_any_field_are_refused_whole() -> None:
     assert parse_gripper_command(msg(fingers, (1.0, {"positions": [0.0, 0.0]}))) is False
     bad_arm = [(1.0, {"positions": [0.1] * 7, "velocities": [float("nan")] * 7}),
                (1.0, {"positions": [0.1] * 7, "accelerations": [1.0] * 3}),
-               (1.0, {"positions": [0.1] * 7, "effort": [float("inf")] * 7})]
+               (1.0, {"positions": [0.1] * 7, "effort": [float("inf")] * 7}),
+               (1.0, {"positions": [0.1] * 7, "velocities": [1e3] * 7})]
     for point in bad_arm:
         with pytest.raises(TrajectoryRejected):
             parse_arm_trajectory(msg(panda.ARM_JOINT_NAMES, point), q0)
