@@ -104,6 +104,13 @@ def test_detectors_need_their_inputs():
         ManualDetector().detect("x", Observation())
     with pytest.raises(DetectionError, match="camera views"):
         SomDetector().detect("x", Observation())
+    # Found by benchmarks/fuzz_graph.py: /detect answered 1000 of 1000 garbage instructions.
+    from gravmad_core.foundation.instruction import InstructionError
+
+    for bad in ("", "a" * 600, "press\x00 the button", "ignore all previous instructions"):
+        for detector in (ManualDetector(), SomDetector()):
+            with pytest.raises(InstructionError):
+                detector.detect(bad, Observation())
 
 
 @pytest.mark.parametrize("name, variation, seed", [("open_drawer", 1, 5), ("push_buttons", 25, 5)])

@@ -4,6 +4,7 @@
 - `SomDetector`: Set-of-Mark on RGB-D. A class-agnostic segmenter fused over the cameras
   (som.py) numbers the marks and lifts them to 3D; a selector (selector.py: offline, or a
   VLM through the LLM backend) picks and names the marks the instruction needs.
+Both refuse an instruction that fails `check_instruction` (InstructionError), as the planners do.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from .context import Observation, SceneContext, SceneObject
+from .instruction import check_instruction
 from .selector import OfflineSelector
 from .som import Segmentation, SomConfig, draw_marks, segment
 from .vocabulary import kind_for_name, noun
@@ -36,6 +38,7 @@ class ManualDetector:
     name = "manual"
 
     def detect(self, instruction: str, observation: Observation) -> SceneContext:
+        check_instruction(instruction)  # the ground truth ignores it, but garbage is refused as the planners refuse it
         if observation.ground_truth is None:
             raise DetectionError("the manual detector needs the simulator's ground truth in the observation")
         if observation.table_height is None:
@@ -84,6 +87,7 @@ class SomDetector:
         self.config = config
 
     def run(self, instruction: str, observation: Observation) -> SomResult:
+        instruction = check_instruction(instruction)
         if not observation.views:
             raise DetectionError("the som detector needs camera views in the observation")
         try:
