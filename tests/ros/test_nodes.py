@@ -164,7 +164,10 @@ def test_parts_stamped_in_the_future_do_not_hide_the_real_frames(graph) -> None:
 
 
 @pytest.mark.parametrize("name, value", [("arrival_timeout_s", math.inf), ("planning_time_s", 1e308),
-                                         ("input_timeout_s", math.nan), ("gripper_timeout_s", 0.0)])
+                                         ("input_timeout_s", math.nan), ("gripper_timeout_s", 0.0),
+                                         # the fuzzer's: accepted, they left the executor unable to move
+                                         ("velocity_scale", 1e-300), ("goal_tolerance_rad", 1e-300),
+                                         ("voxel_size", 1e-300), ("stall_timeout_s", 1e-300)])
 def test_the_executor_refuses_time_limits_that_never_end(graph, name, value) -> None:
     from gravmad_nodes.executor_node import ExecutorNode
 
