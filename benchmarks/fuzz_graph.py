@@ -644,8 +644,8 @@ def main(argv: list[str] | None = None) -> None:
             final = final_episode(probe, 600.0)
             print(f"final episode: {final}")
         finally:
+            graph.stop()  # first: a probe that hangs on closing must not leave the nodes running
             probe.close()
-            graph.stop()
     report = {"command": "benchmarks/fuzz_graph.py " + " ".join(argv if argv is not None else sys.argv[1:]),
               "machine": f"{platform.machine()}, {os.cpu_count()} CPUs", "seed": args.seed,
               "endpoints": results, "final_episode": final, "idle_lines_per_s": idle_lines, "log": str(log.relative_to(ROOT))}
