@@ -163,14 +163,14 @@ def main(argv: list[str] | None = None) -> None:
                             "after": after, "other_nodes_died": others}
             print(f"{victim}: {json.dumps(rows[victim])}", flush=True)
     finally:
+        for p in procs.values():  # first: a client that hangs on closing must not leave the nodes running
+            if p.poll() is None:
+                p.kill()
+                p.wait()
         executor.shutdown(timeout_sec=5.0)
         action.destroy()
         node.destroy_node()
         rclpy.try_shutdown()
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-                p.wait()
     report = {"command": f"benchmarks/kill_nodes.py --task {args.task} --variation {args.variation} --seed {args.seed}",
               "machine": f"{platform.machine()}, {os.cpu_count()} CPUs", "rounds": rows}
     write(report, Path(args.out))
