@@ -179,6 +179,16 @@ def test_the_executor_refuses_time_limits_that_never_end(graph, name, value) -> 
     assert executor.get_parameter(name).value not in (value,) and math.isfinite(executor.get_parameter(name).value)
 
 
+@pytest.mark.parametrize("name, value", [("service_timeout_s", 1e-300), ("execute_timeout_s", 0.5),
+                                         ("input_timeout_s", 1e-300), ("service_timeout_s", math.inf)])
+def test_the_policy_refuses_deadlines_too_short_or_endless(graph, name, value) -> None:
+    # The fuzzer's service_timeout_s = 1e-300 was accepted: the next episode failed at once.
+    from gravmad_nodes.policy_node import PolicyNode
+
+    with pytest.raises(ValueError, match=f"{name} must be in"):
+        PolicyNode(context=graph.context, parameter_overrides=[Parameter(name, value=value)])
+
+
 @pytest.mark.parametrize("make, name, value", [
     (DetectorNode, "input_timeout_s", math.inf), (GravMapNode, "input_timeout_s", 1e9),
     (SimBridgeNode, "camera_rate_hz", 1e-12), (SimBridgeNode, "joint_state_rate_hz", 1e-12),
