@@ -17,7 +17,7 @@
     input_timeout_s: 2.0              # s (node clock) waiting for fresh joint states / a fresh depth frame
     stall_timeout_s: 10.0             # wall s without the clock advancing: "the simulator stalled"
     planning_time_s: 5.0              # wall s, cap on one RRTConnect search
-    velocity_scale: 1.0               # (0, 1], of the Panda's joint velocity limits
+    velocity_scale: 1.0               # (0.01, 1], of the Panda's joint velocity limits
     collision_margin: 0.005           # m, clearance kept from obstacles
     voxel_size: 0.02                  # m, point cloud -> box obstacles
     target_clearance: 0.05            # m, cleared around the grasp target and the hand there

@@ -47,7 +47,7 @@ from gravmad_interfaces.msg import Keypose
 from .conversions import markers_to_obstacles, pose_to_arrays, seconds_to_duration, trajectory_to_msg
 from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
 from .node_main import run_node
-from .parameters import check_ranges
+from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import ACTION_QOS_ARGS
 from .status import LATCHED, StatusReporter, limit_refusals_text
 from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
@@ -59,10 +59,10 @@ GRIPPER_OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as ope
 GRIPPER_MOVED = 0.002  # m per finger: the fingers have left their start width (or are at the target)
 # (lowest excluded, highest included): a value outside, inf or NaN is refused. The time limits
 # are bounded so that no parameter or goal can hold the arm busy for ever.
-_RANGES = {"goal_tolerance_rad": (0.0, 0.5), "arrival_timeout_s": (0.0, 60.0), "gripper_timeout_s": (0.0, 30.0),
-           "input_timeout_s": (0.0, 30.0), "planning_time_s": (0.0, 60.0), "velocity_scale": (0.0, 1.0),
-           "collision_margin": (0.0, 0.1), "voxel_size": (0.0, 0.2), "target_clearance": (0.0, 0.5),
-           "robot_padding": (0.0, 0.2), "stall_timeout_s": (0.0, 300.0)}
+_RANGES = {"goal_tolerance_rad": (1e-3, 0.5), "arrival_timeout_s": (0.05, 60.0), "gripper_timeout_s": (0.05, 30.0),
+           "input_timeout_s": INPUT_TIMEOUT_RANGE, "planning_time_s": (0.01, 60.0), "velocity_scale": (0.01, 1.0),
+           "collision_margin": (0.0, 0.1), "voxel_size": (0.002, 0.2), "target_clearance": (0.0, 0.5),
+           "robot_padding": (0.0, 0.2), "stall_timeout_s": (0.5, 300.0)}
 MAX_GOAL_TIMEOUT_S = 60.0  # a goal's own arrival timeout (timeout_s) may not exceed this
 
 

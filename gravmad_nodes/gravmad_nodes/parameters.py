@@ -1,5 +1,6 @@
 """Range checks of numeric node parameters: one rule for every node, so that no parameter can
-switch a node off (a rate of 1e-12 Hz) or make it wait for ever (a timeout of inf)."""
+switch a node off (a rate of 1e-12 Hz, a timeout of 1e-300 s) or make it wait for ever (a
+timeout of inf)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 
 Range = tuple[float, float]  # (lowest, excluded; highest, included)
-INPUT_TIMEOUT_RANGE: Range = (0.0, 30.0)  # s: a wait for a fresh camera frame or joint state
+# Floors too: a limit of 1e-300 s is as useless as inf (found by benchmarks/fuzz_graph.py).
+INPUT_TIMEOUT_RANGE: Range = (0.05, 30.0)  # s: a wait for a fresh camera frame or joint state
 
 
 def check_ranges(params: Iterable[Parameter], ranges: Mapping[str, Range]) -> SetParametersResult:

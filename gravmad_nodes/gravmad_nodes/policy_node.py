@@ -76,7 +76,7 @@ SERVER_GONE_S = 2.0  # s without the action server in the graph: it is gone, not
 # registered (rclpy#1123): the result is asked for again after this long unanswered (the
 # server keeps it, so asking twice is harmless).
 ASK_AGAIN_S = 3.0
-_RANGES = {"service_timeout_s": (0.0, 300.0), "execute_timeout_s": (0.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE}
+_RANGES = {"service_timeout_s": (1.0, 300.0), "execute_timeout_s": (1.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE}
 
 
 @dataclass(eq=False)
