@@ -132,6 +132,7 @@ def test_the_jitter_switch_moves_the_bodies_by_its_amount_and_nothing_else(world
         return {n: np.asarray(p.getBasePositionAndOrientation(b, physicsClientId=world.client)[0])
                 for b, n in task.world.names.items()}
 
+    monkeypatch.delenv(JITTER_ENV, raising=False)  # the plain scene, also when the whole suite runs jittered
     plain = make_task("slide_block_to_color_target", world, 1, 3)
     before, instruction = positions(plain), plain.instruction
     monkeypatch.setenv(JITTER_ENV, "1e-6")
