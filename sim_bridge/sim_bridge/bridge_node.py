@@ -99,8 +99,6 @@ def parse_arm_trajectory(msg: JointTrajectoryMsg, q_now: np.ndarray) -> JointTra
         positions.append(np.asarray(point.positions, dtype=float)[order])
     q = np.array(positions)
     t = np.array(times)
-    if not np.all(np.isfinite(q)):
-        raise TrajectoryRejected("trajectory has non-finite positions")
     for k, point in enumerate(msg.points):
         # The bridge times the motion from the positions; velocities given beside them must
         # still be ones a Panda could follow, or the message is not a Panda trajectory.
