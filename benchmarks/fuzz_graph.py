@@ -175,7 +175,8 @@ def broken_keypose_goal(g: Generator):
 
     goal = ExecuteKeypose.Goal()
     goal.target.pose.position.x, goal.target.pose.position.z = 0.45, 0.3
-    goal.target.pose.orientation.x = 1.0  # pointing down: a reachable, valid keypose before the defects
+    # Pointing down (w is 1 by default): a reachable, valid keypose before the defects.
+    goal.target.pose.orientation.x, goal.target.pose.orientation.w = 1.0, 0.0
     goal.target.gripper_open = 1.0
     defects = g.rng.sample(range(7), g.rng.randint(1, 3))
     for d in defects:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -36,6 +36,7 @@ from .conversions import context_markers, context_to_msg, ground_truth_from_msg,
 from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput, Latest
 from .node_main import run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
+from .qos import SERVICE_QOS
 from .status import LATCHED, StatusReporter
 from .world_time import WorldStalled, WorldTimer
 
@@ -80,8 +81,10 @@ class DetectorNode(Node):
         self._context_pub = self.create_publisher(SceneContext, "~/context", LATCHED)
         self._marker_pub = self.create_publisher(MarkerArray, "~/context_markers", LATCHED)
         self._image_pub = self.create_publisher(Image, "~/som_image", LATCHED)
-        # Reentrant: requests are served while the inputs keep arriving in their own group.
-        self.create_service(Detect, "detect", self.on_detect, callback_group=ReentrantCallbackGroup())
+        # One request at a time, queued: a thread blocked per request would starve the inputs and /clock
+        # once requests outnumber the executor's threads (a burst of preempted episodes did).
+        self.create_service(Detect, "detect", self.on_detect, qos_profile=SERVICE_QOS,
+                            callback_group=MutuallyExclusiveCallbackGroup())
         self._report(f"ready: backend {backend}")
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:

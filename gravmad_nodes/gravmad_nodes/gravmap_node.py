@@ -16,7 +16,7 @@ import time
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -33,6 +33,7 @@ from .conversions import gravmap_to_cloud, sub_goal_from_msg
 from .inputs import CameraInput, InputTimeout
 from .node_main import run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
+from .qos import SERVICE_QOS
 from .status import LATCHED, StatusReporter
 
 
@@ -71,7 +72,10 @@ class GravMapNode(Node):
         self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report,
                                    MutuallyExclusiveCallbackGroup(), rgb=False)
         self._pub = self.create_publisher(PointCloud2, "~/gravmap", LATCHED)
-        self.create_service(MakeGravMap, "make_gravmap", self.on_make_gravmap, callback_group=ReentrantCallbackGroup())
+        # One request at a time, queued: a thread blocked per request would starve the inputs and /clock
+        # once requests outnumber the executor's threads (a burst of preempted episodes did).
+        self.create_service(MakeGravMap, "make_gravmap", self.on_make_gravmap, qos_profile=SERVICE_QOS,
+                            callback_group=MutuallyExclusiveCallbackGroup())
         self._report(f"ready: {self._generator.cfg.num_points} points a map")
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:

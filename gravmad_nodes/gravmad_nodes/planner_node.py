@@ -21,6 +21,7 @@ from gravmad_interfaces.srv import Plan
 
 from .conversions import context_from_msg, sub_goal_to_msg
 from .node_main import run_node
+from .qos import SERVICE_QOS
 from .status import StatusReporter
 
 class PlannerNode(Node):
@@ -41,7 +42,7 @@ class PlannerNode(Node):
             planner=backend, llm_config=self.get_parameter("llm_config").value or None,
             fallback=self.get_parameter("fallback").value))
         self._report = StatusReporter(self)
-        self.create_service(Plan, "plan", self.on_plan, callback_group=ReentrantCallbackGroup())
+        self.create_service(Plan, "plan", self.on_plan, qos_profile=SERVICE_QOS, callback_group=ReentrantCallbackGroup())
         self._report(f"ready: backend {backend}")
 
     def on_plan(self, request: Plan.Request, response: Plan.Response) -> Plan.Response:

@@ -62,7 +62,7 @@ from .conversions import context_from_msg, context_to_msg, joint_arrays, sub_goa
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
 from .node_main import run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
-from .qos import ACTION_QOS_ARGS
+from .qos import ACTION_QOS_ARGS, INSTRUCTION_QOS
 from .service_call import CallFailed, call_service
 from .status import LATCHED, StatusReporter
 
@@ -133,7 +133,7 @@ class PolicyNode(Node):
         self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report, inputs)
         self._joints = JointInput(self, self._report, inputs)
         self._started_ns = time.time_ns()
-        self.create_subscription(String, "/task_instruction", self.on_instruction, LATCHED, callback_group=inputs)
+        self.create_subscription(String, "/task_instruction", self.on_instruction, INSTRUCTION_QOS, callback_group=inputs)
         calls = ReentrantCallbackGroup()  # answers arrive while the worker waits for them
         self._detect = self.create_client(Detect, "detect", callback_group=calls)
         self._plan = self.create_client(PlanSrv, "plan", callback_group=calls)

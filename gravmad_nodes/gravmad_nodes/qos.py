@@ -1,4 +1,4 @@
-"""QoS of the graph's action services (goal, result, cancel).
+"""QoS of the graph's services and action services (request, goal, result, cancel).
 
 rclpy's default keeps the last 10 requests: of 20 goals sent at once, the ones past the
 tenth were dropped before the server saw them, and their clients waited for ever. A deep
@@ -8,7 +8,13 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-ACTION_SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.VOLATILE)
-ACTION_QOS_ARGS = {"goal_service_qos_profile": ACTION_SERVICE_QOS, "result_service_qos_profile": ACTION_SERVICE_QOS,
-                   "cancel_service_qos_profile": ACTION_SERVICE_QOS}
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+ACTION_QOS_ARGS = {"goal_service_qos_profile": SERVICE_QOS, "result_service_qos_profile": SERVICE_QOS,
+                   "cancel_service_qos_profile": SERVICE_QOS}
+
+# The reader of /task_instruction: latched as its publishers (they keep the last one), and deep,
+# because every instruction of a burst must end with a result: with a depth of 1, 2 of 50
+# instructions sent within a second were overwritten before the policy read them.
+INSTRUCTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -43,6 +43,7 @@ from gravmad_interfaces.msg import DetectedObject, SceneContext
 from gravmad_interfaces.srv import CheckSuccess, ResetTask
 from gravmad_nodes.conversions import camera_info_msg, matrix_to_pose, numpy_to_image
 from gravmad_nodes.node_main import run_node
+from gravmad_nodes.qos import SERVICE_QOS
 from gravmad_nodes.status import LATCHED, StatusReporter, limit_refusals_text
 
 from .foundation_glue import TABLE_HEIGHT
@@ -211,8 +212,8 @@ class SimBridgeNode(Node):
                                  self.on_arm_command, 10)
         self.create_subscription(JointTrajectoryMsg, self.get_parameter("gripper_command_topic").value,
                                  self.on_gripper_command, 10)
-        self.create_service(ResetTask, "~/reset_task", self.on_reset_task)
-        self.create_service(CheckSuccess, "~/check_success", self.on_check_success)
+        self.create_service(ResetTask, "~/reset_task", self.on_reset_task, qos_profile=SERVICE_QOS)
+        self.create_service(CheckSuccess, "~/check_success", self.on_check_success, qos_profile=SERVICE_QOS)
 
         task = self.get_parameter("task").value
         if task:

@@ -234,6 +234,23 @@ def test_a_new_instruction_preempts_the_running_episode(procs, client) -> None:
     procs.assert_alive()
 
 
+def test_a_burst_of_instructions_ends_every_one_with_a_result(procs, client) -> None:
+    """Sent back to back, each instruction preempts the one before: every one ends with a result
+    (none is overwritten unread), and the last runs on detectors not starved by the abandoned
+    requests of the others."""
+    n = len(client.results)
+    for _ in range(20):
+        client.say(INSTRUCTION)
+    wait_for(lambda: len(client.results) >= n + 20, 180.0, "a result for each of 20 instructions")
+    *preempted, last = client.results[n:n + 20]
+    assert all(r.message.startswith("preempted by a new instruction") for r in preempted), \
+        [r.message for r in preempted]
+    assert "preempted" not in last.message and last.steps >= 1, last.message
+    time.sleep(1.0)
+    assert len(client.results) == n + 20, [r.message for r in client.results[n + 20:]]
+    procs.assert_alive()
+
+
 def _bad_inputs() -> list[tuple[str, type, object]]:
     """(topic, type, message) of malformed input for every input topic of the graph."""
     def image(encoding: str, w: int = 256, h: int = 256, step: int | None = None, size: int | None = None) -> Image:

@@ -115,6 +115,21 @@ def test_detector_without_ground_truth_says_why(graph) -> None:
     assert isinstance(answer.context, SceneContext)
 
 
+def test_more_detections_at_once_than_threads_do_not_starve_the_inputs(graph) -> None:
+    """Each request waits for ground truth newer than itself. When the requests held every thread
+    of the executor, the ground truth (and in simulation /clock) was never read, and every one
+    failed: 17 abandoned requests of a burst of preempted episodes stalled the detector for 30 s."""
+    bridge = graph.add(SimBridgeNode(context=graph.context, parameter_overrides=[
+        Parameter("task", value="push_buttons"), Parameter("cameras", value=["front"])]))
+    graph.add(DetectorNode(context=graph.context))
+    detect = graph.node("probe").create_client(Detect, "detect")
+    assert detect.wait_for_service(timeout_sec=20.0)
+    # Twice the 4 threads of the test graph's executor.
+    requests = [detect.call_async(Detect.Request(instruction=bridge.task.instruction)) for _ in range(8)]
+    wait_for(lambda: all(f.done() for f in requests), 60.0, "an answer to each request")
+    assert all(f.result().success for f in requests), [f.result().message for f in requests]
+
+
 @pytest.mark.parametrize("make, params, reason", [
     (PlannerNode, {"backend": "gpt"}, "planner must be one of"),
     (DetectorNode, {"backend": "manual", "selector": "vlm"}, "use it with the som detector"),
