@@ -166,6 +166,10 @@ def test_bad_train_config_is_one_clear_error(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "gravmad_core.cli", "train", "--config", str(bad)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "unknown keys ['learning_rat']" in proc.stderr
+    bad.write_text("data: [x]\nout: y\n")
+    proc = subprocess.run([sys.executable, "-m", "gravmad_core.cli", "train", "--config", str(bad), "--preset", "wo_gps"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "unknown policy_preset 'wo_gps'" in proc.stderr, proc.stderr
     for gravmap, message in (({"offset_rang": 1}, "unknown gravmap keys"), ({"maps": "no_cost"}, "policy preset")):
         with pytest.raises(ValueError, match=message):
             TrainConfig(data=["x"], out="y", gravmap=gravmap)

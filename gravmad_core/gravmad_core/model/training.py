@@ -35,7 +35,7 @@ from ..fileio import atomic_write_bytes, recover_folder, remove_temp_files
 from ..geometry.rotations import rot6d_to_matrix
 from ..gravmap import GravMapConfig
 from .checkpoint import load_checkpoint, read_checkpoint_meta, save_checkpoint
-from .configuration_gravmad import preset
+from .configuration_gravmad import PRESETS, preset
 from .modeling_gravmad import GravMADPolicy
 
 
@@ -72,6 +72,8 @@ class TrainConfig:
                 raise ValueError(f"train config: {key} must be positive")
         if not self.checkpoint_minutes > 0:
             raise ValueError("train config: checkpoint_minutes must be positive")
+        if self.policy_preset not in PRESETS:
+            raise ValueError(f"train config: unknown policy_preset {self.policy_preset!r}; known: {sorted(PRESETS)}")
         if "maps" in self.gravmap:
             raise ValueError("train config: the GravMap's maps follow the policy preset (gravmap_variant)")
         unknown = set(self.gravmap) - {f.name for f in dataclasses.fields(GravMapConfig)}
