@@ -132,6 +132,20 @@ class WithNegatives(Dataset):
         return sample
 
 
+def dataset_config(cfg: TrainConfig) -> DatasetConfig:
+    """The samples a run trains and validates on."""
+    policy_cfg = preset(cfg.policy_preset, **cfg.policy)
+    # The ablations without the cost or the gripper map change the GravMaps the data carry.
+    gravmap_cfg = GravMapConfig(**{**cfg.gravmap, "maps": policy_cfg.gravmap_variant})
+    return DatasetConfig(num_points=cfg.num_points, history=policy_cfg.proprio_history, gravmap=gravmap_cfg,
+                         seed=cfg.seed, subgoals=cfg.subgoals)
+
+
+def validation_set(cfg: TrainConfig) -> KeyposeDataset:
+    """The run's held-out samples (the last `val_episodes` of each recording)."""
+    return KeyposeDataset(_split(cfg)[1], dataset_config(cfg), train=False)
+
+
 def _split(cfg: TrainConfig) -> tuple[list[Path], list[Path]]:
     """Episodes for training and validation: the last `val_episodes` of each folder are held out."""
     train, val = [], []
@@ -229,10 +243,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
     if distributed:
         dist.barrier()  # the other ranks read the checkpoint that rank 0 may have put back
     policy_cfg = preset(cfg.policy_preset, **cfg.policy)
-    # The ablations without the cost or the gripper map change the GravMaps the data carry.
-    gravmap_cfg = GravMapConfig(**{**cfg.gravmap, "maps": policy_cfg.gravmap_variant})
-    data_cfg = DatasetConfig(num_points=cfg.num_points, history=policy_cfg.proprio_history, gravmap=gravmap_cfg,
-                             seed=cfg.seed, subgoals=cfg.subgoals)
+    data_cfg = dataset_config(cfg)
     train_eps, val_eps = _split(cfg)
     train_set = KeyposeDataset(train_eps, data_cfg, train=True)
     val_set = KeyposeDataset(val_eps, data_cfg, train=False)
@@ -280,7 +291,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
             _trim_log(log_path, start_step)
         new_log = not log_path.exists() or not resume
         log = open(log_path, "w" if new_log else "a", newline="")
-    extra = {"train_config": dataclasses.asdict(cfg), "gravmap": dataclasses.asdict(gravmap_cfg),
+    extra = {"train_config": dataclasses.asdict(cfg), "gravmap": dataclasses.asdict(data_cfg.gravmap),
              "dataset_stats": train_set.stats()}
 
     step, t0 = start_step, time.perf_counter()
