@@ -192,6 +192,30 @@ def test_is_valid(checker: CollisionChecker) -> None:
     checker.set_obstacles([])
 
 
+def test_replacing_the_obstacles_again_and_again_holds_memory_and_checks_the_new_ones() -> None:
+    """The point-cloud executor replaces a few hundred voxel boxes each keypose: with a body
+    created and removed per obstacle, PyBullet kept 3.6 kB each (an executor grew 0.3 MB an
+    episode); reused bodies cost nothing, and only the current obstacles are checked."""
+    def rss_mb() -> float:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * 4096 / 1e6
+
+    with CollisionChecker() as c:
+        hand, _ = c.fk(HOME_Q)
+        blocking = Obstacle("voxel_0", "box", (0.03, 0.03, 0.03), tuple(hand + [0.0, 0.0, 0.08]))
+        away = [Obstacle(f"voxel_{i}", "box", (0.03, 0.03, 0.03), (0.6, -0.3 + 0.06 * i, 0.05)) for i in range(10)]
+        c.set_obstacles(away)
+        before = rss_mb()
+        for _ in range(2000):  # 20000 bodies with removal: +72 MB
+            c.set_obstacles(away)
+        assert rss_mb() - before < 10.0
+        assert c.is_valid(HOME_Q)
+        c.set_obstacles([blocking])  # an idle body takes the new pose
+        assert "voxel_0" in c.why_invalid(HOME_Q)
+        c.set_obstacles(away)
+        assert c.is_valid(HOME_Q) and c.obstacle_names == {o.name for o in away}
+
+
 def test_plan_joints_around_wall_is_valid_and_deterministic(scene: CollisionChecker) -> None:
     planner = MotionPlanner(scene)
     assert scene.is_valid(Q_LEFT) and scene.is_valid(Q_RIGHT)

@@ -32,6 +32,7 @@ _GEOM = {
     "sphere": pybullet.GEOM_SPHERE,
 }
 _BASE_LINK = -1
+_PARKED = (0.0, 0.0, -100.0)  # m: where idle obstacle bodies wait, far from anything queried
 # Links 6-11 (link7, link8, hand, fingers, grasp target) overlap through fixed joints in the
 # stock model, so their pairs are never checked against each other.
 _WRIST_LINKS = frozenset(range(6, 12))
@@ -93,6 +94,12 @@ class CollisionChecker:
         )
         self._self_pairs = self._self_collision_pairs()
         self._obstacles: dict[str, int] = {}
+        # Bodies are reused, never removed: PyBullet keeps much of a removed body allocated (its
+        # collision shape cannot be freed after it), which grew the point-cloud executor by 0.3 MB
+        # an episode. A body no obstacle uses waits out of the way, never queried, for the next
+        # obstacle of its shape and size.
+        self._idle: dict[tuple, list[int]] = {}
+        self._key_of: dict[int, tuple] = {}
         # The held object's primitives: (name, body, position and rotation relative to the EE).
         self._held: list[tuple[str, int, np.ndarray, Rotation]] = []
         self._lifted_off: set[str] = set()  # obstacles the held object may touch (attach)
@@ -120,8 +127,8 @@ class CollisionChecker:
         if len(set(names)) != len(names):
             raise ValueError(f"obstacle names must be unique, got {names}")
         for body in self._obstacles.values():
-            pybullet.removeBody(body, physicsClientId=self._cid)
-        self._obstacles = {o.name: self._create_body(o) for o in obstacles}
+            self._release_body(body)
+        self._obstacles = {o.name: self._take_body(o) for o in obstacles}
 
     @property
     def obstacle_names(self) -> set[str]:
@@ -147,14 +154,14 @@ class CollisionChecker:
         for part in parts:
             rel_pos = ee_rot_inv.apply(np.asarray(part.position) - ee_pos)
             rel_rot = ee_rot_inv * Rotation.from_quat(part.orientation)
-            self._held.append((part.name, self._create_body(part), rel_pos, rel_rot))
+            self._held.append((part.name, self._take_body(part), rel_pos, rel_rot))
         if lifted_off:
             self._lifted_off = self._held_touching()
 
     def detach(self) -> None:
         """Release the held object, if any."""
         for _, body, _, _ in self._held:
-            pybullet.removeBody(body, physicsClientId=self._cid)
+            self._release_body(body)
         self._held = []
         self._lifted_off = set()
 
@@ -282,6 +289,22 @@ class CollisionChecker:
             for a, b in itertools.combinations(links, 2)
             if parent[b] != a and not (a in _WRIST_LINKS and b in _WRIST_LINKS)
         ]
+
+    def _take_body(self, o: Obstacle) -> int:
+        """A body for obstacle ``o``, at its pose: an idle one of its shape and size, else a new one."""
+        key = (o.shape, o.size)
+        idle = self._idle.get(key)
+        if idle:
+            body = idle.pop()
+            pybullet.resetBasePositionAndOrientation(body, o.position, o.orientation, physicsClientId=self._cid)
+            return body
+        body = self._create_body(o)
+        self._key_of[body] = key
+        return body
+
+    def _release_body(self, body: int) -> None:
+        pybullet.resetBasePositionAndOrientation(body, _PARKED, (0.0, 0.0, 0.0, 1.0), physicsClientId=self._cid)
+        self._idle.setdefault(self._key_of[body], []).append(body)
 
     def _create_body(self, o: Obstacle) -> int:
         cid = self._cid
