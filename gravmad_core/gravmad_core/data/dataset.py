@@ -137,10 +137,8 @@ def scene_points(rgb: np.ndarray, depth_m: np.ndarray, K: np.ndarray, T_base_cam
     (M, 3) uint8 RGB. rgb (H, W, 3) uint8; depth (H, W) metres (0 = no return); K (3, 3);
     T_base_cam (4, 4) optical-frame pose in the base frame."""
     points = depth_to_points(depth_m, K, T_base_cam).reshape(-1, 3)
-    colors = np.asarray(rgb).reshape(-1, 3)
-    keep = np.all(np.isfinite(points), axis=1)
-    keep[keep] = bounds.contains(points[keep])
-    return points[keep], colors[keep]
+    keep = bounds.contains(points)  # pixels without depth are NaN: outside
+    return points[keep], np.asarray(rgb).reshape(-1, 3)[keep]
 
 
 def subsample(points: np.ndarray, colors: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
