@@ -42,7 +42,8 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--sampling-steps", type=int,
                    help="DDIM steps (default: the policy's fast_sampling_steps); the diffusion steps or more: DDPM")
     p.add_argument("--floor-lift-m", type=float, default=PlannerConfig.floor_lift_m,
-                   help="how far a keypose that only the table blocks may be lifted off it, m (0: refuse it)")
+                   help="how far a keypose that only the table, or only the held object, blocks may be lifted, m "
+                        "(0: refuse it)")
     p.add_argument("--detector", choices=DETECTORS, default="manual")
     p.add_argument("--selector", choices=SELECTORS, default="offline", help="som mark selector")
     p.add_argument("--planner", choices=PLANNERS, default="offline")

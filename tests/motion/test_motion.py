@@ -273,6 +273,23 @@ def test_plan_pose_lifts_a_goal_that_only_the_table_blocks(scene: CollisionCheck
     assert not scene.ik(lower, TOP_DOWN, np.random.default_rng(0), 32, q_hint=Q_RIGHT)
 
 
+def test_plan_pose_lifts_a_goal_that_only_the_held_object_blocks(scene: CollisionChecker) -> None:
+    """A held box set down 2 mm above a plate (inside the 5 mm margin) is released from just
+    above instead of not at all; the arm alone could reach the pose."""
+    plate = Obstacle("plate", "box", (0.06, 0.06, 0.01), (0.45, -0.25, 0.01))
+    scene.set_obstacles([TABLE, WALL, plate])
+    above = np.array([0.45, -0.25, 0.2])
+    q_hold = MotionPlanner(scene).plan_pose(Q_RIGHT, above, TOP_DOWN, seed=1)[-1]
+    scene.attach(Obstacle("box", "box", (0.02, 0.02, 0.02), tuple(above - [0.0, 0.0, 0.03])), q_hold)
+    low = np.array([0.45, -0.25, 0.02 + 0.002 + 0.05])  # the box's bottom 2 mm above the plate's top
+    with pytest.raises(PlanningError, match="no collision-free IK"):
+        MotionPlanner(scene, PlannerConfig(floor_lift_m=0)).plan_pose(q_hold, low, TOP_DOWN, seed=1)
+    path = MotionPlanner(scene).plan_pose(q_hold, low, TOP_DOWN, seed=1)
+    p, _ = scene.fk(path[-1])
+    assert np.linalg.norm(p[:2] - low[:2]) < 1e-3 and low[2] < p[2] <= low[2] + PlannerConfig.floor_lift_m + 1e-3
+    assert all(scene.is_valid(q) for q in _dense_states(path))
+
+
 def test_plan_pose_lifts_nothing_but_off_the_floor(scene: CollisionChecker) -> None:
     in_the_wall = np.array([0.45, 0.0, 0.2])
     with pytest.raises(PlanningError, match="no collision-free IK"):

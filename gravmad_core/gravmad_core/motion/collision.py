@@ -7,7 +7,8 @@ metres, orientations as xyzw quaternions; joint values in radians.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Collection, Iterable
+from collections.abc import Collection, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Literal
 
@@ -157,6 +158,21 @@ class CollisionChecker:
             self._held.append((part.name, self._take_body(part), rel_pos, rel_rot))
         if lifted_off:
             self._lifted_off = self._held_touching()
+
+    @property
+    def holding(self) -> bool:
+        """Whether an object is held (attach)."""
+        return bool(self._held)
+
+    @contextmanager
+    def held_set_aside(self) -> Iterator[None]:
+        """Within the block the arm is checked alone, as if nothing were held; then held again."""
+        held, lifted_off = self._held, self._lifted_off
+        self._held, self._lifted_off = [], set()
+        try:
+            yield
+        finally:
+            self._held, self._lifted_off = held, lifted_off
 
     def detach(self) -> None:
         """Release the held object, if any."""

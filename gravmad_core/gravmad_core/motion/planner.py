@@ -46,10 +46,12 @@ class PlannerConfig:
     linear_max_jump_rad: largest joint change allowed between consecutive plan_linear steps.
     ik_seeds: IK seeds tried by plan_pose.
     floor / floor_lift_m / floor_lift_step_m: a plan_pose goal whose only obstacle in the way is
-        the obstacle named ``floor`` (the table) is raised in steps of floor_lift_step_m, up to
+        the obstacle named ``floor`` (the table), or whose only collision is the held object's
+        (set down onto or into something), is raised in steps of floor_lift_step_m, up to
         floor_lift_m, to the first height that clears it, as the table stops a Panda pressed
         into it; 0 turns this off. A policy's grasp keypose 1 cm too low then grasps at the
-        table's height instead of ending the episode.
+        table's height instead of ending the episode, and a cup placed 2 mm too deep into a
+        holder's well is released from just above it.
     """
 
     max_time_s: float = 5.0
@@ -112,7 +114,8 @@ class MotionPlanner:
         q_start = self._check_config(self._clip_measured(q_start), "start", allowed)
         rng = np.random.default_rng(seed)
         goals = self._ik_goals(pos, quat, rng, q_start, allowed)
-        if not goals and self._floor_in_the_way(pos, quat, rng, q_start, allowed):
+        if not goals and (self._floor_in_the_way(pos, quat, rng, q_start, allowed)
+                          or self._held_in_the_way(pos, quat, rng, q_start, allowed)):
             step = self.config.floor_lift_step_m
             for k in range(1, int(self.config.floor_lift_m / step + 1e-9) + 1):  # never above floor_lift_m
                 goals = self._ik_goals(np.asarray(pos, dtype=float) + [0.0, 0.0, k * step], quat, rng, q_start, allowed)
@@ -177,6 +180,15 @@ class MotionPlanner:
         if self.config.floor_lift_m == 0 or floor in allowed or floor not in self.checker.obstacle_names:
             return False
         return bool(self._ik_goals(pos, quat, rng, q_start, (*allowed, floor)))
+
+    def _held_in_the_way(self, pos: np.ndarray, quat: np.ndarray, rng: np.random.Generator,
+                         q_start: np.ndarray, allowed: Collection[str]) -> bool:
+        """Whether the pose solves for the arm alone: only the held object, set down onto or into
+        something, is in the way."""
+        if self.config.floor_lift_m == 0 or not self.checker.holding:
+            return False
+        with self.checker.held_set_aside():
+            return bool(self._ik_goals(pos, quat, rng, q_start, allowed))
 
     def _linear_step(
         self,
