@@ -194,7 +194,8 @@ def broken_keypose_goal(g: Generator):
         elif d == 5:
             goal.timeout_s = g.rng.choice((float("nan"), -1.0, 1e308, float("inf")))
         else:
-            goal.target.header.frame_id = g.rng.choice(("camera_optical", "unknown_frame", "\x00", "a" * 10_000))
+            # Not "\x00": ROS strings end at a NUL, so it arrives as "", the base frame (valid).
+            goal.target.header.frame_id = g.rng.choice(("camera_optical", "unknown_frame", "map", "a" * 10_000))
     return goal
 
 
