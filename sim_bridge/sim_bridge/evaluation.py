@@ -320,8 +320,12 @@ def evaluate(checkpoints: list[str], settings: EvalSettings, out_dir: str | Path
     if out_dir is not None:
         # Workers and GIFs do not change the episodes: a journal may be resumed with others.
         same = {k: v for k, v in _protocol(settings).items() if k not in ("workers", "gif_dir")}
+        # The weights and the policy's configuration (its fast sampler's steps among them) are
+        # what a resumed evaluation must still run.
+        metas = {name: read_checkpoint_meta(ckpt) for name, ckpt in names.items()}
         header = {"protocol": same, "models": {
-            name: {"checkpoint": str(ckpt), "weights_sha256": read_checkpoint_meta(ckpt).get("weights_sha256")}
+            name: {"checkpoint": str(ckpt), "weights_sha256": metas[name].get("weights_sha256"),
+                   "policy": metas[name].get("policy")}
             for name, ckpt in names.items()}}
         journal = EvalJournal(out_dir, header, resume)
     elif resume:

@@ -139,6 +139,7 @@ def test_checkpoints_roll_out_and_compare(tmp_path, recordings, monkeypatch):
     for two checkpoints on the same episodes, and the report: table, ranks, chart, GIF; a
     resumed evaluation takes its episodes from the journal and runs none again."""
     import sim_bridge.evaluation as evaluation
+    from sim_bridge.eval_journal import JournalError
     from sim_bridge.evaluation import EvalSettings, evaluate, report_table, write_report
 
     ckpt = train(load_train_config(write_config(tmp_path / "train.yaml", recordings, tmp_path / "run", steps=1)))
@@ -147,6 +148,13 @@ def test_checkpoints_roll_out_and_compare(tmp_path, recordings, monkeypatch):
     monkeypatch.setattr(evaluation, "_episode", lambda job: pytest.fail(f"{job} ran again"))
     resumed = evaluate([str(ckpt), str(ckpt)], settings, tmp_path / "journaled", resume=True)
     assert resumed == report
+    # The same weights with another policy configuration (here its fast sampler) are another
+    # evaluation: not resumed into this one.
+    meta = json.loads((ckpt / "config.json").read_text())
+    meta["policy"]["fast_sampling_steps"] += 1
+    (ckpt / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(JournalError, match="other settings or checkpoints"):
+        evaluate([str(ckpt), str(ckpt)], settings, tmp_path / "journaled", resume=True)
     assert list(report["models"]) == ["gravmad", "gravmad-2"]
     first, second = report["models"].values()
     (episode,) = first["episodes"]
