@@ -325,6 +325,17 @@ class Probe:
         rclpy.try_shutdown()
 
 
+def sim_graph_commands(checkpoint: str) -> tuple[list[str], dict[str, list[str]]]:
+    """The sim graph's nodes and each one's command, as `gravmad-bringup --graph sim` starts them
+    on ``checkpoint``."""
+    from gravmad_nodes.bringup import GRAPHS, node_command, sim_time_params
+
+    checkpoint = str(Path(checkpoint).resolve())
+    nodes = GRAPHS["sim"]
+    params = {"policy": [f"checkpoint:={checkpoint}"], "gravmap": [f"checkpoint:={checkpoint}"]}
+    return nodes, {n: node_command(n, None, [*sim_time_params(n, nodes), *params.get(n, [])]) for n in nodes}
+
+
 def wait_future(future, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while not future.done() and time.monotonic() < deadline:
@@ -559,7 +570,7 @@ def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
 
-    from gravmad_nodes.bringup import GRAPHS, Bringup, node_command, sim_time_params
+    from gravmad_nodes.bringup import Bringup
     from sensor_msgs.msg import CameraInfo, Image, JointState
     from std_msgs.msg import String
     from trajectory_msgs.msg import JointTrajectory
@@ -569,10 +580,7 @@ def main(argv: list[str] | None = None) -> None:
     from gravmad_interfaces.msg import SceneContext
     from gravmad_interfaces.srv import Detect, MakeGravMap, Plan, ResetTask
 
-    checkpoint = str(Path(args.checkpoint).resolve())
-    nodes = GRAPHS["sim"]
-    params = {"policy": [f"checkpoint:={checkpoint}"], "gravmap": [f"checkpoint:={checkpoint}"]}
-    commands = {n: node_command(n, None, [*sim_time_params(n, nodes), *params.get(n, [])]) for n in nodes}
+    nodes, commands = sim_graph_commands(args.checkpoint)
     (ROOT / "runs").mkdir(exist_ok=True)
     log = ROOT / "runs" / "fuzz_graph.log"
     g = Generator(args.seed)

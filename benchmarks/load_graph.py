@@ -31,7 +31,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from fuzz_graph import Probe, wait_future
+from fuzz_graph import Probe, sim_graph_commands, wait_future
 
 from gravmad_core.fileio import atomic_write_bytes
 
@@ -176,12 +176,9 @@ def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
 
     from gravmad_interfaces.action import ExecuteKeypose, RunEpisode
-    from gravmad_nodes.bringup import GRAPHS, Bringup, node_command, sim_time_params
+    from gravmad_nodes.bringup import Bringup
 
-    checkpoint = str(Path(args.checkpoint).resolve())
-    nodes = GRAPHS["sim"]
-    params = {"policy": [f"checkpoint:={checkpoint}"], "gravmap": [f"checkpoint:={checkpoint}"]}
-    commands = {n: node_command(n, None, [*sim_time_params(n, nodes), *params.get(n, [])]) for n in nodes}
+    nodes, commands = sim_graph_commands(args.checkpoint)
     (ROOT / "runs").mkdir(exist_ok=True)
     log = ROOT / "runs" / "load_graph.log"
     report: dict = {"command": "benchmarks/load_graph.py " + " ".join(argv if argv is not None else sys.argv[1:]),
