@@ -1,4 +1,4 @@
-# Not yet run (2026-12-20). The default 12-task model (models/gravmad_base12) trained on for 2000 more steps on 60 demos a task (58 in
+# Not yet run (2026-12-20). The default 12-task model (models/gravmad_base12) trained on for 3000 more steps on 60 demos a task (58 in
 # training, 2 held out) instead of 20: the paper's data-scaling lever on a CPU budget. Record the data first
 # (the first 20 episodes of each folder are the 20-demo recording's, same seeds):
 #   for t in open_drawer slide_block_to_color_target push_buttons meat_off_grill close_jar light_bulb_in \
@@ -10,11 +10,12 @@ data: [data/60/open_drawer, data/60/slide_block_to_color_target, data/60/push_bu
 out: runs/gravmad_base12_60demos
 init_from: models/gravmad_base12
 policy_preset: gravmad
-policy: {fps_tokens: 32, position_frame: target}  # must match the weights' configuration
+policy: {fps_tokens: 32, position_frame: target, fast_sampling_steps: 3}  # must match the weights' configuration;
+# 3 DDIM steps hold the held-out precision (benchmarks/results/sampling_steps.md)
 gravmap: {offset_range: 0}
 num_points: 1024
 batch_size: 8
-steps: 2000
+steps: 3000
 lr: 1.0e-4
 val_episodes: 2
 val_every: 500

@@ -148,7 +148,7 @@ def test_what_is_screwed_is_put_down_in_its_seat() -> None:
                                [0.50, -0.05, socket_floor + grasp_height(bulb) + SEAT_CLEARANCE])
 
 
-def test_cups_go_into_the_free_well_nearest_them_or_nest_where_they_come_to_rest() -> None:
+def test_cups_fill_the_holders_wells_in_its_own_order_or_nest_where_they_come_to_rest() -> None:
     wells = [obj(f"holder/well_{name}", "well", (0.55, y, 0.0175), (0.068, 0.068, 0.015), placement=name)
              for name, y in (("right", -0.09), ("middle", 0.0), ("left", 0.09))]
     scene = context(
@@ -163,8 +163,12 @@ def test_cups_go_into_the_free_well_nearest_them_or_nest_where_they_come_to_rest
     places = [g for g in plan.subgoals if g.action == "place_on"]
     assert [(g.object, g.reference) for g in places] == [("cup_red", "holder"), ("cup_blue", "holder"),
                                                          ("cup_green", "holder")]
-    # red takes the left well (nearest it), blue the next nearest free one, green the last
-    np.testing.assert_allclose([g.position[1] for g in places], [0.09, 0.0, -0.09])
+    # the middle well first, then the robot's right, then its left, wherever the cups stand
+    np.testing.assert_allclose([g.position[1] for g in places], [0.0, -0.09, 0.09])
+    red_moved = dataclasses.replace(scene.get("cup_red"), position=np.array([0.40, 0.20, 0.035]))
+    moved = dataclasses.replace(scene, objects=tuple(red_moved if o.name == "cup_red" else o for o in scene.objects))
+    first = next(g for g in PLANNER.plan("put the red cup on the holder", moved).subgoals if g.action == "place_on")
+    assert first.position[1] == pytest.approx(0.0)
     held = grasp_height(scene.get("cup_red"))
     assert places[0].position[2] == pytest.approx(0.01 + held + PLACE_CLEARANCE)  # on the well's floor
     nest = PLANNER.plan("stack the blue cup in the red cup", scene)

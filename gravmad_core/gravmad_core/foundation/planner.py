@@ -613,23 +613,30 @@ def _nearest_first(objects: list[SceneObject], xy: np.ndarray) -> list[SceneObje
 
 
 def _wells(ctx: SceneContext, support: SceneObject) -> list[SceneObject]:
-    """The wells of a support: those whose centre lies over its footprint."""
-    return [w for w in ctx.of_kind("well")
-            if np.all(w.position[:2] >= support.lower[:2]) and np.all(w.position[:2] <= support.upper[:2])]
+    """The wells of a support (those whose centre lies over its footprint) in the order they
+    are filled: nearest the support's centre first, then the robot's right (-y) first. The
+    order is the support's own, not the placed object's: as the support or the object moves,
+    the chosen well moves with the support instead of switching to another one."""
+    centre = (support.lower[:2] + support.upper[:2]) / 2
+    wells = [w for w in ctx.of_kind("well")
+             if np.all(w.position[:2] >= support.lower[:2]) and np.all(w.position[:2] <= support.upper[:2])]
+    # Distances rounded to the millimetre: the row's two end wells are level, and
+    # floating-point noise must not pick between them.
+    return sorted(wells, key=lambda w: (round(float(np.linalg.norm(w.position[:2] - centre)), 3), float(w.position[1])))
 
 
 def _realize_in_order(subtasks: list[SubTask], context: SceneContext) -> tuple:
     """Sub-goals in plan order, each against the scene as the earlier ones leave it: a placed
     object is where it was put, and a placing onto something that has objects stacked on it
-    goes onto the top of that stack; onto a support with wells (a cup holder), into its free
-    well nearest the object (the sub-goal still names what the instruction named)."""
+    goes onto the top of that stack; onto a support with wells (a cup holder), into its first
+    free well in the support's order (the sub-goal still names what the instruction named)."""
     ctx, on_top, goals = context, {}, []
     for i, t in enumerate(subtasks):
         anchor = t.reference
         if t.action.startswith("place") and anchor is not None:
             free = [w for w in _wells(ctx, ctx.get(anchor)) if w.name not in on_top]
             if free:
-                anchor = _nearest_first(free, ctx.get(t.object).position[:2])[0].name
+                anchor = free[0].name
         while anchor in on_top:
             anchor = on_top[anchor]
         task = t if anchor == t.reference else dataclasses.replace(t, reference=anchor)

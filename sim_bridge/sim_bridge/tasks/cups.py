@@ -270,13 +270,11 @@ class PlaceCups(_CupsTask):
         return cups[:self.count]
 
     def expert(self) -> Iterator[Waypoint]:
-        # The cups nearest the holder's centre go into the wells nearest them.
-        free = list(self.wells)
-        for k, color in enumerate(self.cups_in_order()):
+        # The cups nearest the holder's centre go into the wells in the planner's order: the
+        # middle one, then the robot's right (-y), then its left.
+        wells = [self.wells[1]] + sorted((self.wells[0], self.wells[2]), key=lambda w: float(w[1]))
+        for k, (color, well) in enumerate(zip(self.cups_in_order(), wells)):
             yield from self.pick(color)
-            bottom, _ = self.cup_pose(color)
-            well = min(free, key=lambda w: float(np.linalg.norm(w - bottom[:2])))
-            free = [w for w in free if w is not well]
             yield from self.place(color, well, 2 * HOLDER_PLATE[2], self.holder_yaw, ("cup_holder",),
                                   retreat=k < self.count - 1)
 
