@@ -12,9 +12,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gravmad_core.foundation.composer import (DRAWER_DROP_OUT, DRAWER_DROP_SHIFT, FINGER_HALF_THICKNESS, GRASP_DEPTH,
-                                             NEST_GAP, NEST_RISE, PLACE_CLEARANCE, PULL_DISTANCE, PULL_FOR_ITEM,
-                                             PUSH_RUN_UP, PUSH_SHUT_STANDOFF, SEAT_CLEARANCE, SEAT_DEPTHS, TargetSpec,
-                                             grasp_height, realize)
+                                             NEST_GAP, NEST_RISE, PLACE_CLEARANCE, PRESS_INTO, PULL_DISTANCE,
+                                             PULL_FOR_ITEM, PUSH_RUN_UP, PUSH_SHUT_STANDOFF, SEAT_CLEARANCE, SEAT_DEPTHS,
+                                             TargetSpec, grasp_height, realize)
 from gravmad_core.foundation.context import SubTask
 from gravmad_core.foundation.planner import OfflinePlanner, PlanningError, check_pushes
 
@@ -54,7 +54,7 @@ def test_sequences_and_press_geometry(buttons):
     plan = PLANNER.plan("press the green button, then the red one; after that push down the blue button", buttons)
     assert objects_of(plan) == ["button_green", "button_red", "button_blue"]
     top = buttons.get("button_green").upper[2]
-    np.testing.assert_allclose(plan.subgoals[0].position, [0.45, 0.20, top])
+    np.testing.assert_allclose(plan.subgoals[0].position, [0.45, 0.20, top - PRESS_INTO])  # into the cap, as the experts
     assert all((g.gripper_before, g.gripper_at, g.holding_after) == (0.0, 0.0, False) for g in plan.subgoals)
 
 

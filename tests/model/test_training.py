@@ -254,3 +254,7 @@ def test_a_run_starts_from_another_checkpoints_weights(tmp_path, recordings, cap
                          policy={**TINY_POLICY, "num_layers": 2})
     with pytest.raises(ValueError, match=r"another configuration \(differs in \['num_layers'\]\)"):
         train(load_train_config(other))
+    # The sampler is no part of the weights: a run may start from them with another one.
+    fewer = write_config(tmp_path / "d.yaml", recordings, tmp_path / "d", steps=1, init_from=str(first),
+                         policy={**TINY_POLICY, "fast_sampling_steps": 2})
+    assert json.loads((train(load_train_config(fewer)) / "config.json").read_text())["policy"]["fast_sampling_steps"] == 2

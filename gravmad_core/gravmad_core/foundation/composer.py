@@ -58,6 +58,10 @@ RING_ENGAGE = 0.005
 # 2.5 cm deep socket); the hand holds the object this far above it.
 SEAT_DEPTHS = {"jar": 0.0, "lamp": 0.025}
 SEAT_CLEARANCE = 0.003
+# A press: the hand goes this far below a button's top, the closed fingertips (8 mm past it)
+# pushing the cap 11 mm (the task suite's buttons: 12 mm of travel, pressed past 6), as the
+# experts press.
+PRESS_INTO = 0.003
 
 ACTIONS: dict[str, tuple[float, float, bool]] = {
     # action: (gripper before, gripper at, holding after)
@@ -241,7 +245,7 @@ def offline_spec(subtask: SubTask, ctx: SceneContext, later: Sequence[SubTask] =
     g = dict(gripper_before=before, gripper_at=at)
     a = subtask.action
     if a == "press":
-        return TargetSpec(obj.name, "top", **g)
+        return TargetSpec(obj.name, "top", offset=(0.0, 0.0, -PRESS_INTO), **g)
     if a == "grasp":
         return TargetSpec(obj.name, "grasp", offset=grip_offset(obj), **g)
     if a == "pull_open":

@@ -64,17 +64,27 @@ def read_checkpoint_meta(folder: str | os.PathLike) -> dict[str, Any]:
     return meta
 
 
+# Policy settings that do not shape the weights: the expected configuration's value is taken.
+SAMPLER_SETTINGS = ("fast_sampling_steps",)
+
+
 def load_checkpoint(folder: str | os.PathLike, expect: GravMADConfig | None = None) -> tuple[GravMADPolicy, dict]:
     """Rebuild the policy from a checkpoint folder; `expect` refuses another configuration."""
     meta = read_checkpoint_meta(folder)
     try:
         config = GravMADConfig.from_dict(meta["policy"])
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{folder}: config.json does not describe a policy ({e})") from None
+    if expect is not None:
+        diff = sorted(k for k, v in expect.to_dict().items()
+                      if k not in SAMPLER_SETTINGS and config.to_dict().get(k) != v)
+        if diff:
+            raise CheckpointError(f"{folder}: a checkpoint of another configuration (differs in {diff})")
+        config = expect
+    try:
         policy = GravMADPolicy(config, tuple(meta["workspace_lower"]), tuple(meta["workspace_upper"]))
     except (TypeError, ValueError) as e:
         raise CheckpointError(f"{folder}: config.json does not describe a policy ({e})") from None
-    if expect is not None and expect.to_dict() != config.to_dict():
-        diff = sorted(k for k, v in expect.to_dict().items() if config.to_dict().get(k) != v)
-        raise CheckpointError(f"{folder}: a checkpoint of another configuration (differs in {diff})")
     weights = Path(folder) / "model.safetensors"
     # Checkpoints written before the checksum existed have none to check.
     if "weights_sha256" in meta and weights.is_file() and _sha256(weights) != meta["weights_sha256"]:

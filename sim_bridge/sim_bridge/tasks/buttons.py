@@ -21,8 +21,10 @@ CAP_HALF = (0.022, 0.022, 0.008)
 CAP_TRAVEL = 0.012  # m
 PRESSED_AT = CAP_TRAVEL / 2
 SPRING_FORCE = 4.0  # N holding the cap up
-PRESS_DEPTH = 0.010  # m the expert pushes the cap down
-FINGERTIP_BELOW_EE = 0.01  # m: closed fingertips reach this far past the grasp target
+# m the expert pushes the cap down: 1 mm short of its travel, so that a press a few mm short
+# of the demos' still counts (it was 7 mm, 1 mm past PRESSED_AT, with the fingertip taken as 1 cm)
+PRESS_DEPTH = 0.011
+FINGERTIP_BELOW_EE = 0.008  # m: closed fingertips reach this far past the grasp target (measured on a cap)
 BUTTONS = 3
 
 
