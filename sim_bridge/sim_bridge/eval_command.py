@@ -33,7 +33,7 @@ def _eval(args: argparse.Namespace) -> None:
 def add_eval_parser(subparsers: argparse._SubParsersAction) -> None:
     """Add the `eval` subcommand to the `gravmad-sim` argparse dispatcher."""
     p = subparsers.add_parser("eval", help="roll checkpoints out in the simulated tasks and compare them")
-    p.add_argument("--checkpoint", nargs="+", required=True, help="one or more checkpoint folders, compared")
+    p.add_argument("--checkpoint", nargs="+", required=True, help="one or more checkpoint folders or methods (voxposer), compared")
     p.add_argument("--tasks", nargs="+", required=True,
                    help=f"task names, or groups of them: {', '.join(f'{g} ({len(t)})' for g, t in TASK_GROUPS.items())}")
     p.add_argument("--episodes", type=int, default=25, help="episodes per seed set and task")

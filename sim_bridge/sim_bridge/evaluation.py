@@ -22,14 +22,14 @@ import torch
 from scipy.stats import rankdata
 
 from gravmad_core import episode
-from gravmad_core.episode import EpisodePorts, MotionResult, RobotState
+from gravmad_core.episode import EpisodePorts, MotionResult, Policy, RobotState
 from gravmad_core.fileio import atomic_write_bytes, write_gif
 from gravmad_core.foundation.context import CameraView, SceneContext
 from gravmad_core.foundation.detector import Detector, ManualDetector
 from gravmad_core.foundation.pipeline import FoundationSettings, build_foundation
 from gravmad_core.foundation.planner import OfflinePlanner, Planner
-from gravmad_core.model.checkpoint import read_checkpoint_meta
-from gravmad_core.model.inference import KeyposePredictor, PredictedKeypose
+from gravmad_core.methods import describe_system, load_system, system_name
+from gravmad_core.model.inference import PredictedKeypose
 from gravmad_core.motion import LimitViolation, PlannerConfig, PlanningError
 from gravmad_core.motion.keypose import ARRIVAL_TIMEOUT_S, GOAL_TOLERANCE_RAD, TargetRefused, check_target
 from gravmad_core.motion.scene import GroundTruthScene, SceneConfig, ground_truth_scene, target_region
@@ -149,7 +149,7 @@ class SimPorts:
             last = now
 
 
-def run_episode(predictor: KeyposePredictor, world: World, runner: ExpertRunner, task_name: str,
+def run_episode(predictor: Policy, world: World, runner: ExpertRunner, task_name: str,
                 variation: int, seed: int, detector: Detector | None = None, planner: Planner | None = None,
                 on_tick: Callable[[], None] = lambda: None) -> EpisodeResult:
     """One episode of `task_name` (variation, seed) driven by the policy (manual context and
@@ -206,7 +206,7 @@ class _Rig:
     foundation backends."""
 
     def __init__(self, checkpoint: str, settings: EvalSettings, label: str) -> None:
-        self.predictor = KeyposePredictor.from_checkpoint(checkpoint, settings.sampling_steps)
+        self.predictor = load_system(checkpoint, settings.sampling_steps)
         cameras = glue.ALL_CAMERAS if settings.foundation.detector == "som" else ("front",)
         self.world, self.runner = World(cameras), ExpertRunner(PlannerConfig(floor_lift_m=settings.floor_lift_m))
         self.detector, self.planner = build_foundation(settings.foundation)
@@ -301,9 +301,9 @@ def _summary(results: list[EpisodeResult], settings: EvalSettings) -> dict:
 
 
 def model_name(checkpoint: str, taken: set[str]) -> str:
-    """A checkpoint's label in the tables: its policy configuration's name (numbered when
-    several checkpoints share one)."""
-    name = read_checkpoint_meta(checkpoint)["policy"]["name"]
+    """A system's label in the tables: its policy configuration's name or the method's
+    (numbered when several share one)."""
+    name = system_name(checkpoint)
     return name if name not in taken else f"{name}-{len(taken) + 1}"
 
 
@@ -322,11 +322,7 @@ def evaluate(checkpoints: list[str], settings: EvalSettings, out_dir: str | Path
         same = {k: v for k, v in _protocol(settings).items() if k not in ("workers", "gif_dir")}
         # The weights and the policy's configuration (its fast sampler's steps among them) are
         # what a resumed evaluation must still run.
-        metas = {name: read_checkpoint_meta(ckpt) for name, ckpt in names.items()}
-        header = {"protocol": same, "models": {
-            name: {"checkpoint": str(ckpt), "weights_sha256": metas[name].get("weights_sha256"),
-                   "policy": metas[name].get("policy")}
-            for name, ckpt in names.items()}}
+        header = {"protocol": same, "models": {name: describe_system(ckpt) for name, ckpt in names.items()}}
         journal = EvalJournal(out_dir, header, resume)
     elif resume:
         raise ValueError("resume needs the folder of the evaluation's journal")

@@ -1,0 +1,9 @@
+"""The paper's baseline systems that are not a preset of the learned policy, each an episode
+policy port (gravmad_core.episode.Policy) beside GravMAD's KeyposePredictor, and `load_system`:
+one name for either (a checkpoint folder or a method's name) wherever systems are compared."""
+
+from .systems import METHODS, describe_system, is_method, load_system, system_name
+from .voxposer import VoxPoserConfig, VoxPoserPolicy
+
+__all__ = ["METHODS", "VoxPoserConfig", "VoxPoserPolicy", "describe_system", "is_method", "load_system",
+           "system_name"]
