@@ -1,5 +1,6 @@
-# Not yet run (2026-12-20). The default 12-task model (models/gravmad_base12) trained on for 3000 more steps on 60 demos a task (58 in
-# training, 2 held out) instead of 20: the paper's data-scaling lever on a CPU budget. Record the data first
+# The fourth and last run of the default model (2026-12-22, see models/README.md): the third run's weights
+# (models/gravmad_base12 of 7891eb9) trained on for 3000 more steps on 60 demos a task (58 in training, 2 held out)
+# instead of 20: the paper's data-scaling lever on a CPU budget. Record the data first
 # (the first 20 episodes of each folder are the 20-demo recording's, same seeds):
 #   for t in open_drawer slide_block_to_color_target push_buttons meat_off_grill close_jar light_bulb_in \
 #            put_item_in_drawer stack_blocks insert_onto_square_peg stack_cups place_cups place_wine_at_rack_location; do
