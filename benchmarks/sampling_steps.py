@@ -53,9 +53,11 @@ def main() -> None:
         scores = validate(policy, loader, steps)
         rows.append({"steps": steps, **scores})
         print(json.dumps(rows[-1]), flush=True)
-    report = {"command": "benchmarks/sampling_steps.py --checkpoint " + args.checkpoint
-              + (f" --validation-of {args.validation_of}" if args.validation_of else "") + " --steps "
-              + " ".join(map(str, args.steps)) + (f" --out {args.out}" if args.out != str(RESULTS / "sampling_steps") else ""), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+    command = ("benchmarks/sampling_steps.py --checkpoint " + args.checkpoint
+               + (f" --validation-of {args.validation_of}" if args.validation_of else "")
+               + " --steps " + " ".join(map(str, args.steps))
+               + (f" --out {args.out}" if args.out != str(RESULTS / "sampling_steps") else ""))
+    report = {"command": command, "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
               "samples": len(val), "rows": rows}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

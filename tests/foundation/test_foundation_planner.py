@@ -54,7 +54,8 @@ def test_sequences_and_press_geometry(buttons):
     plan = PLANNER.plan("press the green button, then the red one; after that push down the blue button", buttons)
     assert objects_of(plan) == ["button_green", "button_red", "button_blue"]
     top = buttons.get("button_green").upper[2]
-    np.testing.assert_allclose(plan.subgoals[0].position, [0.45, 0.20, top - PRESS_INTO])  # into the cap, as the experts
+    # into the cap, as the experts press
+    np.testing.assert_allclose(plan.subgoals[0].position, [0.45, 0.20, top - PRESS_INTO])
     assert all((g.gripper_before, g.gripper_at, g.holding_after) == (0.0, 0.0, False) for g in plan.subgoals)
 
 

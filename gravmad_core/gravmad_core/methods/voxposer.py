@@ -33,7 +33,8 @@ if TYPE_CHECKING:
     from ..foundation.context import CameraView, SubGoal
 
 # The 26 neighbours of a voxel.
-_NEIGHBOURS = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)])
+_NEIGHBOURS = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+                        if (i, j, k) != (0, 0, 0)])
 
 
 @dataclass(frozen=True)
@@ -122,5 +123,6 @@ class VoxPoserPolicy:
         k = int(ahead[0]) if len(ahead) else len(path) - 1
         cell = np.clip(np.round(path[k]).astype(np.int64), 0, cfg.map_size - 1)
         # The gripper map: the sub-goal's openness within its radius of the target, the one before elsewhere.
-        return PredictedKeypose(metres[k], np.asarray(robot.ee_quat_xyzw, dtype=np.float64), float(gripper[tuple(cell)]))
+        quat = np.asarray(robot.ee_quat_xyzw, dtype=np.float64)
+        return PredictedKeypose(metres[k], quat, float(gripper[tuple(cell)]))
 
