@@ -24,7 +24,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from gravmad_core.fileio import atomic_write_bytes
-from gravmad_core.model.checkpoint import load_checkpoint
+from gravmad_core.model.checkpoint import load_checkpoint, read_checkpoint_meta
 from gravmad_core.model.training import TrainConfig, validate, validation_set
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,7 +43,7 @@ def main() -> None:
     held_out_of = args.validation_of or args.checkpoint
     cfg = TrainConfig(**meta["train_config"])
     if args.validation_of:  # the other run's held-out episodes, read as this checkpoint's data settings
-        other = TrainConfig(**load_checkpoint(args.validation_of)[1]["train_config"])
+        other = TrainConfig(**read_checkpoint_meta(args.validation_of)["train_config"])
         cfg = dataclasses.replace(cfg, data=other.data, val_episodes=other.val_episodes)
     val = validation_set(cfg)
     loader = DataLoader(val, batch_size=cfg.batch_size)

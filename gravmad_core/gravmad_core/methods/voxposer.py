@@ -24,7 +24,7 @@ from scipy.signal import savgol_filter
 
 from ..data.dataset import scene_points
 from ..geometry.workspace import WORKSPACE, WorkspaceBounds
-from ..gravmap.config import GravMapConfig, check_subgoal, scene_voxels, voxel_to_world, world_to_voxel
+from ..gravmap.config import GravMapConfig, check_subgoal, scene_voxels, target_voxel, voxel_to_world, world_to_voxel
 from ..gravmap.reference import reference_maps
 from ..model.inference import PredictedKeypose
 
@@ -113,7 +113,7 @@ class VoxPoserPolicy:
         cfg = self.config.maps
         check_subgoal(goal.position, goal.gripper_at, goal.gripper_before, self.bounds)
         occupied = scene_voxels(points, self.bounds, cfg)
-        target = np.clip(world_to_voxel(goal.position, self.bounds, cfg), 0, cfg.map_size - 1)
+        target = target_voxel(goal.position, self.bounds, cfg, rng=None)
         cost, gripper = reference_maps(occupied, target, goal.gripper_at, goal.gripper_before, cfg)
         start = world_to_voxel(np.asarray(robot.ee_position, dtype=np.float64), self.bounds, cfg)
         path = smooth(greedy_path(cost, start, target, self.config.max_path_voxels), self.config.smoothing_window)
@@ -125,4 +125,3 @@ class VoxPoserPolicy:
         # The gripper map: the sub-goal's openness within its radius of the target, the one before elsewhere.
         quat = np.asarray(robot.ee_quat_xyzw, dtype=np.float64)
         return PredictedKeypose(metres[k], quat, float(gripper[tuple(cell)]))
-
