@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -281,11 +281,11 @@ def _roll_out(checkpoint: str, settings: EvalSettings, label: str, journal: Eval
     return [done[j] for j in jobs]
 
 
-def _summary(results: list[EpisodeResult], settings: EvalSettings) -> dict:
+def _summary(results: list[EpisodeResult], tasks: Sequence[str], seeds: int) -> dict:
     per_task = {}
-    for t in settings.tasks:
+    for t in tasks:
         mine = [r for r in results if r.task == t]
-        rates = [float(np.mean([r.success for r in mine if r.seed // 10_000 == s + 1])) for s in range(settings.seeds)]
+        rates = [float(np.mean([r.success for r in mine if r.seed // 10_000 == s + 1])) for s in range(seeds)]
         reasons = [r.reason.split(":")[0] for r in mine]
         per_task[t] = {
             "success_mean": float(np.mean(rates)), "success_std": float(np.std(rates)), "success_per_seed": rates,
@@ -326,7 +326,7 @@ def evaluate(checkpoints: list[str], settings: EvalSettings, out_dir: str | Path
         journal = EvalJournal(out_dir, header, resume)
     elif resume:
         raise ValueError("resume needs the folder of the evaluation's journal")
-    models = {name: {"checkpoint": str(ckpt), **_summary(_roll_out(ckpt, settings, name, journal), settings)}
+    models = {name: {"checkpoint": str(ckpt), **_summary(_roll_out(ckpt, settings, name, journal), settings.tasks, settings.seeds)}
               for name, ckpt in names.items()}
     return _ranked({"protocol": _protocol(settings), "models": models})
 
@@ -361,6 +361,22 @@ def combine_reports(reports: list[dict], labels: list[str] | None = None) -> dic
             models[name if name not in models else f"{name}-{len(models) + 1}"] = {
                 **m, "sampling_steps": steps, "floor_lift_m": lift}
     return _ranked({"protocol": protocol, "models": models})
+
+
+def restrict_report(report: dict, episodes: int, seeds: int) -> dict:
+    """The report its evaluation would have made with fewer episodes per seed set and fewer seed
+    sets (the first of each: the same episodes a smaller run has), from its episodes' outcomes."""
+    p = report["protocol"]
+    if not (1 <= episodes <= p["episodes"] and 1 <= seeds <= p["seeds"]):
+        raise ValueError(f"cannot restrict a report of {p['episodes']} episodes x {p['seeds']} seed sets "
+                         f"to {episodes} x {seeds}")
+    models = {}
+    for name, m in report["models"].items():
+        kept = [EpisodeResult(**e) for e in m["episodes"]
+                if e["seed"] // 10_000 <= seeds and e["seed"] % 10_000 < episodes]
+        extra = {k: v for k, v in m.items() if k in ("checkpoint", "sampling_steps", "floor_lift_m")}
+        models[name] = {**extra, **_summary(kept, p["tasks"], seeds)}
+    return _ranked({"protocol": {**p, "episodes": episodes, "seeds": seeds}, "models": models})
 
 
 def _ranked(report: dict) -> dict:

@@ -258,3 +258,26 @@ def test_a_run_starts_from_another_checkpoints_weights(tmp_path, recordings, cap
     fewer = write_config(tmp_path / "d.yaml", recordings, tmp_path / "d", steps=1, init_from=str(first),
                          policy={**TINY_POLICY, "fast_sampling_steps": 2})
     assert json.loads((train(load_train_config(fewer)) / "config.json").read_text())["policy"]["fast_sampling_steps"] == 2
+
+
+def test_a_report_restricted_to_its_first_episodes_is_the_smaller_evaluations():
+    from sim_bridge.evaluation import restrict_report
+
+    def episode(seed_set: int, i: int, success: bool) -> dict:
+        return {"task": "open_drawer", "variation": 0, "seed": 10_000 * (seed_set + 1) + i, "success": success,
+                "steps": 3, "reason": "success" if success else "step limit", "keypose_ms": [30.0],
+                "context_ms": 40.0, "episode_s": 1.0, "limit_refusals": 0}
+
+    # 3 x 2: seed set 0 succeeds on episodes 0 and 2, seed set 1 on episode 1 only.
+    outcomes = [episode(s, i, ok) for s, row in enumerate([(1, 0, 1), (0, 1, 0)]) for i, ok in enumerate(row)]
+    protocol = {"tasks": ["open_drawer"], "episodes": 3, "seeds": 2, "sampling_steps": 3,
+                "foundation": {"detector": "manual"}}
+    report = {"protocol": protocol, "models": {"gravmad": {"checkpoint": "m", "episodes": outcomes}}}
+    small = restrict_report(report, episodes=2, seeds=2)
+    task = small["models"]["gravmad"]["tasks"]["open_drawer"]
+    assert small["protocol"]["episodes"] == 2 and task["success_per_seed"] == [0.5, 0.5]
+    assert task["reasons"] == {"step limit": 2, "success": 2} and len(small["models"]["gravmad"]["episodes"]) == 4
+    first_set = restrict_report(report, episodes=3, seeds=1)["models"]["gravmad"]
+    assert first_set["average_success"] == pytest.approx(2 / 3) and first_set["checkpoint"] == "m"
+    with pytest.raises(ValueError, match="cannot restrict a report of 3 episodes x 2 seed sets to 4 x 1"):
+        restrict_report(report, episodes=4, seeds=1)
