@@ -108,11 +108,11 @@ def check_recording(folder: Path, reference: dict[str, str]) -> dict[str, Any]:
     for path in sorted(folder.rglob("*")):
         rel = str(path.relative_to(folder))
         if path.is_dir():
-            if rel == ".incoming" or TEMP.match(path.name):
+            if TEMP.match(path.name):
                 temps.append(rel + "/")
             continue
         checked += 1
-        if rel.startswith(".incoming/") or TEMP.match(path.name):
+        if TEMP.match(path.name):
             temps.append(rel)
             if not path.name.endswith(".npz"):
                 continue  # a temporary: never read as data
@@ -124,7 +124,7 @@ def check_recording(folder: Path, reference: dict[str, str]) -> dict[str, Any]:
                     for camera in r.meta["cameras"]:
                         for key in IMAGE_KEYS:
                             r.image(camera, key)
-                if not rel.startswith(".incoming/"):
+                if not TEMP.match(path.name):
                     episodes += 1
                     if reference.get(path.name) != sha256(path):
                         differ.append(rel)
@@ -197,7 +197,7 @@ def check_training(run_dir: Path) -> dict[str, Any]:
 
 def leftovers(folder: Path) -> list[str]:
     """Temporaries a finished run must not leave."""
-    return sorted(p.name for p in folder.iterdir() if TEMP.match(p.name) or p.name in (".incoming", ".checkpoint.old"))
+    return sorted(p.name for p in folder.iterdir() if TEMP.match(p.name) or p.name == ".checkpoint.old")
 
 
 # -- the two phases ------------------------------------------------------------------------------------

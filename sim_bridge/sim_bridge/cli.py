@@ -48,7 +48,7 @@ def cmd_collect(args: argparse.Namespace) -> None:
     cfg = CollectConfig(
         task=args.task, episodes=args.episodes, out=Path(args.out), variations=args.variations,
         seed_start=args.seed_start, cameras=args.cameras, image_size=args.image_size, workers=args.workers,
-        resume=args.resume,
+        ray_address=args.ray_address, resume=args.resume,
     )
     start = time.perf_counter()
     report = collect(cfg)
@@ -117,7 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seed-start", type=int, default=0)
     c.add_argument("--cameras", type=_cameras, default=("front",), help="comma-separated, e.g. front,wrist")
     c.add_argument("--image-size", type=int, default=256)
-    c.add_argument("--workers", type=int, default=1)
+    c.add_argument("--workers", type=int, default=1, help="local processes")
+    c.add_argument("--ray-address", metavar="ADDRESS",
+                   help="record on this Ray cluster instead: auto (the one started here), host:port, or "
+                        "ray://host:port")
     c.add_argument("--resume", action="store_true",
                    help="finish the interrupted recording in --out (the same request); without it --out must be empty")
     c.set_defaults(func=cmd_collect)

@@ -1,18 +1,17 @@
 """Parallel demo collection into a recording folder: only successful demos are kept.
 
-A recording killed part-way leaves whole episodes only (each is renamed into place) and no
-dataset.json; `resume` finishes it: the request (in `.request.json`) must be the same, and the
-candidates after the last kept episode's are recorded, so the folder ends as an uninterrupted
-recording would have.
+The attempts run in this process, in local worker processes or on a Ray cluster (workers.py); each
+kept demo comes back encoded and this process writes it. A recording killed part-way leaves whole
+episodes only (each is written atomically) and no dataset.json; `resume` finishes it: the request
+(in `.request.json`) must be the same, and the candidates after the last kept episode's are recorded,
+so the folder ends as an uninterrupted recording would have.
 """
 
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import resource
-import shutil
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,13 +19,14 @@ from pathlib import Path
 from tqdm import tqdm
 
 from gravmad_core.data.episodes import (
-    FORMAT_VERSION, EpisodeReader, episode_path, episode_paths, exclusive_folder, write_episode,
+    FORMAT_VERSION, EpisodeReader, encode_episode, episode_path, episode_paths, exclusive_folder,
 )
 from gravmad_core.fileio import atomic_write_bytes, remove_temp_files
 
 from .expert import ExpertRunner
 from .recording import record_episode
 from .tasks import task_class
+from .workers import WorkerError, connect_ray, worker_results
 from .world.world import World
 
 
@@ -43,7 +43,8 @@ class CollectConfig:
     seed_start: int = 0
     cameras: tuple[str, ...] = ("front",)
     image_size: int = 256
-    workers: int = 1
+    workers: int = 1  # local processes
+    ray_address: str | None = None  # record on this Ray cluster instead ('auto', 'host:port', 'ray://...')
     max_attempts: int = 0  # 0 = 2 * episodes + 10
     resume: bool = False  # finish the interrupted recording of the same request in `out`
 
@@ -73,19 +74,15 @@ def _close_worker() -> None:
         _worker = None
 
 
-def _attempt(job: tuple[str, int, int, int, str]) -> tuple[str | None, str, float]:
-    """Record one candidate (variation, seed) into a temporary file of the incoming folder.
+def _attempt(job: tuple[str, int, int]) -> tuple[bytes | None, str, float]:
+    """Record one candidate (task, variation, seed).
 
-    Returns (path or None, why it failed, this process's peak RSS in MB).
+    Returns (the encoded episode or None, why it failed, this process's peak RSS in MB).
     """
-    task, k, variation, seed, incoming = job
     world, runner = _worker
-    episode, why = record_episode(world, runner, task, variation, seed)
-    path = None
-    if episode is not None:
-        path = os.path.join(incoming, f"candidate_{k:06d}.npz")
-        write_episode(path, episode)
-    return path, why, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    episode, why = record_episode(world, runner, *job)
+    data = None if episode is None else encode_episode(episode)
+    return data, why, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def _attempts(cfg: CollectConfig) -> int:
@@ -97,9 +94,9 @@ def _candidate(cfg: CollectConfig, variations: Sequence[int], k: int) -> tuple[i
     return variations[k % len(variations)], cfg.seed_start + k // len(variations)
 
 
-def _candidates(cfg: CollectConfig, variations: Sequence[int], incoming: Path, start: int) -> Iterator[tuple]:
+def _candidates(cfg: CollectConfig, variations: Sequence[int], start: int) -> Iterator[tuple[str, int, int]]:
     for k in range(start, _attempts(cfg)):
-        yield cfg.task, k, *_candidate(cfg, variations, k), str(incoming)
+        yield cfg.task, *_candidate(cfg, variations, k)
 
 
 def _request(cfg: CollectConfig, variations: Sequence[int]) -> dict:
@@ -124,6 +121,8 @@ def validate(cfg: CollectConfig) -> tuple[int, ...]:
         raise CollectionError("--episodes must be at least 1")
     if cfg.out.exists() and not cfg.out.is_dir():
         raise CollectionError(f"{cfg.out} exists and is not a folder")
+    if cfg.ray_address is not None and cfg.workers != 1:
+        raise CollectionError("on a Ray cluster its CPUs decide the workers: no --workers with --ray-address")
     return variations
 
 
@@ -131,6 +130,11 @@ def collect(cfg: CollectConfig) -> CollectReport:
     """Record cfg.episodes successful demos into cfg.out (an empty or new folder, or with
     cfg.resume the folder of an interrupted recording of the same request)."""
     variations = validate(cfg)
+    if cfg.ray_address is not None:
+        try:
+            connect_ray(cfg.ray_address)  # before the folder: an unreachable cluster leaves nothing behind
+        except WorkerError as e:
+            raise CollectionError(str(e)) from None
     try:
         cfg.out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -139,18 +143,12 @@ def collect(cfg: CollectConfig) -> CollectReport:
         raise CollectionError(f"{cfg.out} is not writable")
     with exclusive_folder(cfg.out):
         report, start, what = _starting_point(cfg, variations)
-        incoming = cfg.out / ".incoming"
-        shutil.rmtree(incoming, ignore_errors=True)  # a killed run's candidates, never renamed into place
         removed = remove_temp_files(cfg.out)
         if removed:
             what += f"; removed the temporary files {removed} of an interrupted write"
         print(what, flush=True)
         if report.kept < cfg.episodes:
-            incoming.mkdir()
-            try:
-                _collect_into(cfg, variations, incoming, start, report)
-            finally:
-                shutil.rmtree(incoming, ignore_errors=True)
+            _collect_into(cfg, variations, start, report)
         if report.kept < cfg.episodes:
             raise CollectionError(
                 f"only {report.kept} of {cfg.episodes} demos succeeded in {report.kept + report.failed} attempts; "
@@ -214,34 +212,25 @@ def _starting_point(cfg: CollectConfig, variations: Sequence[int]) -> tuple[Coll
                        f"({k} candidates tried); recording the rest")
 
 
-def _collect_into(cfg: CollectConfig, variations: Sequence[int], incoming: Path, start: int,
-                  report: CollectReport) -> None:
-    jobs = _candidates(cfg, variations, incoming, start)
+def _collect_into(cfg: CollectConfig, variations: Sequence[int], start: int, report: CollectReport) -> None:
+    jobs = _candidates(cfg, variations, start)
     bar = tqdm(total=cfg.episodes, initial=report.kept, desc=f"collect {cfg.task}", unit="demo", dynamic_ncols=True)
-    pool = None
-    if cfg.workers > 1:
-        pool = mp.get_context("forkserver").Pool(cfg.workers, _init_worker, (cfg.cameras, cfg.image_size))
-        results = pool.imap(_attempt, jobs)
-    else:
-        _init_worker(cfg.cameras, cfg.image_size)
-        results = map(_attempt, jobs)
     try:
-        for path, why, rss_mb in results:
-            report.peak_rss_mb = max(report.peak_rss_mb, rss_mb)
-            if path is None:
-                report.failed += 1
-                report.failures.append(why)
-            else:
-                os.replace(path, episode_path(cfg.out, report.kept))
-                report.kept += 1
-                bar.update()
-            bar.set_postfix(failed=report.failed)
-            if report.kept == cfg.episodes:
-                break
+        with worker_results(_attempt, jobs, _init_worker, (cfg.cameras, cfg.image_size), _close_worker,
+                            cfg.workers, cfg.ray_address) as results:
+            for data, why, rss_mb in results:
+                report.peak_rss_mb = max(report.peak_rss_mb, rss_mb)
+                if data is None:
+                    report.failed += 1
+                    report.failures.append(why)
+                else:
+                    atomic_write_bytes(episode_path(cfg.out, report.kept), data)
+                    report.kept += 1
+                    bar.update()
+                bar.set_postfix(failed=report.failed)
+                if report.kept == cfg.episodes:
+                    break
+    except WorkerError as e:
+        raise CollectionError(str(e)) from None
     finally:
         bar.close()
-        if pool is not None:
-            pool.terminate()
-            pool.join()
-        else:
-            _close_worker()

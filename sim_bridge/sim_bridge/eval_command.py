@@ -13,14 +13,18 @@ from .tasks import TASK_GROUPS, expand_tasks
 def _eval(args: argparse.Namespace) -> None:
     from .eval_journal import remove_journal
     from .evaluation import EvalSettings, evaluate, report_table, write_report  # torch loads only for this command
+    from .workers import WorkerError
 
     if args.resume and not args.out:
         raise SystemExit("--resume continues the evaluation journaled in --out: name that folder")
     settings = EvalSettings(expand_tasks(args.tasks), episodes=args.episodes, seeds=args.seeds, workers=args.workers,
                             sampling_steps=args.sampling_steps,
                             foundation=FoundationSettings(args.detector, args.selector, args.planner, args.llm_config),
-                            gif_dir=args.gifs, floor_lift_m=args.floor_lift_m)
-    report = evaluate(args.checkpoint, settings, args.out, args.resume)
+                            gif_dir=args.gifs, floor_lift_m=args.floor_lift_m, ray_address=args.ray_address)
+    try:
+        report = evaluate(args.checkpoint, settings, args.out, args.resume)
+    except WorkerError as e:
+        raise SystemExit(f"gravmad-sim eval: {e}") from None
     print(report_table(report))
     for name, m in report["models"].items():
         print(f"{name}: arm trajectories refused for the Panda's limits: {m['limit_refusals']}")
@@ -38,7 +42,10 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> None:
                    help=f"task names, or groups of them: {', '.join(f'{g} ({len(t)})' for g, t in TASK_GROUPS.items())}")
     p.add_argument("--episodes", type=int, default=25, help="episodes per seed set and task")
     p.add_argument("--seeds", type=int, default=3, help="seed sets")
-    p.add_argument("--workers", type=int, default=1, help="processes")
+    p.add_argument("--workers", type=int, default=1, help="local processes")
+    p.add_argument("--ray-address", metavar="ADDRESS",
+                   help="run the episodes as Ray tasks on this cluster instead: auto (the one started here), "
+                        "host:port, or ray://host:port")
     p.add_argument("--sampling-steps", type=int,
                    help="DDIM steps (default: the policy's fast_sampling_steps); the diffusion steps or more: DDPM")
     p.add_argument("--floor-lift-m", type=float, default=PlannerConfig.floor_lift_m,

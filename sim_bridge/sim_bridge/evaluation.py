@@ -38,6 +38,7 @@ from . import foundation_glue as glue
 from .eval_journal import EvalJournal
 from .expert import ExpertRunner
 from .tasks import TASK_GROUPS, Task, UnknownTaskError, make_task, task_class
+from .workers import connect_ray, worker_results
 from .world.world import CONTROL_DT, World
 
 GIF_EVERY = 8  # control ticks between GIF frames (about 12 frames per simulated second)
@@ -178,13 +179,17 @@ class EvalSettings:
     tasks: tuple[str, ...]
     episodes: int = 25
     seeds: int = 3
-    workers: int = 1
+    workers: int = 1  # local processes
     sampling_steps: int | None = None  # None: the policy's fast sampler; >= diffusion steps: DDPM
     foundation: FoundationSettings = FoundationSettings()
     gif_dir: str | None = None  # a GIF of the first episode of each task, when set
     floor_lift_m: float = PlannerConfig.floor_lift_m  # how far a keypose too low may be lifted off the table
+    ray_address: str | None = None  # run the episodes on this Ray cluster instead ('auto', 'host:port', 'ray://...')
 
     def __post_init__(self) -> None:
+        if self.ray_address is not None and (self.workers != 1 or self.gif_dir):
+            raise ValueError("on a Ray cluster its CPUs decide the workers (no --workers), and GIFs would be "
+                             "written on the workers' machines (no --gifs)")
         if not self.tasks:
             raise ValueError("name at least one task")
         for t in self.tasks:
@@ -247,11 +252,16 @@ def _episode(job: tuple[str, int, int]) -> EpisodeResult:
     return _rig.episode(job)
 
 
+def _close() -> None:
+    global _rig
+    _rig.world.close()
+    _rig.runner.close()
+    _rig = None
+
+
 def _roll_out(checkpoint: str, settings: EvalSettings, label: str, journal: EvalJournal | None) -> list[EpisodeResult]:
     """Every episode of the protocol, in the jobs' order: those in the journal as they were,
     the rest run (and journaled as each finishes)."""
-    import multiprocessing as mp
-
     from tqdm import tqdm
 
     jobs = settings.jobs()
@@ -265,18 +275,11 @@ def _roll_out(checkpoint: str, settings: EvalSettings, label: str, journal: Eval
             journal.record(label, job, asdict(result))
         bar.update()
 
-    if todo and settings.workers > 1:
-        with mp.get_context("forkserver").Pool(settings.workers, _init, (checkpoint, settings, label)) as pool:
-            for job, result in zip(todo, pool.imap(_episode, todo)):
+    if todo:
+        with worker_results(_episode, todo, _init, (checkpoint, settings, label), _close, settings.workers,
+                            settings.ray_address) as results:
+            for job, result in zip(todo, results):
                 keep(job, result)
-    elif todo:
-        _init(checkpoint, settings, label)
-        try:
-            for job in todo:
-                keep(job, _episode(job))
-        finally:
-            _rig.world.close()
-            _rig.runner.close()
     bar.close()
     return [done[j] for j in jobs]
 
@@ -316,17 +319,20 @@ def evaluate(checkpoints: list[str], settings: EvalSettings, out_dir: str | Path
     names: dict[str, str] = {}
     for ckpt in checkpoints:
         names[model_name(ckpt, set(names))] = ckpt
+    if settings.ray_address is not None:
+        connect_ray(settings.ray_address)  # before the journal: an unreachable cluster leaves nothing behind
     journal = None
     if out_dir is not None:
-        # Workers and GIFs do not change the episodes: a journal may be resumed with others.
-        same = {k: v for k, v in _protocol(settings).items() if k not in ("workers", "gif_dir")}
+        # Where the episodes run and GIFs do not change them: a journal may be resumed with others.
+        same = {k: v for k, v in _protocol(settings).items() if k not in ("workers", "ray_address", "gif_dir")}
         # The weights and the policy's configuration (its fast sampler's steps among them) are
         # what a resumed evaluation must still run.
         header = {"protocol": same, "models": {name: describe_system(ckpt) for name, ckpt in names.items()}}
         journal = EvalJournal(out_dir, header, resume)
     elif resume:
         raise ValueError("resume needs the folder of the evaluation's journal")
-    models = {name: {"checkpoint": str(ckpt), **_summary(_roll_out(ckpt, settings, name, journal), settings.tasks, settings.seeds)}
+    models = {name: {"checkpoint": str(ckpt),
+                     **_summary(_roll_out(ckpt, settings, name, journal), settings.tasks, settings.seeds)}
               for name, ckpt in names.items()}
     return _ranked({"protocol": _protocol(settings), "models": models})
 

@@ -36,7 +36,7 @@ def test_collect_with_two_workers(tmp_path):
     assert [(m["variation"], m["seed"]) for m in metas] == [(0, 0), (1, 0), (2, 0), (3, 0)]
     manifest = json.loads((out / "dataset.json").read_text())
     assert manifest["episodes"] == 4 and manifest["format_version"] == 1
-    assert not (out / ".incoming").exists()
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == [".request.json", ".writer.lock"]
 
 
 @pytest.mark.parametrize(
@@ -106,7 +106,7 @@ def test_a_killed_recording_is_refused_then_resumed_to_the_bytes_of_an_uninterru
     assert "removed the temporary files ['.dataset.json.k1ll3d.tmp']" in proc.stdout
     assert [p.read_bytes() for p in episode_paths(killed)] == [p.read_bytes() for p in episode_paths(whole)]
     assert (killed / "dataset.json").read_text() == (whole / "dataset.json").read_text()
-    assert sorted(os.listdir(killed)) == sorted(os.listdir(whole))  # no .incoming, no temporaries
+    assert sorted(os.listdir(killed)) == sorted(os.listdir(whole))  # no temporaries
     proc = run(*args, "--out", str(killed), "--resume")
     assert proc.returncode == 0 and f"nothing to record: {killed} already holds the complete recording" in proc.stdout
     proc = run(*args, "--episodes", "6", "--out", str(killed), "--resume")
