@@ -24,7 +24,7 @@ from gravmad_core.data.dataset import DatasetConfig, KeyposeDataset
 from gravmad_core.fileio import atomic_write_bytes
 from gravmad_core.gravmap import GravMapConfig
 from gravmad_core.model.configuration_gravmad import preset
-from gravmad_core.model.modeling_gravmad import GravMADPolicy
+from gravmad_core.model.policies import make_policy
 from gravmad_core.model.training import WithNegatives, load_train_config
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,7 +43,7 @@ def measure(config: str, steps: int) -> dict:
                          policy_cfg.contrastive_negatives if policy_cfg.contrastive else 0, cfg.seed)
     bounds = data_cfg.bounds_for("")
     torch.manual_seed(0)
-    policy = GravMADPolicy(policy_cfg, bounds.lower, bounds.upper).train()
+    policy = make_policy(policy_cfg, bounds.lower, bounds.upper).train()
     optimizer = torch.optim.AdamW(policy.parameters(), lr=cfg.lr)
     loader = iter(DataLoader(data, batch_size=cfg.batch_size, shuffle=True, generator=torch.Generator().manual_seed(0)))
     split = {"data": [], "forward": [], "backward": []}

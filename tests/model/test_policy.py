@@ -11,9 +11,11 @@ import torch
 
 from gravmad_core.geometry.rotations import matrix_to_rot6d
 from gravmad_core.geometry.workspace import WORKSPACE
-from gravmad_core.model import PRESETS, GravMADPolicy, preset
+from gravmad_core.model import PRESETS, preset
 from gravmad_core.data import dataset as K
 from gravmad_core.model.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from gravmad_core.model.policies import make_policy
+from gravmad_core.model.scene_encoder import ScenePolicy
 
 TINY = dict(token_dim=60, num_heads=2, fps_tokens=16, num_layers=1, contrastive_negatives=3)
 
@@ -38,9 +40,9 @@ def make_batch(b: int = 2, p: int = 128, seed: int = 0, gravmap_points: int = 25
     }
 
 
-def policy_for(name: str, **kw) -> GravMADPolicy:
+def policy_for(name: str, **kw) -> ScenePolicy:
     torch.manual_seed(0)
-    return GravMADPolicy(preset(name, **{**TINY, **kw}), WORKSPACE.lower, WORKSPACE.upper)
+    return make_policy(preset(name, **{**TINY, **kw}), WORKSPACE.lower, WORKSPACE.upper)
 
 
 @pytest.mark.parametrize("name", sorted(PRESETS))
@@ -51,7 +53,7 @@ def test_every_configuration_trains_a_step(name):
     loss.backward()
     opt.step()
     assert torch.isfinite(loss)
-    expected = {"position", "rotation", "open"}
+    expected = {"position", "rotation", "open"} | ({"ghosts"} if name == "act3d" else set())
     if policy.config.aux_losses:
         expected |= {"aux_position", "aux_open"}
     if policy.config.contrastive:

@@ -1,4 +1,4 @@
-"""The GravMAD policy (and the 3D Diffuser Actor baseline as one of its configurations)."""
+"""The GravMAD policy (and the 3D Diffuser Actor and Act3D baselines as configurations of it)."""
 
 from __future__ import annotations
 

@@ -15,7 +15,8 @@ from safetensors.torch import load_file, save_file
 
 from ..fileio import replace_folder
 from .configuration_gravmad import GravMADConfig
-from .modeling_gravmad import GravMADPolicy
+from .policies import make_policy
+from .scene_encoder import ScenePolicy
 
 CHECKPOINT_VERSION = 1
 
@@ -24,7 +25,7 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be loaded as asked (missing, corrupt, another configuration)."""
 
 
-def save_checkpoint(folder: str | os.PathLike, policy: GravMADPolicy, extra: dict[str, Any] | None = None,
+def save_checkpoint(folder: str | os.PathLike, policy: ScenePolicy, extra: dict[str, Any] | None = None,
                     optimizer: torch.optim.Optimizer | None = None) -> Path:
     """Write the policy (and optionally the optimizer) to `folder`, replacing it atomically: the
     weights, config.json and optimizer.pt of one save are never mixed with another's."""
@@ -68,7 +69,7 @@ def read_checkpoint_meta(folder: str | os.PathLike) -> dict[str, Any]:
 SAMPLER_SETTINGS = ("fast_sampling_steps",)
 
 
-def load_checkpoint(folder: str | os.PathLike, expect: GravMADConfig | None = None) -> tuple[GravMADPolicy, dict]:
+def load_checkpoint(folder: str | os.PathLike, expect: GravMADConfig | None = None) -> tuple[ScenePolicy, dict]:
     """Rebuild the policy from a checkpoint folder; `expect` refuses another configuration."""
     meta = read_checkpoint_meta(folder)
     try:
@@ -82,7 +83,7 @@ def load_checkpoint(folder: str | os.PathLike, expect: GravMADConfig | None = No
             raise CheckpointError(f"{folder}: a checkpoint of another configuration (differs in {diff})")
         config = expect
     try:
-        policy = GravMADPolicy(config, tuple(meta["workspace_lower"]), tuple(meta["workspace_upper"]))
+        policy = make_policy(config, tuple(meta["workspace_lower"]), tuple(meta["workspace_upper"]))
     except (TypeError, ValueError) as e:
         raise CheckpointError(f"{folder}: config.json does not describe a policy ({e})") from None
     weights = Path(folder) / "model.safetensors"

@@ -1,5 +1,5 @@
 """The policy's configuration: one dataclass for GravMAD, its ablations and the 3D Diffuser
-Actor baseline. It is saved with the weights, so a checkpoint alone rebuilds the model."""
+Actor and Act3D baselines. It is saved with the weights, so a checkpoint alone rebuilds the model."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from typing import Any, Literal
 
 GUIDANCE = ("gravmap", "raw_subgoal", "none")
 POSITION_FRAMES = ("workspace", "gravmap", "target")
+ACTION_HEADS = ("diffusion", "ghost_points")
 
 
 @dataclass
@@ -27,6 +28,12 @@ class GravMADConfig:
       'target' - the same offset, from the position the GravMap was built around rather than
         from its voxel: the lowest-cost voxel is up to half a voxel (5 mm) from the sub-goal on
         each axis, an error the network cannot see in the voxelized map.
+    action_head: how the keypose is made.
+      'diffusion' - GravMAD's and 3D Diffuser Actor's denoising of position and rotation.
+      'ghost_points' - Act3D's: ghost points scored against the scene, coarse to fine
+        (ghost_points at each level: the first over the whole workspace, each next in a ball of
+        ghost_radii metres around the best of the one before), rotation and openness read at
+        the winner, which a regressed offset refines (modeling_act3d.py).
     """
 
     name: str = "gravmad"
@@ -52,6 +59,9 @@ class GravMADConfig:
     # 0.49 -> 0.035 in 100 (tests/model/test_policy.py sizes).
     prediction_type: Literal["epsilon", "sample"] = "sample"
     fast_sampling_steps: int = 10  # DDIM steps at inference
+    action_head: Literal["diffusion", "ghost_points"] = "diffusion"
+    ghost_points: tuple[int, ...] = (1024, 128, 128)
+    ghost_radii: tuple[float, ...] = (0.12, 0.04)  # m: the balls of the levels after the first (1 m³ workspace)
     contrastive_negatives: int = 7  # N - 1 randomly generated GravMaps per sample
     contrastive_temperature: float = 0.1
     loss_weights: dict[str, float] = field(default_factory=lambda: {
@@ -59,6 +69,18 @@ class GravMADConfig:
     })
 
     def __post_init__(self) -> None:
+        # JSON gives lists: tuples, so that a loaded configuration equals the one it was saved from.
+        self.ghost_points, self.ghost_radii = tuple(self.ghost_points), tuple(self.ghost_radii)
+        if self.action_head not in ACTION_HEADS:
+            raise ValueError(f"action_head must be one of {ACTION_HEADS}, got {self.action_head!r}")
+        if self.action_head == "ghost_points":
+            if self.guidance != "none" or self.position_frame != "workspace" or self.aux_losses:
+                raise ValueError("action_head 'ghost_points' (Act3D) takes no sub-goal: guidance 'none', "
+                                 "position_frame 'workspace', no aux_losses")
+            if (not self.ghost_points or len(self.ghost_radii) != len(self.ghost_points) - 1
+                    or min(self.ghost_points) < 1 or not all(r > 0 for r in self.ghost_radii)):
+                raise ValueError("ghost_points: a positive count per level; ghost_radii: a positive radius (m) "
+                                 f"per level after the first; got {self.ghost_points}, {self.ghost_radii}")
         if self.guidance not in GUIDANCE:
             raise ValueError(f"guidance must be one of {GUIDANCE}, got {self.guidance!r}")
         if self.token_dim % self.num_heads or (self.token_dim // self.num_heads) % 6:
@@ -102,6 +124,7 @@ class GravMADConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "gravmad": {},
     "3d_diffuser_actor": {"guidance": "none", "aux_losses": False, "contrastive": False},
+    "act3d": {"guidance": "none", "aux_losses": False, "contrastive": False, "action_head": "ghost_points"},
     "wo_gravmap": {"guidance": "raw_subgoal", "contrastive": False},
     "wo_gripper_map": {"gravmap_variant": "no_gripper"},
     "wo_cost_map": {"gravmap_variant": "no_cost"},

@@ -17,7 +17,7 @@ from ..geometry.rotations import matrix_to_quat_xyzw
 from ..geometry.workspace import WorkspaceBounds
 from ..gravmap import GravMapConfig, GravMapGenerator
 from .checkpoint import load_checkpoint
-from .modeling_gravmad import GravMADPolicy
+from .scene_encoder import ScenePolicy
 
 if TYPE_CHECKING:
     from ..episode import RobotState
@@ -41,7 +41,7 @@ class KeyposePredictor:
     """A trained policy with its GravMap generator and input sizes; the episode loop's policy port
     (gravmad_core.episode.Policy: `reset`, `next_keypose`)."""
 
-    def __init__(self, policy: GravMADPolicy, num_points: int, gravmap: GravMapConfig,
+    def __init__(self, policy: ScenePolicy, num_points: int, gravmap: GravMapConfig,
                  sampling_steps: int | None = None, seed: int = 0) -> None:
         self.policy = policy.eval()
         self.num_points = num_points

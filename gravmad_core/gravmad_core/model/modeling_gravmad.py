@@ -19,12 +19,11 @@ from diffusers import DDIMScheduler, DDPMScheduler
 from torch import nn
 
 from ..data import dataset as K
-from ..geometry.rotations import quat_xyzw_to_rot6d, rot6d_to_matrix
+from ..geometry.rotations import rot6d_to_matrix
 from .configuration_gravmad import GravMADConfig
-from .language import EMBEDDING_DIM, LanguageEncoder
-from .layers import Attention, Block, DP3Encoder, PointNetEncoder, Rotary3D, farthest_point_indices, sinusoidal_embedding
+from .layers import Attention, Block, DP3Encoder, PointNetEncoder, farthest_point_indices, sinusoidal_embedding
+from .scene_encoder import ScenePolicy, mlp
 
-PROPRIO_DIM = 10  # position (3, normalized) + 6D rotation + openness
 GRAVMAP_DIM = 5  # x, y, z (normalized), cost, gripper
 
 
@@ -35,47 +34,33 @@ def gravmap_anchor(gravmap: torch.Tensor) -> torch.Tensor:
     return gravmap[rows, gravmap[..., 3].argmin(dim=1), :3]
 
 
-def _mlp(in_dim: int, out_dim: int, hidden: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(in_dim, hidden), nn.GELU(), nn.Linear(hidden, out_dim))
-
-
-class GravMADPolicy(nn.Module):
+class GravMADPolicy(ScenePolicy):
     """One class for GravMAD, its ablations and the 3D Diffuser Actor baseline (by config)."""
 
     def __init__(self, config: GravMADConfig, workspace_lower: tuple[float, float, float],
                  workspace_upper: tuple[float, float, float]) -> None:
-        super().__init__()
-        self.config = c = config
-        d = c.token_dim
-        self.register_buffer("ws_lower", torch.tensor(workspace_lower, dtype=torch.float32))
-        self.register_buffer("ws_upper", torch.tensor(workspace_upper, dtype=torch.float32))
-        self.language = LanguageEncoder(c.language_tokens)
-        self.rotary = Rotary3D(d // c.num_heads)
-        # Scene encoder: per-point features, then each point reads the instruction.
-        self.point_mlp = _mlp(6, d, d)
-        self.language_proj = nn.Linear(EMBEDDING_DIM, d)
-        self.scene_language = Block(d, c.num_heads)
+        super().__init__(config, workspace_lower, workspace_upper)
+        c, d = config, config.token_dim
         # Guidance for the heads.
         if c.guidance == "gravmap":
             encoder = DP3Encoder if c.gravmap_encoder == "dp3" else PointNetEncoder
             self.guidance_encoder = encoder(GRAVMAP_DIM, d)
         elif c.guidance == "raw_subgoal":
-            self.guidance_encoder = _mlp(4, d, d)
+            self.guidance_encoder = mlp(4, d, d)
         # Denoising trunk.
-        self.time_mlp = _mlp(d, d, d)
-        self.proprio_mlp = _mlp(PROPRIO_DIM * c.proprio_history, d, d)
-        self.action_in = _mlp(9, d, d)
+        self.time_mlp = mlp(d, d, d)
+        self.action_in = mlp(9, d, d)
         self.cross = nn.ModuleList(Block(d, c.num_heads) for _ in range(c.num_layers))
         self.self_attn = nn.ModuleList(Block(d, c.num_heads) for _ in range(c.num_layers))
         # Heads: position and openness read the guidance; rotation reads the scene.
         self.position_attn = Attention(d, c.num_heads)
         self.rotation_attn = Attention(d, c.num_heads)
-        self.position_head = _mlp(d, 3, d)
-        self.rotation_head = _mlp(d, 6, d)
-        self.open_head = _mlp(d, 1, d)
+        self.position_head = mlp(d, 3, d)
+        self.rotation_head = mlp(d, 6, d)
+        self.open_head = mlp(d, 1, d)
         if c.aux_losses:
-            self.aux_position_head = _mlp(d, 3, d)
-            self.aux_open_head = _mlp(d, 1, d)
+            self.aux_position_head = mlp(d, 3, d)
+            self.aux_open_head = mlp(d, 1, d)
         if c.contrastive:
             self.contrastive_proj = nn.Linear(d, d)
         # Positions are normalized to [-1, 1] and 6D rotations are unit columns: clip x0 there.
@@ -87,14 +72,7 @@ class GravMADPolicy(nn.Module):
         self.fast_schedulers = tuple(DDIMScheduler.from_config(s.config)
                                      for s in (self.position_scheduler, self.rotation_scheduler))
 
-    # -- normalization -------------------------------------------------------------------
-    def normalize_position(self, xyz: torch.Tensor) -> torch.Tensor:
-        """Base-frame metres -> [-1, 1] over the workspace."""
-        return 2 * (xyz - self.ws_lower) / (self.ws_upper - self.ws_lower) - 1
-
-    def denormalize_position(self, xyz: torch.Tensor) -> torch.Tensor:
-        return (xyz + 1) / 2 * (self.ws_upper - self.ws_lower) + self.ws_lower
-
+    # -- the diffused position's frame ----------------------------------------------------
     def encode_action_position(self, xyz: torch.Tensor, anchor: torch.Tensor | None) -> torch.Tensor:
         """Base-frame metres -> the diffused position (workspace-normalized, or the offset from
         the anchor over offset_scale)."""
@@ -119,17 +97,7 @@ class GravMADPolicy(nn.Module):
     def encode_context(self, obs: dict) -> dict[str, torch.Tensor]:
         """Scene tokens, language tokens, guidance token and conditioning, from an observation."""
         c = self.config
-        if obs[K.PROPRIO].shape[1:] != (c.proprio_history, 8):
-            raise ValueError(f"proprio must be (B, {c.proprio_history}, 8), got {tuple(obs[K.PROPRIO].shape)}")
-        if not (torch.isfinite(obs[K.POINTS]).all() and obs[K.POINTS].shape[1] > 0):
-            raise ValueError("the observation's point cloud is empty or not finite")
-        xyz = self.normalize_position(obs[K.POINTS])  # (B, P, 3)
-        scene = self.point_mlp(torch.cat([xyz, obs[K.COLORS]], dim=-1))  # (B, P, D)
-        tokens, mask = self.language.encode(list(obs[K.INSTRUCTION]))
-        language = self.language_proj(tokens.to(scene.device))  # (B, L, D)
-        mask = mask.to(scene.device)
-        cond0 = self.proprio_mlp(self.proprio_features(obs[K.PROPRIO]).flatten(1))
-        scene = self.scene_language(scene, language, cond0, context_mask=mask)
+        xyz, scene, language, mask, cond0 = self.encode_scene(obs)
         fps = farthest_point_indices(xyz, min(c.fps_tokens, xyz.shape[1]))  # (B, S)
         rows = torch.arange(xyz.shape[0], device=xyz.device)[:, None]
         fps_xyz = xyz[rows, fps]
@@ -151,11 +119,6 @@ class GravMADPolicy(nn.Module):
         rot_context = torch.cat([out["fps"], out["guidance"]], dim=1) if c.guided_rotation else out["fps"]
         out["rotation_kv"] = self.rotation_attn.context_kv(rot_context)
         return out
-
-    def proprio_features(self, proprio: torch.Tensor) -> torch.Tensor:
-        """(B, H, 8) position (m), quaternion xyzw, open -> (B, H, 10) normalized position, 6D, open."""
-        rot6d = torch.as_tensor(quat_xyzw_to_rot6d(proprio[..., 3:7].detach().cpu().numpy()), device=proprio.device)
-        return torch.cat([self.normalize_position(proprio[..., :3]), rot6d, proprio[..., 7:8]], dim=-1)
 
     def encode_gravmap(self, gravmap: torch.Tensor) -> torch.Tensor:
         """(B, N, 5) base-frame (x, y, z, cost, gripper) -> (B, D)."""

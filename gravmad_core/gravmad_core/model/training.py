@@ -36,7 +36,8 @@ from ..geometry.rotations import rot6d_to_matrix
 from ..gravmap import GravMapConfig
 from .checkpoint import load_checkpoint, read_checkpoint_meta, save_checkpoint
 from .configuration_gravmad import PRESETS, preset
-from .modeling_gravmad import GravMADPolicy
+from .policies import make_policy
+from .scene_encoder import ScenePolicy
 
 
 @dataclass
@@ -208,7 +209,7 @@ def _to_torch(batch: dict[str, Any]) -> dict[str, Any]:
     return {k: v.float() if torch.is_tensor(v) and v.is_floating_point() else v for k, v in batch.items()}
 
 
-def validate(policy: GravMADPolicy, loader: DataLoader, steps: int) -> dict[str, float]:
+def validate(policy: ScenePolicy, loader: DataLoader, steps: int) -> dict[str, float]:
     """Shares of position errors < 1 cm and rotation errors < 0.025, and openness accuracy.
 
     Rotation error: mean absolute difference of the rotation matrices' entries (3D Diffuser
@@ -261,7 +262,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
             raise ValueError(f"init_from {cfg.init_from}: its workspace bounds differ from this data's")
     else:
         bounds = data_cfg.bounds_for("")
-        policy = GravMADPolicy(policy_cfg, bounds.lower, bounds.upper)
+        policy = make_policy(policy_cfg, bounds.lower, bounds.upper)
     if rank == 0:  # say which: the next run of a killed one resumes or starts clean
         what = (f"resuming {out} from its checkpoint at step {start_step} of {cfg.steps}" if start_step
                 else f"starting clean in {out}" + (" (no checkpoint to resume from)" if resume else "")
