@@ -432,6 +432,30 @@ def report_table(report: dict) -> str:
     return "\n\n".join(tables)
 
 
+# The paper's Table "Comparison of Inference Times" (one 4090, the 8 novel tasks): per system, the
+# keypose prediction's and a task's average seconds (VoxPoser predicts no keyposes).
+PAPER_TIMES_S = {"gravmad": (1.81, 97.04), "3d_diffuser_actor": (1.78, 49.45), "act3d": (0.04, 14.08),
+                 "voxposer": (None, 448.01)}
+
+
+def timing_table(report: dict) -> str:
+    """Per system: keypose inference and detect + plan (medians), an episode's mean seconds, its
+    keyposes, and the paper's times for the system (a model is the paper's system its name starts with)."""
+    lines = ["| system | keypose ms (median) | detect + plan ms (median) | episode s (mean) | keyposes (mean) | "
+             "paper: keypose s | paper: task s |", "|---|---|---|---|---|---|---|"]
+    for name, m in report["models"].items():
+        episodes = m.get("episodes", [])
+        keypose_ms = [k for e in episodes for k in e["keypose_ms"]]
+        paper = next((v for system, v in PAPER_TIMES_S.items() if name.startswith(system)), (None, None))
+        cells = [f"{np.median(keypose_ms):.1f}" if keypose_ms else "-",
+                 f"{np.median([e['context_ms'] for e in episodes]):.1f}" if episodes else "-",
+                 f"{np.mean([e['episode_s'] for e in episodes]):.1f}" if episodes else "-",
+                 f"{np.mean([e['steps'] for e in episodes]):.1f}" if episodes else "-",
+                 "-" if paper[0] is None else f"{paper[0]:g}", "-" if paper[1] is None else f"{paper[1]:g}"]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def eval_command(report: dict, name: str) -> str:
     """The `gravmad-sim eval` command line that reproduces one model's rows of a report."""
     p, m = report["protocol"], report["models"][name]
@@ -445,8 +469,8 @@ def eval_command(report: dict, name: str) -> str:
 
 
 def write_report(report: dict, out_dir: str | Path, preamble: str = "") -> list[Path]:
-    """report.json, report.md (`preamble`, the table, the commands and the timings) and
-    success.png (a bar chart) in out_dir."""
+    """report.json, report.md (`preamble`, the table, the commands, each system's times beside the
+    paper's, and the per-task timings) and success.png (a bar chart) in out_dir."""
     from gravmad_core.viz.figures import new_figure, save_png
 
     out = Path(out_dir)
@@ -462,7 +486,8 @@ def write_report(report: dict, out_dir: str | Path, preamble: str = "") -> list[
             timing.append(f"| {name} | {t} | {v['keypose_ms_median']:.1f} | {v['context_ms_median']:.1f} | "
                           f"{v['episode_s_median']:.1f} | {v['steps_mean']:.1f} | {outcomes} |")
     commands = "\n".join(f"- {name}: `{eval_command(report, name)}`" for name in report["models"])
-    text = "\n\n".join(part for part in (preamble, report_table(report), commands, "\n".join(timing)) if part)
+    text = "\n\n".join(part for part in (preamble, report_table(report), commands, timing_table(report),
+                                          "\n".join(timing)) if part)
     atomic_write_bytes(out / "report.md", (text + "\n").encode())
     fig, ax = new_figure(1, 1, figsize=(max(6.0, 1.1 * len(tasks) + 2), 3.6))
     width = 0.8 / len(report["models"])

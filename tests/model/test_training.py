@@ -281,3 +281,17 @@ def test_a_report_restricted_to_its_first_episodes_is_the_smaller_evaluations():
     assert first_set["average_success"] == pytest.approx(2 / 3) and first_set["checkpoint"] == "m"
     with pytest.raises(ValueError, match="cannot restrict a report of 3 episodes x 2 seed sets to 4 x 1"):
         restrict_report(report, episodes=4, seeds=1)
+
+
+def test_each_systems_times_stand_beside_the_papers():
+    from sim_bridge.evaluation import timing_table
+
+    def episodes(keypose_ms: list[float], seconds: float) -> list[dict]:
+        return [{"keypose_ms": keypose_ms, "context_ms": 40.0, "episode_s": seconds, "steps": len(keypose_ms)}] * 2
+
+    report = {"models": {"gravmad": {"episodes": episodes([30.0, 50.0, 70.0], 2.0)},
+                         "voxposer-2": {"episodes": episodes([], 9.0)}, "mine": {"episodes": episodes([5.0], 1.0)}}}
+    rows = timing_table(report).splitlines()[2:]
+    assert rows == ["| gravmad | 50.0 | 40.0 | 2.0 | 3.0 | 1.81 | 97.04 |",
+                    "| voxposer-2 | - | 40.0 | 9.0 | 0.0 | - | 448.01 |",
+                    "| mine | 5.0 | 40.0 | 1.0 | 1.0 | - | - |"]
