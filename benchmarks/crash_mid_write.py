@@ -48,6 +48,7 @@ from tqdm import tqdm
 from gravmad_core.data.episodes import IMAGE_KEYS, LOW_DIM_KEYS, EpisodeReader, episode_paths
 from gravmad_core.fileio import atomic_write_bytes
 from gravmad_core.model.checkpoint import load_checkpoint
+from machine import cpu_model
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -286,13 +287,6 @@ def write(report: dict, name: str) -> int:
     bad = s["corrupt_files"] + sum(s[p]["unclear"] + s[p]["rounds"] - s[p]["rounds_equal"]
                                    for p in ("recording", "training"))
     return 1 if bad else 0
-
-
-def cpu_model() -> str:
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor()
 
 
 def markdown(report: dict) -> str:

@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 from gravmad_core.fileio import atomic_write_bytes
+from machine import cpu_model
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -44,16 +45,6 @@ def main_job_command(repo: Path) -> list[str]:
     line = next(ln for ln in text.splitlines() if ln.strip().startswith("exec .venv/bin/gravmad-bringup"))
     args = shlex.split(line)[2:]
     return [sys.executable, "-m", "gravmad_nodes.bringup", *(a for a in args if a != "$@")]
-
-
-def cpu_model() -> str:
-    """/proc/cpuinfo's model name, family, model and clock of the first CPU."""
-    fields: dict[str, str] = {}
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        key, _, value = (part.strip() for part in line.partition(":"))
-        fields.setdefault(key, value)
-    return f"{fields.get('model name', platform.processor())} (family {fields.get('cpu family')}, model " \
-           f"{fields.get('model')}, {fields.get('cpu MHz')} MHz)"
 
 
 def running(program: str, verb: str) -> dict[int, str]:
