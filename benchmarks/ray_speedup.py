@@ -84,15 +84,16 @@ def main() -> None:
     result = {"checkpoint": args.checkpoint, "episodes": len(local), "tasks": list(CORE_TASKS),
               "machine": f"{cpu_model()}, {os.cpu_count()} CPUs",
               "local_1_worker_s": round(local_s, 1),
-              "ray": {str(c): {"wall_s": round(s, 1), "same_outcomes_as_local": o == local} for c, (s, o) in runs.items()},
+              "ray": {str(c): {"wall_s": round(s, 1), "same_outcomes_as_local": o == local}
+                      for c, (s, o) in runs.items()},
               "speedup_2_vs_1": round(runs[1][0] / runs[2][0], 2),
               "success": sum(o[2] for o in local) / len(local), "argv": sys.argv[1:]}
-    lines = [f"# Evaluation on Ray: 1 and 2 CPUs\n\n`.venv/bin/python benchmarks/ray_speedup.py {' '.join(sys.argv[1:])}`"
-             f"\n\n{result['episodes']} episodes ({args.episodes} of each of {', '.join(CORE_TASKS)}, seed set 0), "
+    command = f".venv/bin/python benchmarks/ray_speedup.py {' '.join(sys.argv[1:])}"
+    lines = [f"# Evaluation on Ray: 1 and 2 CPUs\n\n`{command}`\n\n{result['episodes']} episodes ({args.episodes} of each of {', '.join(CORE_TASKS)}, seed set 0), "
              f"`{args.checkpoint}`, on {result['machine']}; wall time of the whole command, workers' start "
              "included.\n", "| run | wall s | outcomes = local run's |", "|---|---|---|",
              f"| local, 1 worker | {result['local_1_worker_s']} | (the reference) |"]
-    lines += [f"| Ray, {c} CPU{'s' if c != '1' else ''} | {r['wall_s']} | {'yes' if r['same_outcomes_as_local'] else 'NO'} |"
+    lines += [f"| Ray, {c} CPU(s) | {r['wall_s']} | {'yes' if r['same_outcomes_as_local'] else 'NO'} |"
               for c, r in result["ray"].items()]
     lines.append(f"\nSpeed-up of 2 Ray CPUs over 1: {result['speedup_2_vs_1']}x.")
     out = Path(args.out)
