@@ -89,7 +89,8 @@ def main() -> None:
               "speedup_2_vs_1": round(runs[1][0] / runs[2][0], 2),
               "success": sum(o[2] for o in local) / len(local), "argv": sys.argv[1:]}
     command = f".venv/bin/python benchmarks/ray_speedup.py {' '.join(sys.argv[1:])}"
-    lines = [f"# Evaluation on Ray: 1 and 2 CPUs\n\n`{command}`\n\n{result['episodes']} episodes ({args.episodes} of each of {', '.join(CORE_TASKS)}, seed set 0), "
+    lines = [f"# Evaluation on Ray: 1 and 2 CPUs\n\n`{command}`\n\n{result['episodes']} episodes "
+             f"({args.episodes} of each of {', '.join(CORE_TASKS)}, seed set 0), "
              f"`{args.checkpoint}`, on {result['machine']}; wall time of the whole command, workers' start "
              "included.\n", "| run | wall s | outcomes = local run's |", "|---|---|---|",
              f"| local, 1 worker | {result['local_1_worker_s']} | (the reference) |"]
