@@ -12,10 +12,9 @@ Writes benchmarks/results/policy_success/{report.json,report.md,success.png}.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-from sim_bridge.evaluation import combine_reports, write_report
+from sim_bridge.evaluation import combine_reports, load_reports, write_report
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -25,11 +24,13 @@ def main() -> None:
     parser.add_argument("--reports", nargs="+", required=True, help="folders written by gravmad-sim eval --out")
     parser.add_argument("--labels", nargs="+", help="a name for each model, in the reports' order")
     parser.add_argument("--note", default="", help="what the reader must know: machine, load, departures")
+    parser.add_argument("--first", nargs=2, type=int, metavar=("EPISODES", "SEEDS"),
+                        help="use only the first EPISODES of the first SEEDS seed sets of each report "
+                             "(to compare a larger evaluation with a smaller one on the episodes they share)")
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "policy_success"))
     args = parser.parse_args()
-    reports = [json.loads((Path(r) / "report.json").read_text()) for r in args.reports]
     try:
-        combined = combine_reports(reports, args.labels)
+        combined = combine_reports(load_reports(args.reports, args.first), args.labels)
     except ValueError as e:
         parser.error(str(e))
     p = combined["protocol"]

@@ -15,14 +15,13 @@ report has them; with both, the plot draws them as two panels).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from collections import defaultdict
 from pathlib import Path
 
 from gravmad_core.fileio import atomic_write_bytes
 from gravmad_core.viz.figures import new_figure, save_png
-from sim_bridge.evaluation import combine_reports, restrict_report
+from sim_bridge.evaluation import combine_reports, load_reports
 
 AXES = {"steps": ("training step", "training step (batch 8)"), "demos": ("demos a task", "demos per task")}
 
@@ -42,11 +41,9 @@ def main() -> None:
     args = parser.parse_args()
     if not len(args.runs) == len(args.at) == len(args.reports):
         parser.error("give one run and one --at value per report")
-    reports = [json.loads((Path(r) / "report.json").read_text()) for r in args.reports]
     try:
-        if args.first:
-            reports = [restrict_report(r, *args.first) for r in reports]
-        combined = combine_reports(reports, [f"{r}@{a}" for r, a in zip(args.runs, args.at)])
+        combined = combine_reports(load_reports(args.reports, args.first),
+                                   [f"{r}@{a}" for r, a in zip(args.runs, args.at)])
     except ValueError as e:
         parser.error(str(e))
     tasks = combined["protocol"]["tasks"]

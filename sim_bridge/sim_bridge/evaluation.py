@@ -385,6 +385,14 @@ def restrict_report(report: dict, episodes: int, seeds: int) -> dict:
     return _ranked({"protocol": {**p, "episodes": episodes, "seeds": seeds}, "models": models})
 
 
+def load_reports(folders: Sequence[str | Path], first: Sequence[int] | None = None) -> list[dict]:
+    """The reports (report.json) that `gravmad-sim eval --out` wrote in `folders`; with first =
+    (episodes, seeds), each restricted to those (restrict_report), to compare a larger evaluation
+    with a smaller one on the episodes they share."""
+    reports = [json.loads((Path(f) / "report.json").read_text()) for f in folders]
+    return [restrict_report(r, *first) for r in reports] if first else reports
+
+
 def _ranked(report: dict) -> dict:
     """Average ranks (1 = best, ties share) over all tasks, and success and rank per task group
     (the paper's tables: base, novel, additional) over the group's tasks in the report."""
@@ -440,13 +448,15 @@ PAPER_TIMES_S = {"gravmad": (1.81, 97.04), "3d_diffuser_actor": (1.78, 49.45), "
 
 def timing_table(report: dict) -> str:
     """Per system: keypose inference and detect + plan (medians), an episode's mean seconds, its
-    keyposes, and the paper's times for the system (a model is the paper's system its name starts with)."""
+    keyposes, and the paper's times for the system (a model is the paper's system its name starts with,
+    in any case, spaces for underscores)."""
     lines = ["| system | keypose ms (median) | detect + plan ms (median) | episode s (mean) | keyposes (mean) | "
              "paper: keypose s | paper: task s |", "|---|---|---|---|---|---|---|"]
     for name, m in report["models"].items():
         episodes = m.get("episodes", [])
         keypose_ms = [k for e in episodes for k in e["keypose_ms"]]
-        paper = next((v for system, v in PAPER_TIMES_S.items() if name.startswith(system)), (None, None))
+        label = name.lower().replace(" ", "_")  # "3D Diffuser Actor" is 3d_diffuser_actor
+        paper = next((v for system, v in PAPER_TIMES_S.items() if label.startswith(system)), (None, None))
         cells = [f"{np.median(keypose_ms):.1f}" if keypose_ms else "-",
                  f"{np.median([e['context_ms'] for e in episodes]):.1f}" if episodes else "-",
                  f"{np.mean([e['episode_s'] for e in episodes]):.1f}" if episodes else "-",

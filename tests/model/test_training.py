@@ -290,8 +290,8 @@ def test_each_systems_times_stand_beside_the_papers():
         return [{"keypose_ms": keypose_ms, "context_ms": 40.0, "episode_s": seconds, "steps": len(keypose_ms)}] * 2
 
     report = {"models": {"gravmad": {"episodes": episodes([30.0, 50.0, 70.0], 2.0)},
-                         "voxposer-2": {"episodes": episodes([], 9.0)}, "mine": {"episodes": episodes([5.0], 1.0)}}}
+                         "VoxPoser (Manual)": {"episodes": episodes([], 9.0)}, "mine": {"episodes": episodes([5.0], 1.0)}}}
     rows = timing_table(report).splitlines()[2:]
     assert rows == ["| gravmad | 50.0 | 40.0 | 2.0 | 3.0 | 1.81 | 97.04 |",
-                    "| voxposer-2 | - | 40.0 | 9.0 | 0.0 | - | 448.01 |",
+                    "| VoxPoser (Manual) | - | 40.0 | 9.0 | 0.0 | - | 448.01 |",
                     "| mine | 5.0 | 40.0 | 1.0 | 1.0 | - | - |"]
