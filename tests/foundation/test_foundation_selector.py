@@ -42,7 +42,9 @@ def test_a_bulb_is_split_from_the_holder_of_its_colour():
     ctx = build_context(segmentation((pts, RED)), {1: "bulb"}, "test")
     bulb, holder = ctx.get("bulb_1"), ctx.get("holder_1")
     assert bulb.color == holder.color == "red"
-    np.testing.assert_allclose([bulb.lower[2], bulb.upper[2], holder.upper[2]], [0.02, 0.08, 0.02], atol=0.005)
+    # Its bottom is the holder's top face (the rim around it), not the slice above: where the hand
+    # holds it above its bottom decides how deep it goes into the lamp.
+    np.testing.assert_allclose([bulb.lower[2], bulb.upper[2], holder.upper[2]], [0.02, 0.08, 0.02], atol=0.0015)
     assert bulb.extent[0] < 0.04 < holder.extent[0]
 
 

@@ -29,6 +29,7 @@ SQUARE = 1.5  # ... and the most of a roughly square one
 PART_GAP = 0.015  # m: a part standing on an object has its bottom within this of the object's top
 SLICE = 0.005  # m: the height of the horizontal slices in which a mark's width is measured
 NARROWING = 0.8  # a slice narrower than this times the mark's bottom slice is above its base
+RIM_MARGIN = 0.003  # m: a base's points this far outside the object standing on it are its rim
 COMPARTMENTS = ("right", "middle", "left")  # by increasing y: the robot's left is +y
 MIN_DIVIDED_LENGTH = 0.2  # m: a rack or a cup holder has compartments, a bulb's 5 cm holder none
 COMPARTMENT_CORE = 0.25  # the middle of a compartment's footprint, as a fraction of its size each way
@@ -195,9 +196,17 @@ def _split_base(m: Mark) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarra
     top = next((k for k in range(1, int(level.max()) + 1) if 0 < width(k) < NARROWING * bottom), None)
     if top is None:
         return None
+    obj, base = pts[level >= top], pts[level < top]
+    # The object stands on the base's top face, which the slices blur by up to one: that face shows
+    # as a rim around the object (a holder's), whose height is the object's bottom and the base's top.
+    lo, hi = obj.min(axis=0), obj.max(axis=0)
+    rim = base[np.linalg.norm(base[:, :2] - (lo[:2] + hi[:2]) / 2, axis=1) > np.max(hi[:2] - lo[:2]) / 2 + RIM_MARGIN]
+    face = float(np.percentile(rim[:, 2], 95)) if len(rim) >= 5 else float(base[:, 2].max())
     boxes = []
-    for part in (pts[level >= top], pts[level < top]):
+    for part, (below, above) in ((obj, (face, None)), (base, (None, face))):
         lo, hi = part.min(axis=0), part.max(axis=0)
+        lo[2] = lo[2] if below is None else min(below, hi[2])
+        hi[2] = hi[2] if above is None else max(above, lo[2])
         boxes.append(((lo + hi) / 2, hi - lo))
     return boxes[0], boxes[1]
 
