@@ -44,7 +44,7 @@ def evaluate(args: argparse.Namespace, out: Path, extra: list[str]) -> tuple[flo
     command = [sys.executable, "-m", "sim_bridge.cli", "eval", "--checkpoint", args.checkpoint, "--tasks", *CORE_TASKS,
                "--episodes", str(args.episodes), "--seeds", "1", "--out", str(out), *extra]
     start = time.perf_counter()
-    subprocess.run(command, check=True, env=ENV, stdout=subprocess.DEVNULL)
+    subprocess.run(command, check=True, env=ENV, stdout=subprocess.DEVNULL, cwd=ROOT)
     wall = time.perf_counter() - start
     report = json.loads((out / "report.json").read_text())
     return wall, [(e["task"], e["seed"], e["success"], e["steps"], e["reason"])
@@ -74,7 +74,7 @@ def on_ray(args: argparse.Namespace, out: Path, cpus: int) -> tuple[float, list[
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--checkpoint", default=str(ROOT / "models" / "gravmad_base12"))
+    parser.add_argument("--checkpoint", default="models/gravmad_base12", help="relative to the repository root")
     parser.add_argument("--episodes", type=int, default=13, help="per task (8 tasks, one seed set)")
     parser.add_argument("--out", default=str(RESULTS / "ray_speedup"))
     args = parser.parse_args()
