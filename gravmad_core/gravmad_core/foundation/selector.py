@@ -202,13 +202,10 @@ def _split_base(m: Mark) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarra
     lo, hi = obj.min(axis=0), obj.max(axis=0)
     rim = base[np.linalg.norm(base[:, :2] - (lo[:2] + hi[:2]) / 2, axis=1) > np.max(hi[:2] - lo[:2]) / 2 + RIM_MARGIN]
     face = float(np.percentile(rim[:, 2], 95)) if len(rim) >= 5 else float(base[:, 2].max())
-    boxes = []
-    for part, (below, above) in ((obj, (face, None)), (base, (None, face))):
-        lo, hi = part.min(axis=0), part.max(axis=0)
-        lo[2] = lo[2] if below is None else min(below, hi[2])
-        hi[2] = hi[2] if above is None else max(above, lo[2])
-        boxes.append(((lo + hi) / 2, hi - lo))
-    return boxes[0], boxes[1]
+    lo[2] = min(face, hi[2])
+    base_lo, base_hi = base.min(axis=0), base.max(axis=0)
+    base_hi[2] = max(face, base_lo[2])
+    return ((lo + hi) / 2, hi - lo), ((base_lo + base_hi) / 2, base_hi - base_lo)
 
 
 def _compartments(m: Mark, kind: str) -> list[SceneObject]:
