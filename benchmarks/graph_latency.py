@@ -1,17 +1,19 @@
 """Episodes through the ROS 2 graph against the same episodes in-process: per-stage latency and
 success, with the same checkpoint, tasks, variations and seeds.
 
-    .venv/bin/python benchmarks/graph_latency.py --checkpoint models/gravmad_base12 --episodes 10
+    .venv/bin/python benchmarks/graph_latency.py --episodes 13                       # the bridge on demand
+    .venv/bin/python benchmarks/graph_latency.py --episodes 2 --real-time-factor 1   # as a real arm moves
 
 In-process is `gravmad-sim eval`'s loop (sim_bridge.evaluation.run_episode), its stages timed by
-wrapping the core calls it makes; the graph is `gravmad-bringup --graph sim` (one process per
+wrapping the port calls it makes; the graph is `gravmad-bringup --graph sim` (one process per
 node) driven by run_episode goals. Both run the core's episode loop (gravmad_core.episode), which
 seeds the policy with the episode's seed, so both sample from the same generator state.
 Episode seeds follow `gravmad-sim eval`: 10_000 + i, variation i mod the task's count.
 
-Stages: detect, plan, policy (inference; it builds its own GravMap, as in training), gravmap
+Stages: detect, plan, observe (each step's camera frame and joint state: in-process the render, in
+the graph the wait for a fresh frame), policy (inference; it builds its own GravMap, as in training), gravmap
 (in-process: the GravMap inside the policy stage; graph: the GravMap node's call, made in
-addition to publish the map), execute (in-process: the expert runner's planning and motion;
+addition to publish the map), execute (in-process: the motion port's planning and motion;
 graph: the executor's planning + execution), check. Writes benchmarks/results/graph_latency.{json,md}
 and the nodes' log to runs/graph_latency.log.
 """
@@ -34,11 +36,12 @@ from pathlib import Path
 import numpy as np
 
 from gravmad_core.fileio import atomic_write_bytes
+from machine import cpu_model
 from sim_bridge.tasks import CORE_TASKS
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-STAGES = ("detect", "plan", "gravmap", "policy", "execute", "check")
+STAGES = ("detect", "plan", "observe", "gravmap", "policy", "execute", "check")
 
 
 def jobs(tasks: list[str], episodes: int) -> list[tuple[str, int, int]]:
@@ -75,14 +78,11 @@ def timed_calls(targets: dict[str, list[tuple[object, str]]], clock: dict[str, f
 
 
 def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_steps: int | None) -> list[dict]:
-    from gravmad_core.foundation.detector import ManualDetector
     from gravmad_core.foundation.planner import OfflinePlanner
     from gravmad_core.gravmap import GravMapGenerator
     from gravmad_core.model.inference import KeyposePredictor
     from sim_bridge import evaluation
-    from sim_bridge import foundation_glue as glue
     from sim_bridge.expert import ExpertRunner
-    from sim_bridge.tasks import task_class
     from sim_bridge.world.world import World
 
     predictor = KeyposePredictor.from_checkpoint(checkpoint, sampling_steps)
@@ -91,9 +91,10 @@ def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_s
     try:
         for task, variation, seed in job_list:
             clock: dict[str, float] = defaultdict(float)
-            targets = {"detect": [(glue, "observe"), (ManualDetector, "detect")], "plan": [(OfflinePlanner, "plan")],
+            targets = {"detect": [(evaluation.SimPorts, "detect")], "plan": [(OfflinePlanner, "plan")],
+                       "observe": [(evaluation.SimPorts, "observe")],
                        "gravmap": [(GravMapGenerator, "prepare"), (GravMapGenerator, "generate")],
-                       "execute": [(ExpertRunner, "run_waypoints")], "check": [(task_class(task), "success")]}
+                       "execute": [(evaluation.SimPorts, "execute")], "check": [(evaluation.SimPorts, "succeeded")]}
             with timed_calls(targets, clock):
                 r = evaluation.run_episode(predictor, world, runner, task, variation, seed)
             clock["policy"] = sum(r.keypose_ms) / 1000.0
@@ -172,20 +173,27 @@ def summary(rows: list[dict]) -> dict:
     return out
 
 
+def pace(real_time_factor: float) -> str:
+    return "on demand (real_time_factor 0)" if real_time_factor == 0 else f"at {real_time_factor}x real time"
+
+
 def write(result: dict, out: Path) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(out.with_suffix(".json"), json.dumps(result, indent=1).encode())
     a, b = result["in_process"]["summary"], result["graph"]["summary"]
     lines = [f"# Graph vs in-process ({result['episodes']} episodes, checkpoint `{result['checkpoint']}`)", "",
              f"`.venv/bin/python benchmarks/graph_latency.py {' '.join(result['argv'])}`", "",
-             f"Machine: {result['machine']}. Sim bridge at {result['real_time_factor']}x real time (in-process "
+             f"Machine: {result['machine']}. Sim bridge {pace(result['real_time_factor'])} (in-process "
              f"physics is not paced); executor obstacles: {result['scene_source']}. Median seconds per episode; "
              "success over all episodes.", "",
              "| | in-process | graph | graph / in-process |", "|---|---|---|---|"]
     for key in ("success", "episode_s_median", *[f"{s}_s_median" for s in STAGES]):
         ratio = f"{b[key] / a[key]:.2f}" if a[key] and key != "success" else ""
         lines.append(f"| {key} | {a[key]:.3f} | {b[key]:.3f} | {ratio} |")
-    lines += ["", f"Graph overhead on the total episode time: {result['graph_overhead']:+.1%} (target <= +20%).", "",
+    pairs = list(zip(result["in_process"]["episodes"], result["graph"]["episodes"]))
+    lines += ["", f"Successes: {sum(x['success'] for x, _ in pairs)} in-process, {sum(y['success'] for _, y in pairs)} "
+              f"through the graph, of {len(pairs)}; the same outcome in {sum(x['success'] == y['success'] for x, y in pairs)}.",
+              "", f"Graph overhead on the total episode time: {result['graph_overhead']:+.1%} (target <= +20%).", "",
               "| task | variation | seed | in-process | graph |", "|---|---|---|---|---|"]
     for x, y in zip(result["in_process"]["episodes"], result["graph"]["episodes"]):
         lines.append(f"| {x['task']} | {x['variation']} | {x['seed']} | {x['reason']} ({x['episode_s']:.1f} s) | "
@@ -195,13 +203,13 @@ def write(result: dict, out: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--checkpoint", default=str(ROOT / "models" / "gravmad_base12"))
+    parser.add_argument("--checkpoint", default="models/gravmad_base12", help="relative to the repository root")
     parser.add_argument("--tasks", default=",".join(CORE_TASKS))
     parser.add_argument("--episodes", type=int, default=10, help="per task")
     parser.add_argument("--sampling-steps", type=int, default=0, help="0 = the checkpoint's")
-    parser.add_argument("--real-time-factor", type=float, default=1.0,
+    parser.add_argument("--real-time-factor", type=float, default=0.0,
                         help="the sim bridge's speed: in-process physics is not paced by the wall clock, the "
-                             "bridge's is (1.0 = as a real arm moves)")
+                             "bridge's is (1.0 = as a real arm moves; 0 = as fast as the graph consumes it)")
     parser.add_argument("--scene-source", default="none", choices=("none", "pointcloud", "ground_truth"),
                         help="the executor's obstacles; none (the table only) is what the in-process loop plans "
                              "with: the policy's keyposes grasp and push objects")
@@ -209,7 +217,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
-    checkpoint = str(Path(args.checkpoint).resolve())
+    checkpoint = str(ROOT / args.checkpoint)
     job_list = jobs(args.tasks.split(","), args.episodes)
     steps = args.sampling_steps or None
     local = in_process(checkpoint, job_list, steps)
@@ -218,8 +226,8 @@ def main(argv: list[str] | None = None) -> None:
                           ROOT / "runs" / "graph_latency.log")
     result = {"checkpoint": args.checkpoint, "episodes": len(job_list), "real_time_factor": args.real_time_factor,
               "scene_source": args.scene_source,
-              "machine": f"{platform.node()}, "
-              f"{os.cpu_count()} CPUs, {platform.python_version()}", "argv": sys.argv[1:],
+              "machine": f"{cpu_model()}, {os.cpu_count()} CPUs, Python {platform.python_version()}",
+              "argv": sys.argv[1:],
               "in_process": {"summary": summary(local), "episodes": local},
               "graph": {"summary": summary(graph), "episodes": graph}}
     result["graph_overhead"] = result["graph"]["summary"]["episode_s_total"] / \

@@ -128,7 +128,8 @@ def run_episode(instruction: str, max_steps: int, seed: int, ports: EpisodePorts
     """One episode of ``instruction`` on the scene as it is, at most ``max_steps`` keyposes, the
     policy seeded with ``seed``. Stages, announced to ``on_stage``: detect, plan, then per step
     gravmap (when a port makes one), policy, execute, check (when a success port is given). Each is
-    timed into ``timings`` but execute, whose port reports its own stages (MotionResult.stage_s)."""
+    timed into ``timings`` but execute, whose port reports its own stages (MotionResult.stage_s);
+    so is each step's observation (``observe``: the graph's wait for a fresh frame)."""
     outcome = EpisodeOutcome()
     try:
         _run(instruction, max_steps, seed, ports, on_stage, outcome)
@@ -155,7 +156,8 @@ def _run(instruction: str, max_steps: int, seed: int, ports: EpisodePorts, on_st
         raise EpisodeEnded("the plan has no sub-goals: nothing to do")
     tracker = ProgressTracker(plan)
     for step in range(max_steps):
-        view, robot = ports.perception.observe()
+        with timed(outcome.timings, "observe"):
+            view, robot = ports.perception.observe()
         goal = tracker.current or plan.subgoals[-1]  # done without success: keep at the last one
         if ports.gravmap is not None:
             on_stage("gravmap", step, tracker.index, None)

@@ -30,7 +30,6 @@ from .qos import ACTION_QOS_ARGS
 from .service_call import CallFailed, call_service
 from .status import LATCHED
 
-GIF_EVERY = 2  # keep every 2nd camera frame (5 Hz -> 2.5 Hz in the GIF)
 MAX_FRAMES = 2000  # bounds the memory of a long episode's GIF
 
 
@@ -43,7 +42,7 @@ class EpisodeClient:
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("gravmad_episode", context=self.context)
         self.frames: list[np.ndarray] = []
-        self._seen = 0
+        self._last: np.ndarray | None = None  # the last distinct frame
         self.results: list[tuple[float, RunEpisode.Result]] = []
         self._lock = threading.Lock()
         self.node.create_subscription(Image, f"/{camera_namespace}/color/image_raw", self._on_image,
@@ -61,12 +60,16 @@ class EpisodeClient:
         self._thread.start()
 
     def _on_image(self, msg: Image) -> None:
-        self._seen += 1
-        if self._seen % GIF_EVERY == 0 and len(self.frames) < MAX_FRAMES:
-            try:
-                self.frames.append(image_to_numpy(msg))
-            except ValueError:
-                pass  # not ours to judge: the policy reports bad frames on its status
+        try:
+            image = image_to_numpy(msg)
+        except ValueError:
+            return  # not ours to judge: the policy reports bad frames on its status
+        # A bridge on demand sends its frame at rest again every tick: one is enough.
+        if self._last is not None and np.array_equal(image, self._last):
+            return
+        self._last = image
+        if len(self.frames) < MAX_FRAMES:
+            self.frames.append(image)
 
     def _on_result(self, msg: RunEpisode.Result) -> None:
         with self._lock:

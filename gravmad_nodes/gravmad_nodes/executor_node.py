@@ -53,7 +53,8 @@ from .status import LATCHED, StatusReporter, limit_refusals_text
 from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
 
 SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
-POLL_S = 0.02  # arrival polling period (wall s)
+POLL_S = 0.005  # arrival and gripper polling period (wall s): a simulated arm on demand arrives in milliseconds
+FEEDBACK_S = 0.05  # at most one feedback message per this long (wall s) while the arm moves
 GRIPPER_SETTLE_S = 0.15  # the fingers must have stopped this long (node clock)
 GRIPPER_OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
 GRIPPER_MOVED = 0.002  # m per finger: the fingers have left their start width (or are at the target)
@@ -244,6 +245,7 @@ class ExecutorNode(Node):
         q_end = trajectory.positions[-1]
         timeout = request.timeout_s or self.get_parameter("arrival_timeout_s").value
         tolerance = self.get_parameter("goal_tolerance_rad").value
+        last_feedback = 0.0
         while True:
             if goal_handle.is_cancel_requested:
                 self._hold()
@@ -251,9 +253,11 @@ class ExecutorNode(Node):
             q, _ = self._latest_joints()
             error = float(np.max(np.abs(q[:panda.ARM_DOF] - q_end)))
             elapsed = self._elapsed(timer, "while the arm moved")
-            feedback.progress = float(min(1.0, elapsed / max(trajectory.duration, 1e-6)))
-            feedback.joint_error = error
-            goal_handle.publish_feedback(feedback)
+            if time.monotonic() - last_feedback >= FEEDBACK_S:
+                feedback.progress = float(min(1.0, elapsed / max(trajectory.duration, 1e-6)))
+                feedback.joint_error = error
+                goal_handle.publish_feedback(feedback)
+                last_feedback = time.monotonic()
             if elapsed >= trajectory.duration and error <= tolerance:
                 break
             if elapsed > trajectory.duration + timeout:

@@ -10,8 +10,8 @@
     base_frame: panda_link0
     arm_command_topic: /panda_arm_controller/joint_trajectory
     gripper_command_topic: /panda_gripper_controller/joint_trajectory
-    real_time_factor: 1.0     # simulated s per wall s (> 1 faster); the bridge publishes /clock either way
-    camera_rate_hz: 5.0       # <= 20 (the control rate), simulated time
+    real_time_factor: 0.0     # 0: as fast as the graph consumes it (moving: back to back; at rest: real time); else simulated s per wall s
+    camera_rate_hz: 5.0       # <= 20 (the control rate), simulated time (wall time on demand)
     joint_state_rate_hz: 20.0 # <= 20
     depth_encoding: 16UC1     # 16UC1 millimetres (RealSense) or 32FC1 metres
     publish_obstacles: true   # ground truth on ~/obstacles (MarkerArray) at the camera rate

@@ -4,6 +4,11 @@ The bridge is the simulation's clock: every control tick it publishes the simula
 /clock (rosgraph_msgs/Clock: ticks x CONTROL_DT since the node started, never reset, so it never
 goes back) and stamps its messages with it. The other nodes run with use_sim_time, so their
 waits on the world count simulated time: a loaded machine slows the simulation, not the rules.
+With real_time_factor 0 the world runs as fast as the graph consumes it: while anything moves it
+steps back to back (a motion costs its physics, not its duration), at rest one tick per control
+period of wall time, so that waits for the world and the nodes' computing time count as at 1x.
+On demand the cameras render at their rate in wall time and once the world comes to rest, and at
+rest their last render goes out again every tick with the tick's stamp (nothing in view moved).
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
@@ -18,6 +23,7 @@ its joint or velocity limits (counted: every ~/status line ends with the count).
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -48,6 +54,7 @@ from gravmad_nodes.status import LATCHED, StatusReporter, limit_refusals_text
 
 from .foundation_glue import TABLE_HEIGHT
 from .tasks import Task, make_task
+from .world.cameras import CameraFrame
 from .world.world import CONTROL_DT, World
 
 CONTROL_RATE_HZ = 1.0 / CONTROL_DT
@@ -57,6 +64,15 @@ MIN_RATE_HZ = 0.5  # slower camera or joint states would starve every node's inp
 START_TOLERANCE = 0.05  # rad
 MAX_TRAJECTORY_S = 300.0
 DEPTH_ENCODINGS = ("16UC1", "32FC1")
+MAX_REAL_TIME_FACTOR = 100.0
+# real_time_factor 0 (on demand): bodies and joints slower than this (m/s, rad/s) are at rest; the world keeps
+# stepping fast this many ticks after the last motion (fingers, released objects settle); one timer
+# call steps at most FAST_SLICE_S (wall s), so that commands and services are served in between,
+# and the fast timer calls again after FAST_POLL_S.
+REST_SPEED = 0.005
+SETTLE_TICKS = 10
+FAST_SLICE_S = 0.01
+FAST_POLL_S = 0.002
 
 
 class TrajectoryRejected(ValueError):
@@ -155,7 +171,7 @@ def obstacle_marker(o: Obstacle, index: int, header: Header) -> Marker:
 
 
 class SimBridgeNode(Node):
-    """Steps the PyBullet world in (scaled) real time and exposes it over ROS."""
+    """Steps the PyBullet world in (scaled) real time, or as fast as the graph consumes it, and exposes it over ROS."""
 
     def __init__(self, **node_kwargs: Any) -> None:
         """``node_kwargs`` go to rclpy's Node (context, parameter_overrides: tests use them)."""
@@ -182,8 +198,9 @@ class SimBridgeNode(Node):
         rtf = self.get_parameter("real_time_factor").value
         cameras = list(self.get_parameter("cameras").value)
         namespaces = list(self.get_parameter("camera_namespaces").value)
-        if not result.successful or rtf <= 0 or len(cameras) != len(namespaces):
-            raise ValueError(result.reason or "real_time_factor must be > 0 and cameras match camera_namespaces")
+        if not result.successful or not 0.0 <= rtf <= MAX_REAL_TIME_FACTOR or len(cameras) != len(namespaces):
+            raise ValueError(result.reason or f"real_time_factor must be in [0, {MAX_REAL_TIME_FACTOR:g}] (0: as fast "
+                             "as the graph consumes it) and cameras match camera_namespaces")
         self._base_frame = self.get_parameter("base_frame").value
 
         self.world = World(cameras=cameras, image_size=self.get_parameter("image_size").value)
@@ -191,6 +208,9 @@ class SimBridgeNode(Node):
         self._trajectory: JointTrajectory | None = None
         self._trajectory_start = 0.0
         self._tick_count = 0  # ticks since the node started: the simulated clock
+        self._moving_ticks = 0  # on demand: ticks left to step fast (SETTLE_TICKS after the last motion)
+        self._last_frame_wall = 0.0  # on demand: time.monotonic() of the last render
+        self._rest_frames: dict[str, CameraFrame] | None = None  # on demand: the last render at rest
 
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
         self._status = StatusReporter(self, lambda: limit_refusals_text(self.world.limit_refusals))
@@ -220,8 +240,16 @@ class SimBridgeNode(Node):
             self._reset(task, self.get_parameter("variation").value, self.get_parameter("seed").value)
         # Paced by the steady clock, never by the node's own: with use_sim_time the node's clock
         # would wait for the /clock that this timer publishes.
-        self.create_timer(CONTROL_DT / rtf, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._status(f"ready: task {task or '(empty scene)'}, cameras {cameras}, {rtf}x real time")
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._fast_timer = None
+        if rtf == 0:  # one tick per control period; while anything moves the fast timer steps too
+            self.create_timer(CONTROL_DT, self.on_demand_tick, clock=steady)
+            self._fast_timer = self.create_timer(FAST_POLL_S, self.on_demand_tick, clock=steady)
+            self._fast_timer.cancel()
+        else:
+            self.create_timer(CONTROL_DT / rtf, self.on_tick, clock=steady)
+        pace = "as fast as the graph consumes it" if rtf == 0 else f"{rtf}x real time"
+        self._status(f"ready: task {task or '(empty scene)'}, cameras {cameras}, {pace}")
 
     # -- parameters -------------------------------------------------------------------------
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -241,18 +269,74 @@ class SimBridgeNode(Node):
 
     # -- callbacks --------------------------------------------------------------------------
     def on_tick(self) -> None:
+        """One control tick at the real-time factor: everything published at its rate in simulated time."""
+        self._step()
+        cameras = self._tick_count % self._every("camera_rate_hz") == 0
+        self._publish(joints=self._tick_count % self._every("joint_state_rate_hz") == 0,
+                      frames=self.world.render(list(self._camera_pubs)) if cameras else None)
+
+    def on_demand_tick(self) -> None:
+        """real_time_factor 0: ticks back to back while the world moves (up to FAST_SLICE_S of wall
+        time a call, the fast timer calling again at once), else one per control period of wall
+        time; /clock and the joint state at the end of each call. The cameras render at their rate
+        in wall time (a render costs ten times a tick's physics) and on the first tick at rest; at
+        rest their last render goes out again every tick (nothing in view moved), so that a node
+        waiting for a fresh frame waits a tick, not a camera period."""
+        now = time.monotonic()
+        self._step()
+        while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S:
+            self._step()
+        at_rest, frames = self._moving_ticks == 0, None
+        if now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
+                (at_rest and self._rest_frames is None):  # the scene as the motion left it, at once
+            self._last_frame_wall = now
+            frames = self.world.render(list(self._camera_pubs))
+        elif at_rest:
+            frames = self._rest_frames
+        self._rest_frames = frames if at_rest else None
+        self._publish(joints=True, frames=frames)
+        if at_rest:
+            self._fast_timer.cancel()
+        elif self._fast_timer.is_canceled():  # it moves of itself (a fall, a reset's objects settling)
+            self._fast_timer.reset()
+
+    def _wake(self) -> None:
+        """A command: on demand, step fast from now on (the world is about to move)."""
+        if self._fast_timer is not None:
+            self._moving_ticks = SETTLE_TICKS
+            self._fast_timer.reset()
+
+    def _step(self) -> None:
+        """Advance the world one control tick along the commanded trajectory."""
         trajectory, start = self._trajectory, self._trajectory_start
         self.world.tick(None if trajectory is None else (lambda t: trajectory.sample(t - start)))
         if trajectory is not None and self.world.time - start > trajectory.duration:
             self._trajectory = None  # done: the motors keep the last target
         self._tick_count += 1
+        moving = self._trajectory is not None or self._anything_moves()
+        self._moving_ticks = SETTLE_TICKS if moving else max(0, self._moving_ticks - 1)
+
+    def _anything_moves(self) -> bool:
+        """A body or joint of the world (the robot's too) faster than REST_SPEED."""
+        c = self.world.client
+        for k in range(p.getNumBodies(physicsClientId=c)):
+            body = p.getBodyUniqueId(k, physicsClientId=c)
+            linear, angular = p.getBaseVelocity(body, physicsClientId=c)
+            if max(map(abs, (*linear, *angular))) > REST_SPEED:
+                return True
+            joints = p.getNumJoints(body, physicsClientId=c)
+            if joints and max(abs(j[1]) for j in p.getJointStates(body, range(joints), physicsClientId=c)) > REST_SPEED:
+                return True
+        return False
+
+    def _publish(self, joints: bool, frames: dict[str, CameraFrame] | None) -> None:
         stamp = self._sim_time().to_msg()
         self._clock_pub.publish(ClockMsg(clock=stamp))
         header = Header(stamp=stamp, frame_id=self._base_frame)
-        if self._tick_count % self._every("joint_state_rate_hz") == 0:
+        if joints:
             self._publish_joint_state(header)
-        if self._tick_count % self._every("camera_rate_hz") == 0:
-            self._publish_cameras(header)
+        if frames is not None:
+            self._publish_cameras(header, frames)
             if self.get_parameter("publish_obstacles").value:
                 self._publish_obstacles(header)
             if self.get_parameter("publish_ground_truth").value:
@@ -276,6 +360,7 @@ class SimBridgeNode(Node):
             self._status("arm: empty trajectory, holding the current position")
             return
         self._trajectory, self._trajectory_start = trajectory, self.world.time
+        self._wake()
 
     def on_gripper_command(self, msg: JointTrajectoryMsg) -> None:
         try:
@@ -284,6 +369,7 @@ class SimBridgeNode(Node):
             self._status(f"error: gripper command rejected: {e}")
             return
         self.world.robot.command_gripper(open_)
+        self._wake()
 
     def on_reset_task(self, request: ResetTask.Request, response: ResetTask.Response) -> ResetTask.Response:
         try:
@@ -319,7 +405,7 @@ class SimBridgeNode(Node):
 
     def _reset(self, task: str, variation: int, seed: int) -> Task | None:
         """Rebuild the world (empty scene for task ''); the arm is home, the gripper open."""
-        self._trajectory = None
+        self._trajectory = self._rest_frames = None
         if task:
             self.task = make_task(task, self.world, int(variation), int(seed))
         else:
@@ -343,19 +429,23 @@ class SimBridgeNode(Node):
             msg.objects.append(d)
         return msg
 
+    def _joint_velocities(self) -> np.ndarray:
+        """(9,) the arm's joint velocities (rad/s) and the fingers' (m/s)."""
+        # PandaState has no finger velocities; the executor needs them to see the hand settle.
+        joints = p.getJointStates(self.world.robot.body_id, [*range(panda.ARM_DOF), *panda.FINGER_JOINTS],
+                                  physicsClientId=self.world.client)
+        return np.array([j[1] for j in joints])
+
     def _publish_joint_state(self, header: Header) -> None:
         joints = self.world.robot.state()
         msg = JointState(header=header, name=[*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES])
         msg.position = [*joints.joint_positions.tolist(), *joints.finger_positions.tolist()]
-        # PandaState has no finger velocities; the executor needs them to see the hand settle.
-        fingers = p.getJointStates(self.world.robot.body_id, list(panda.FINGER_JOINTS),
-                                   physicsClientId=self.world.client)
-        msg.velocity = [*joints.joint_velocities.tolist(), *(float(f[1]) for f in fingers)]
+        msg.velocity = self._joint_velocities().tolist()
         self._joint_pub.publish(msg)
 
-    def _publish_cameras(self, header: Header) -> None:
+    def _publish_cameras(self, header: Header, frames: dict[str, CameraFrame]) -> None:
         depth_encoding = self.get_parameter("depth_encoding").value
-        for name, frame in self.world.render(list(self._camera_pubs)).items():
+        for name, frame in frames.items():
             rgb_pub, depth_pub, info_pub, depth_info_pub, pose_pub, optical_frame = self._camera_pubs[name]
             cam_header = Header(stamp=header.stamp, frame_id=optical_frame)
             depth = frame.depth if depth_encoding == "32FC1" else np.round(frame.depth * 1000.0).astype(np.uint16)

@@ -92,7 +92,7 @@ def test_a_solved_episode_calls_the_ports_in_order() -> None:
     assert (out.success, out.reason, out.steps) == (True, "success", 2)
     assert world.calls == [("reset", 7), ("detect", "put the block on the pad"), ("plan", "put the block on the pad"),
                            *step("grasp the block"), *step("put it on the pad"), ("succeeded",)]
-    assert set(out.timings) == {"detect", "plan", "policy", "check", "planning"}
+    assert set(out.timings) == {"detect", "plan", "observe", "policy", "check", "planning"}
     assert len(out.timings["policy"]) == 2 and out.timings["planning"] == [0.5, 0.5]
 
 

@@ -30,7 +30,9 @@ def bringup(tmp_path):
     with open(log, "wb") as out:
         proc = subprocess.Popen(
             [sys.executable, "-m", "gravmad_nodes.bringup", "--graph", "arm", "--shutdown-timeout", "10",
-             "-p", "sim_bridge:task:=open_drawer"], stdout=out, stderr=subprocess.STDOUT)
+             "-p", "sim_bridge:task:=open_drawer",
+             "-p", "sim_bridge:real_time_factor:=1.0"],  # real time: a motion long enough to cancel midway
+            stdout=out, stderr=subprocess.STDOUT)
     try:
         yield proc, log
     finally:

@@ -2,8 +2,9 @@
 
 A bridge five times slower than real time (a loaded machine) is waited for: a keypose with a
 gripper change succeeds where its arrival and gripper timeouts in wall seconds would have run
-out. A simulator that stops stepping ends a goal as "the simulator stalled" within the
-wall-clock guard, and the arm holds.
+out. A bridge on demand (real_time_factor 0) plays a motion out faster than its duration and
+keeps real time at rest. A simulator that stops stepping ends a goal as "the simulator stalled"
+within the wall-clock guard, and the arm holds.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import rclpy
+from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
@@ -170,6 +172,30 @@ def test_a_slow_simulation_is_waited_for(graph) -> None:
     # The motion and the gripper took longer on the wall clock than the whole goal took in the
     # world plus both timeouts: measured in wall seconds, a timeout would have ended the goal.
     assert result.execution_time_s > world_s + arrival_s + gripper_s, (result.execution_time_s, world_s)
+
+
+def test_on_demand_the_world_steps_fast_while_the_arm_moves_and_in_real_time_at_rest(graph) -> None:
+    bridge, action, _ = _arm(graph, 0.0)
+    ticks = bridge._tick_count
+    handle = wait_future(action.send_goal_async(_goal((0.45, -0.1, 0.3), gripper_open=0.0)), 10.0, "acceptance")
+    result = get_result(handle, 90.0, "the result").result
+    world_s = (bridge._tick_count - ticks) * CONTROL_DT
+    assert result.success, result.message
+    # A control tick's physics costs about a millisecond against its 50 ms: the motion and the
+    # gripper took less wall time than the world time they filled.
+    assert result.execution_time_s < world_s, (result.execution_time_s, world_s)
+    wait_for(lambda: bridge._moving_ticks == 0, 10.0, "the world at rest")
+    frames: list[int] = []
+    graph.node("frames").create_subscription(PoseStamped, "/camera/pose",
+                                             lambda m: frames.append(Time.from_msg(m.header.stamp).nanoseconds),
+                                             qos_profile_sensor_data)
+    time.sleep(0.5)  # the subscription matched
+    ticks, t0, n = bridge._tick_count, time.monotonic(), len(frames)
+    time.sleep(1.0)
+    ticks, seen = bridge._tick_count - ticks, frames[n:]
+    assert ticks * CONTROL_DT <= time.monotonic() - t0 + CONTROL_DT, "faster than real time at rest"
+    # The camera renders every 2 s (camera_rate_hz 0.5); at rest its frame goes out every tick.
+    assert len(seen) >= ticks - 2 and len(set(seen)) == len(seen), (len(seen), ticks)
 
 
 def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> None:
