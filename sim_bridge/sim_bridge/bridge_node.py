@@ -287,14 +287,15 @@ class SimBridgeNode(Node):
         while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S:
             self._step()
         at_rest, frames = self._moving_ticks == 0, None
-        if now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
-                (at_rest and self._rest_frames is None):  # the scene as the motion left it, at once
+        rendered = now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
+            (at_rest and self._rest_frames is None)  # the scene as the motion left it, at once
+        if rendered:
             self._last_frame_wall = now
             frames = self.world.render(list(self._camera_pubs))
         elif at_rest:
             frames = self._rest_frames
         self._rest_frames = frames if at_rest else None
-        self._publish(joints=True, frames=frames)
+        self._publish(joints=True, frames=frames, rendered=rendered)
         if at_rest:
             self._fast_timer.cancel()
         elif self._fast_timer.is_canceled():  # it moves of itself (a fall, a reset's objects settling)
@@ -329,7 +330,9 @@ class SimBridgeNode(Node):
                 return True
         return False
 
-    def _publish(self, joints: bool, frames: dict[str, CameraFrame] | None) -> None:
+    def _publish(self, joints: bool, frames: dict[str, CameraFrame] | None, rendered: bool = True) -> None:
+        """/clock; the joint state; the frames with the ground truth, and the obstacles (latched)
+        only with a new render: a frame sent again shows the same obstacles."""
         stamp = self._sim_time().to_msg()
         self._clock_pub.publish(ClockMsg(clock=stamp))
         header = Header(stamp=stamp, frame_id=self._base_frame)
@@ -337,7 +340,7 @@ class SimBridgeNode(Node):
             self._publish_joint_state(header)
         if frames is not None:
             self._publish_cameras(header, frames)
-            if self.get_parameter("publish_obstacles").value:
+            if rendered and self.get_parameter("publish_obstacles").value:
                 self._publish_obstacles(header)
             if self.get_parameter("publish_ground_truth").value:
                 self._ground_truth_pub.publish(self._ground_truth(header))
