@@ -318,7 +318,9 @@ class Probe:
     def close(self) -> None:
         import rclpy
 
-        self.executor.shutdown(timeout_sec=5.0)
+        from gravmad_nodes.node_main import stop_executor
+
+        stop_executor(self.executor)
         for client in self.action_clients:
             client.destroy()
         self.node.destroy_node()

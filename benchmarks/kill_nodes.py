@@ -59,6 +59,7 @@ def main(argv: list[str] | None = None) -> None:
     from gravmad_interfaces.action import RunEpisode
     from gravmad_nodes.bringup import GRAPHS, node_command, sim_time_params
     from gravmad_nodes.conversions import joint_arrays
+    from gravmad_nodes.node_main import stop_executor
 
     nodes = GRAPHS["sim"]
     checkpoint = str(Path(args.checkpoint).resolve())
@@ -167,7 +168,7 @@ def main(argv: list[str] | None = None) -> None:
             if p.poll() is None:
                 p.kill()
                 p.wait()
-        executor.shutdown(timeout_sec=5.0)
+        stop_executor(executor)
         action.destroy()
         node.destroy_node()
         rclpy.try_shutdown()

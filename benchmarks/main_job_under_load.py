@@ -132,8 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--repo", type=Path, default=ROOT, help="checkout to run in (a fresh clone)")
     parser.add_argument("--load", required=True, help="the command that keeps the cores busy (already running)")
-    parser.add_argument("--load-program", nargs=2, default=["gravmad", "train"], metavar=("PROGRAM", "VERB"),
-                        help="how to find it among the processes")
+    parser.add_argument("--load-program", nargs=2, action="append", metavar=("PROGRAM", "VERB"),
+                        help="how to find it among the processes (default: gravmad train); given several "
+                             "times, any of them (a chain of training and evaluation runs)")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds per run")
     parser.add_argument("--log", type=Path, default=Path("/tmp/main_job_under_load.log"))
     parser.add_argument("--name", default="main_job_under_load", help="results file name (without .md/.json)")
@@ -143,10 +144,12 @@ def main(argv: list[str] | None = None) -> int:
     cmd = main_job_command(repo)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=repo, capture_output=True, text=True).stdout
     runs, seen = [], {}
+    programs = args.load_program or [["gravmad", "train"]]
     for i in range(args.runs):
-        load = running(*args.load_program)
+        load = {pid: cmd for program in programs for pid, cmd in running(*program).items()}
         if not load:
-            print(f"error: no {' '.join(args.load_program)} process: the machine is not loaded", file=sys.stderr)
+            print(f"error: no {' or '.join(' '.join(p) for p in programs)} process: the machine is not loaded",
+                  file=sys.stderr)
             return 2
         seen |= load
         runs.append(one_run(cmd, repo, args.timeout, args.log) | {"load_pids": sorted(load)})

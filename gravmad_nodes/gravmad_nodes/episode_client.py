@@ -26,6 +26,7 @@ from gravmad_interfaces.action import ExecuteKeypose, RunEpisode
 from gravmad_interfaces.srv import Detect, MakeGravMap, Plan, ResetTask
 
 from .conversions import image_to_numpy
+from .node_main import stop_executor
 from .qos import ACTION_QOS_ARGS
 from .service_call import CallFailed, call_service
 from .status import LATCHED
@@ -115,7 +116,7 @@ class EpisodeClient:
         return None
 
     def close(self) -> None:
-        self._executor.shutdown(timeout_sec=5.0)
+        stop_executor(self._executor)
         self._thread.join(timeout=5.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

@@ -15,6 +15,17 @@ from rclpy.node import Node
 
 SPIN_POLL_S = 0.1  # s: how often the spin looks whether the context was shut down
 CLEANUP_LIMIT_S = 10.0  # s: a clean-up still running after this is abandoned, with every thread's stack
+CALLBACK_GRACE_S = 5.0  # s: running callbacks get this long to end before their node is destroyed
+
+
+def stop_executor(executor: Executor, timeout_sec: float = CALLBACK_GRACE_S) -> bool:
+    """Stop ``executor`` and wait up to ``timeout_sec`` for the callbacks still running on its
+    threads; whether they all ended. rclpy 7.1.6's ``Executor.shutdown`` never waits (it tests
+    the flag it has just set), so a node destroyed right after it had a timer of a
+    multi-threaded executor publish through a destroyed handle ("cannot use Destroyable because
+    destruction was requested", printed at exit) or could block ``destroy_node`` behind it."""
+    executor.shutdown(timeout_sec=0)
+    return executor._work_tracker.wait(timeout_sec)  # the wait shutdown means to do
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
@@ -70,7 +81,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
         spinning.clear()
         faulthandler.dump_traceback_later(CLEANUP_LIMIT_S, exit=True, file=sys.stderr)
         if spinner is not None:
-            spinner.shutdown(timeout_sec=0)
+            stop_executor(spinner)
         if node is not None:
             node.destroy_node()
         try:

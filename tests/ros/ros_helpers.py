@@ -11,6 +11,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
+from gravmad_nodes.node_main import stop_executor
 from gravmad_nodes.service_call import CallFailed, call_service
 
 
@@ -37,7 +38,7 @@ class Graph:
         return self.add(rclpy.create_node(name, context=self.context))
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=5.0)
+        stop_executor(self.executor)
         if self._started:
             self._thread.join(timeout=5.0)
         for node in self.nodes:

@@ -4,7 +4,9 @@ pool's semaphore lock held (it landed between the lock's acquire and its ``with`
 pool's workers blocked for ever, and the node ignored SIGINT and SIGTERM until it was killed
 (2 of 32 runs of the main job on a loaded machine). That race cannot be forced in a test;
 its cause can: a callback running when Ctrl-C comes runs to its end, and the process exits (with
-a MultiThreadedExecutor the old runner hung at exit here every time)."""
+a MultiThreadedExecutor the old runner hung at exit here every time). And the executor is stopped
+with its running callbacks waited for before the node is destroyed (rclpy's shutdown does not
+wait)."""
 
 from __future__ import annotations
 
@@ -12,8 +14,13 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
+import time
 
 import pytest
+from std_msgs.msg import String
+
+from gravmad_nodes.node_main import stop_executor
 
 SCRIPT = textwrap.dedent("""
     import os, signal, sys, time
@@ -79,3 +86,22 @@ def test_a_hanging_clean_up_ends_the_process_with_every_threads_stack() -> None:
         pytest.fail("a node whose clean-up hangs kept its process alive for 30 s")
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "Timeout (0:00:01)!" in proc.stderr and "in destroy_node" in proc.stderr, proc.stderr
+
+
+def test_stop_executor_waits_for_a_running_callback_before_the_node_goes(graph) -> None:
+    """rclpy's own Executor.shutdown returns while a callback still runs on a worker thread: the
+    node destroyed next had that callback publish through a destroyed handle."""
+    node = graph.node("stop_probe")
+    pub = node.create_publisher(String, "/stop_probe", 10)
+    started, ended = threading.Event(), threading.Event()
+
+    def on_tick() -> None:
+        timer.cancel()
+        started.set()
+        time.sleep(0.5)
+        pub.publish(String(data="still here"))  # InvalidHandle once the node is destroyed
+        ended.set()
+
+    timer = node.create_timer(0.01, on_tick)
+    assert started.wait(10.0)
+    assert stop_executor(graph.executor, 5.0) and ended.is_set()
