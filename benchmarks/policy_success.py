@@ -1,5 +1,6 @@
 """Success of trained policies in the simulated tasks, side by side as the paper's tables:
-combines `gravmad-sim eval --out DIR` reports made separately on the same episodes.
+combines `gravmad-sim eval --out DIR` reports made separately on the same episodes, each model
+also paired against the first (the episodes only one of the two solves, with a sign test).
 
     .venv/bin/gravmad-sim eval --checkpoint models/gravmad_base12 --tasks ... --out runs/eval/gravmad
     .venv/bin/gravmad-sim eval --checkpoint runs/3dda_base4/checkpoint --tasks ... --out runs/eval/3dda
@@ -14,9 +15,35 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from scipy.stats import binomtest
+
 from sim_bridge.evaluation import combine_reports, load_reports, write_report
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def paired(combined: dict) -> str:
+    """Each model against the first on the episodes they share: the episodes only one of the two
+    solves, and the two-sided sign test's p on those (a difference that chance explains has a large p)."""
+    models = list(combined["models"])
+    if len(models) < 2:
+        return ""
+
+    def outcomes(model: str) -> dict[tuple, bool]:
+        return {(e["task"], e["variation"], e["seed"]): e["success"] for e in combined["models"][model]["episodes"]}
+
+    first = outcomes(models[0])
+    lines = ["", "", f"Paired against {models[0]}, episode by episode:", "",
+             f"| model | episodes | only {models[0]} succeeds | only the model succeeds | sign test p |",
+             "|---|---|---|---|---|"]
+    for name in models[1:]:
+        other = outcomes(name)
+        shared = first.keys() & other.keys()
+        a = sum(first[k] and not other[k] for k in shared)
+        b = sum(other[k] and not first[k] for k in shared)
+        p = binomtest(a, a + b, 0.5).pvalue if a + b else 1.0
+        lines.append(f"| {name} | {len(shared)} | {a} | {b} | {p:.2g} |")
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -35,7 +62,8 @@ def main() -> None:
         parser.error(str(e))
     p = combined["protocol"]
     preamble = (f"# Policy success in simulation\n\n{p['episodes']} episodes x {p['seeds']} seed sets per task, "
-                f"detector {p['foundation']['detector']}, planner {p['foundation']['planner']}. {args.note}")
+                f"detector {p['foundation']['detector']}, planner {p['foundation']['planner']}. {args.note}"
+                + paired(combined))
     for path in write_report(combined, args.out, preamble):
         print(f"wrote {path}")
 
