@@ -191,8 +191,9 @@ def write(result: dict, out: Path) -> None:
         ratio = f"{b[key] / a[key]:.2f}" if a[key] and key != "success" else ""
         lines.append(f"| {key} | {a[key]:.3f} | {b[key]:.3f} | {ratio} |")
     pairs = list(zip(result["in_process"]["episodes"], result["graph"]["episodes"]))
+    same = sum(x["success"] == y["success"] for x, y in pairs)
     lines += ["", f"Successes: {sum(x['success'] for x, _ in pairs)} in-process, {sum(y['success'] for _, y in pairs)} "
-              f"through the graph, of {len(pairs)}; the same outcome in {sum(x['success'] == y['success'] for x, y in pairs)}.",
+              f"through the graph, of {len(pairs)}; the same outcome in {same}.",
               "", f"Graph overhead on the total episode time: {result['graph_overhead']:+.1%} (target <= +20%).", "",
               "| task | variation | seed | in-process | graph |", "|---|---|---|---|---|"]
     for x, y in zip(result["in_process"]["episodes"], result["graph"]["episodes"]):

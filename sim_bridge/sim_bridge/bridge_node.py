@@ -171,7 +171,7 @@ def obstacle_marker(o: Obstacle, index: int, header: Header) -> Marker:
 
 
 class SimBridgeNode(Node):
-    """Steps the PyBullet world in (scaled) real time, or as fast as the graph consumes it, and exposes it over ROS."""
+    """Steps the PyBullet world in (scaled) real time, or as fast as the graph consumes it; exposes it over ROS."""
 
     def __init__(self, **node_kwargs: Any) -> None:
         """``node_kwargs`` go to rclpy's Node (context, parameter_overrides: tests use them)."""
@@ -432,18 +432,14 @@ class SimBridgeNode(Node):
             msg.objects.append(d)
         return msg
 
-    def _joint_velocities(self) -> np.ndarray:
-        """(9,) the arm's joint velocities (rad/s) and the fingers' (m/s)."""
-        # PandaState has no finger velocities; the executor needs them to see the hand settle.
-        joints = p.getJointStates(self.world.robot.body_id, [*range(panda.ARM_DOF), *panda.FINGER_JOINTS],
-                                  physicsClientId=self.world.client)
-        return np.array([j[1] for j in joints])
-
     def _publish_joint_state(self, header: Header) -> None:
         joints = self.world.robot.state()
         msg = JointState(header=header, name=[*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES])
         msg.position = [*joints.joint_positions.tolist(), *joints.finger_positions.tolist()]
-        msg.velocity = self._joint_velocities().tolist()
+        # PandaState has no finger velocities; the executor needs them to see the hand settle.
+        fingers = p.getJointStates(self.world.robot.body_id, list(panda.FINGER_JOINTS),
+                                   physicsClientId=self.world.client)
+        msg.velocity = [*joints.joint_velocities.tolist(), *(float(f[1]) for f in fingers)]
         self._joint_pub.publish(msg)
 
     def _publish_cameras(self, header: Header, frames: dict[str, CameraFrame]) -> None:
