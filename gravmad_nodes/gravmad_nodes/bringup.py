@@ -97,7 +97,10 @@ class Bringup:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self._print_lock = threading.Lock()
         self._out_gone = False
-        self._stop = threading.Event()
+        # A plain flag, not a threading.Event: the signal handler runs in the main thread, which may
+        # hold the Event's lock inside its own wait at that moment (seen: a Ctrl-C and a SIGTERM
+        # that never stopped the graph, the main thread blocked in Event.set under Event.wait).
+        self._stop_requested = False
 
     def say(self, line: str) -> None:
         """One line to our output; dropped once that output is gone (a closed terminal or pipe),
@@ -125,23 +128,24 @@ class Bringup:
             self.say(f"[bringup] started {name} (pid {proc.pid})")
 
     def request_stop(self, *_: object) -> None:
-        self._stop.set()
+        """The SIGINT and SIGTERM handler: takes no lock."""
+        self._stop_requested = True
 
     @property
     def stopping(self) -> bool:
-        return self._stop.is_set()
+        return self._stop_requested
 
     def wait(self) -> None:
         """Until a stop request or every node has exited."""
         reported: set[str] = set()
-        while not self._stop.is_set():
+        while not self._stop_requested:
             for name, proc in self.procs.items():
                 if proc.poll() is not None and name not in reported:
                     reported.add(name)
                     self.say(f"[bringup] {name} exited with code {proc.returncode}")
             if len(reported) == len(self.procs):
                 break
-            self._stop.wait(0.2)
+            time.sleep(0.2)
 
     def stop(self) -> int:
         for proc in self.procs.values():
