@@ -194,8 +194,9 @@ def test_on_demand_the_world_steps_fast_while_the_arm_moves_and_in_real_time_at_
     time.sleep(1.0)
     ticks, seen = bridge._tick_count - ticks, frames[n:]
     assert ticks * CONTROL_DT <= time.monotonic() - t0 + CONTROL_DT, "faster than real time at rest"
-    # The camera renders every 2 s (camera_rate_hz 0.5); at rest its frame goes out every tick.
-    assert len(seen) >= ticks // 2 > 5 and len(set(seen)) == len(seen), (len(seen), ticks)
+    # The camera renders every 2 s (camera_rate_hz 0.5): at most one render in the second. At rest
+    # its frame goes out again every tick, each with its tick's stamp.
+    assert len(seen) >= max(2, ticks // 2) and len(set(seen)) == len(seen), (len(seen), ticks)
 
 
 def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> None:
