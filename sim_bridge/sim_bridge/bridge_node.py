@@ -283,9 +283,9 @@ class SimBridgeNode(Node):
         rest their last render goes out again every tick (nothing in view moved), so that a node
         waiting for a fresh frame waits a tick, not a camera period."""
         now = time.monotonic()
-        self._step()
+        self._step_on_demand()
         while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S:
-            self._step()
+            self._step_on_demand()
         at_rest, frames = self._moving_ticks == 0, None
         rendered = now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
             (at_rest and self._rest_frames is None)  # the scene as the motion left it, at once
@@ -314,6 +314,10 @@ class SimBridgeNode(Node):
         if trajectory is not None and self.world.time - start > trajectory.duration:
             self._trajectory = None  # done: the motors keep the last target
         self._tick_count += 1
+
+    def _step_on_demand(self) -> None:
+        """One tick, and whether the world still moves (SETTLE_TICKS more after the last motion)."""
+        self._step()
         moving = self._trajectory is not None or self._anything_moves()
         self._moving_ticks = SETTLE_TICKS if moving else max(0, self._moving_ticks - 1)
 
