@@ -40,11 +40,14 @@ class EpisodeEnded(Exception):
 @dataclass(frozen=True, eq=False)
 class RobotState:
     """The arm as the policy sees it: ee_position (3,) m and ee_quat_xyzw (4,) of the grasp-target
-    link in the base frame; gripper_open the last commanded openness (1 open, 0 closed)."""
+    link in the base frame; gripper_open the last commanded openness (1 open, 0 closed);
+    joint_positions (7,) rad where the perception port gives them (a method that plans in joint
+    space needs them)."""
 
     ee_position: np.ndarray
     ee_quat_xyzw: np.ndarray
     gripper_open: float
+    joint_positions: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)

@@ -28,7 +28,7 @@ from gravmad_core.foundation.context import CameraView, SceneContext
 from gravmad_core.foundation.detector import Detector, ManualDetector
 from gravmad_core.foundation.pipeline import FoundationSettings, build_foundation
 from gravmad_core.foundation.planner import OfflinePlanner, Planner
-from gravmad_core.methods import describe_system, load_system, system_name
+from gravmad_core.methods import OracleGuided, describe_system, load_system, system_name
 from gravmad_core.model.inference import PredictedKeypose
 from gravmad_core.motion import LimitViolation, PlannerConfig, PlanningError
 from gravmad_core.motion.keypose import ARRIVAL_TIMEOUT_S, GOAL_TOLERANCE_RAD, TargetRefused, check_target
@@ -36,7 +36,8 @@ from gravmad_core.motion.scene import GroundTruthScene, SceneConfig, ground_trut
 
 from . import foundation_glue as glue
 from .eval_journal import EvalJournal
-from .expert import ExpertRunner
+from .expert import ExpertFailed, ExpertRunner
+from .oracle import oracle_keyposes
 from .tasks import TASK_GROUPS, Task, UnknownTaskError, make_task, task_class
 from .workers import connect_ray, worker_results
 from .world.world import CONTROL_DT, World
@@ -79,7 +80,7 @@ class SimPorts:
         state = self.world.robot.state()
         front = self.world.render(["front"])["front"]
         return (CameraView("front", front.rgb, front.depth, front.K, front.T_base_cam),
-                RobotState(state.ee_position, state.ee_orientation, state.gripper_open))
+                RobotState(state.ee_position, state.ee_orientation, state.gripper_open, state.joint_positions))
 
     def detect(self, instruction: str) -> SceneContext:
         observation, _ = glue.observe(self.task)
@@ -90,7 +91,9 @@ class SimPorts:
         around the world's obstacles but those the arm touches now and those at the target
         (`ground_truth_scene`; the held object, known here from the fingers' contacts, moves with
         the hand), the trajectory followed, arrival awaited for ARRIVAL_TIMEOUT_S of simulated
-        time, then the gripper; a failure at any stage leaves the keypose unreached."""
+        time, then the gripper; a failure at any stage leaves the keypose unreached. A keypose
+        with its own joint path (ChainedDiffuser's) follows that path, checked against the same
+        scene, instead of a plan."""
         state = self.world.robot.state()
         try:
             target = check_target(keypose.position, keypose.quat_xyzw, float(keypose.gripper_open), keypose.motion,
@@ -111,8 +114,11 @@ class SimPorts:
         obstacles = scene.obstacles
         self._moves += 1
         try:
-            trajectory = planner.plan(state.joint_positions, width, target, obstacles,
-                                      seed=self.task.seed * 100 + self._moves, held=held, touched=scene.touched)
+            if keypose.joint_path is not None:
+                trajectory = planner.follow_path(state.joint_positions, width, keypose.joint_path, obstacles, held=held)
+            else:
+                trajectory = planner.plan(state.joint_positions, width, target, obstacles,
+                                          seed=self.task.seed * 100 + self._moves, held=held, touched=scene.touched)
             self.world.follow(trajectory, self.on_tick)
         except (PlanningError, TargetRefused) as e:
             return MotionResult(False, f"no motion ({len(obstacles)} obstacles): {e}")
@@ -155,9 +161,17 @@ def run_episode(predictor: Policy, world: World, runner: ExpertRunner, task_name
                 on_tick: Callable[[], None] = lambda: None) -> EpisodeResult:
     """One episode of `task_name` (variation, seed) driven by the policy (manual context and
     the offline planner unless given), the policy seeded with the episode's seed as the policy
-    node seeds it; `on_tick` runs after each control period."""
+    node seeds it; `on_tick` runs after each control period. A policy that takes oracle keyposes
+    (ChainedDiffuser (Oracle)) is given the expert's, recorded on this world for the same task,
+    variation and seed before the episode starts."""
     start = time.perf_counter()
     refusals_before = world.limit_refusals
+    if isinstance(predictor, OracleGuided):
+        try:
+            predictor.set_oracle(oracle_keyposes(world, runner, task_name, variation, seed))
+        except ExpertFailed as e:
+            return EpisodeResult(task_name, variation, seed, False, 0, f"no oracle: {e}",
+                                 episode_s=time.perf_counter() - start)
     task = make_task(task_name, world, variation, seed)
     reset_s = time.perf_counter() - start
     sim = SimPorts(task, runner, detector or ManualDetector(), on_tick)

@@ -7,8 +7,8 @@ import pytest
 
 from gravmad_core.motion import HOME_Q, panda
 from gravmad_core.motion.collision import CollisionChecker, Obstacle
-from gravmad_core.motion.keypose import (DEPART_M, KeyposePlanner, LimitViolation, OutsideWorkspace, TargetRefused, check_target,
-                                        check_trajectory)
+from gravmad_core.motion.keypose import (DEPART_M, KeyposePlanner, LimitViolation, OutsideWorkspace, PlanningError,
+                                        TargetRefused, check_target, check_trajectory)
 from gravmad_core.motion.scene import (RobotShape, SceneConfig, ground_truth_scene, near_segment, scene_from_points,
                                        target_region, voxel_boxes)
 from gravmad_core.motion.trajectory import JointTrajectory
@@ -153,5 +153,25 @@ def test_an_open_hand_backs_out_of_what_it_touches_before_moving_on() -> None:
 
         straight = planner.plan(HOME_Q, panda.FINGER_MAX, target, scene.obstacles, seed=0)
         assert first_sideways_z(straight) < ee[2] + DEPART_M / 2
+    finally:
+        planner.close()
+
+
+def test_a_methods_own_joint_path_is_followed_only_where_it_is_free() -> None:
+    planner = KeyposePlanner()
+    try:
+        goal = np.asarray(HOME_Q) + np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        path = np.linspace(HOME_Q, goal, 7)
+        trajectory = planner.follow_path(np.asarray(HOME_Q), panda.FINGER_MAX, path, [])
+        assert np.allclose(trajectory.positions[0], HOME_Q) and np.allclose(trajectory.positions[-1], goal)
+        assert np.allclose(trajectory.positions[:, 1:], np.asarray(HOME_Q)[1:])  # along the path: only joint 1 turns
+        middle, _ = planner.checker.fk(0.5 * (path[2] + path[3]))
+        ball = Obstacle("ball", "sphere", (0.03,), middle)
+        with pytest.raises(PlanningError, match="collides between its configurations 1 and 2"):
+            planner.follow_path(np.asarray(HOME_Q), panda.FINGER_MAX, path, [ball])
+        with pytest.raises(PlanningError, match="starts 0.200 rad from the arm"):
+            planner.follow_path(np.asarray(HOME_Q) + 0.2, panda.FINGER_MAX, path, [])
+        with pytest.raises(PlanningError, match="finite"):
+            planner.follow_path(np.asarray(HOME_Q), panda.FINGER_MAX, np.full((4, 7), np.nan), [])
     finally:
         planner.close()

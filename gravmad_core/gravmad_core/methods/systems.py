@@ -8,6 +8,8 @@ from pathlib import Path
 from ..episode import Policy
 from ..model.checkpoint import read_checkpoint_meta
 from ..model.inference import KeyposePredictor
+from ..model.modeling_chained_diffuser import TrajectoryDiffuserConfig
+from .chained_diffuser import ChainedDiffuserPolicy
 from .voxposer import VoxPoserPolicy
 
 METHODS = {"voxposer": VoxPoserPolicy}  # method name -> its policy class (built with its defaults)
@@ -20,9 +22,12 @@ def is_method(system: str | os.PathLike) -> bool:
 
 def load_system(system: str | os.PathLike, sampling_steps: int | None = None) -> Policy:
     """The policy port of a checkpoint folder or a method's name (CheckpointError, a ValueError,
-    for a folder that holds no checkpoint)."""
+    for a folder that holds no checkpoint): a trajectory diffuser's checkpoint is ChainedDiffuser
+    (Oracle), any other a keypose policy's."""
     if is_method(system):
         return METHODS[str(system)]()
+    if read_checkpoint_meta(system)["policy"].get("name") == TrajectoryDiffuserConfig.name:
+        return ChainedDiffuserPolicy.from_checkpoint(system, sampling_steps)
     return KeyposePredictor.from_checkpoint(system, sampling_steps)
 
 

@@ -14,9 +14,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from ..fileio import replace_folder
-from .configuration_gravmad import GravMADConfig
-from .policies import make_policy
-from .scene_encoder import ScenePolicy
+from .policies import ModelConfig, config_from_dict, make_policy
 
 CHECKPOINT_VERSION = 1
 
@@ -25,7 +23,7 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be loaded as asked (missing, corrupt, another configuration)."""
 
 
-def save_checkpoint(folder: str | os.PathLike, policy: ScenePolicy, extra: dict[str, Any] | None = None,
+def save_checkpoint(folder: str | os.PathLike, policy: torch.nn.Module, extra: dict[str, Any] | None = None,
                     optimizer: torch.optim.Optimizer | None = None) -> Path:
     """Write the policy (and optionally the optimizer) to `folder`, replacing it atomically: the
     weights, config.json and optimizer.pt of one save are never mixed with another's."""
@@ -69,11 +67,11 @@ def read_checkpoint_meta(folder: str | os.PathLike) -> dict[str, Any]:
 SAMPLER_SETTINGS = ("fast_sampling_steps",)
 
 
-def load_checkpoint(folder: str | os.PathLike, expect: GravMADConfig | None = None) -> tuple[ScenePolicy, dict]:
+def load_checkpoint(folder: str | os.PathLike, expect: ModelConfig | None = None) -> tuple[torch.nn.Module, dict]:
     """Rebuild the policy from a checkpoint folder; `expect` refuses another configuration."""
     meta = read_checkpoint_meta(folder)
     try:
-        config = GravMADConfig.from_dict(meta["policy"])
+        config = config_from_dict(meta["policy"])
     except (TypeError, ValueError) as e:
         raise CheckpointError(f"{folder}: config.json does not describe a policy ({e})") from None
     if expect is not None:

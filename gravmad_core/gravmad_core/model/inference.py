@@ -28,13 +28,16 @@ if TYPE_CHECKING:
 class PredictedKeypose:
     """position (3,) base frame m; quat_xyzw (4,) of the grasp-target link; gripper_open in [0, 1];
     how to get there: motion 'plan' (collision-free) or 'linear' (a straight line), and whether
-    the objects may be pushed out of the way (ignore_collisions: planned against the table only)."""
+    the objects may be pushed out of the way (ignore_collisions: planned against the table only).
+    joint_path: (M, 7) rad, a path the method made itself (ChainedDiffuser's), from the arm's
+    configuration to the keypose's: followed instead of a plan, once it is collision-checked."""
 
     position: np.ndarray
     quat_xyzw: np.ndarray
     gripper_open: float
     motion: str = "plan"
     ignore_collisions: bool = False
+    joint_path: np.ndarray | None = None
 
 
 class KeyposePredictor:

@@ -29,14 +29,18 @@ from torch.utils.data import DataLoader, Dataset, default_collate
 from tqdm import tqdm
 
 from ..data import dataset as K
+from ..data import segments
 from ..data.augmentation import Augmentation
 from ..data.dataset import DatasetConfig, KeyposeDataset
+from ..data.segments import SegmentConfig, SegmentDataset
 from ..fileio import atomic_write_bytes, recover_folder, remove_temp_files
 from ..geometry.rotations import rot6d_to_matrix
+from ..geometry.workspace import WorkspaceBounds
 from ..gravmap import GravMapConfig
 from .checkpoint import load_checkpoint, read_checkpoint_meta, save_checkpoint
 from .configuration_gravmad import PRESETS, preset
-from .policies import make_policy
+from .modeling_chained_diffuser import TrajectoryDiffuser, TrajectoryDiffuserConfig
+from .policies import ModelConfig, make_policy
 from .scene_encoder import ScenePolicy
 
 
@@ -46,8 +50,10 @@ class TrainConfig:
 
     data: list[str]
     out: str
+    # A preset of GravMADConfig (configuration_gravmad.PRESETS), or "chained_diffuser": the
+    # trajectory diffuser (modeling_chained_diffuser), trained on the demos' joint paths.
     policy_preset: str = "gravmad"
-    policy: dict[str, Any] = field(default_factory=dict)  # GravMADConfig overrides
+    policy: dict[str, Any] = field(default_factory=dict)  # overrides of the preset's configuration
     gravmap: dict[str, Any] = field(default_factory=dict)  # GravMapConfig overrides (not 'maps': the preset's)
     augment: dict[str, float] = field(default_factory=dict)  # Augmentation fields (data/augmentation.py); none by default
     subgoals: str = "demo"  # what conditions each sample: the demo's sub-goal keyposes or the plan's (DatasetConfig)
@@ -73,8 +79,11 @@ class TrainConfig:
                 raise ValueError(f"train config: {key} must be positive")
         if not self.checkpoint_minutes > 0:
             raise ValueError("train config: checkpoint_minutes must be positive")
-        if self.policy_preset not in PRESETS:
-            raise ValueError(f"train config: unknown policy_preset {self.policy_preset!r}; known: {sorted(PRESETS)}")
+        if self.policy_preset not in (*PRESETS, TrajectoryDiffuserConfig.name):
+            raise ValueError(f"train config: unknown policy_preset {self.policy_preset!r}; known: "
+                             f"{sorted((*PRESETS, TrajectoryDiffuserConfig.name))}")
+        if self.policy_preset == TrajectoryDiffuserConfig.name and (self.augment or self.gravmap):
+            raise ValueError("train config: the trajectory diffuser takes no augment and no gravmap settings")
         if "maps" in self.gravmap:
             raise ValueError("train config: the GravMap's maps follow the policy preset (gravmap_variant)")
         unknown = set(self.gravmap) - {f.name for f in dataclasses.fields(GravMapConfig)}
@@ -108,7 +117,7 @@ class WithNegatives(Dataset):
     """Adds N-1 random GravMaps of the same scene to each sample, for the contrastive loss,
     then the augmentation (after the negatives, so that it moves them with the rest)."""
 
-    def __init__(self, base: KeyposeDataset, negatives: int, seed: int,
+    def __init__(self, base: KeyposeDataset | SegmentDataset, negatives: int, seed: int,
                  augment: Augmentation = Augmentation()) -> None:
         self.base, self.negatives, self.seed, self.augment = base, negatives, seed, augment
         self.epoch = 0
@@ -133,6 +142,13 @@ class WithNegatives(Dataset):
         return sample
 
 
+def model_config(cfg: TrainConfig) -> ModelConfig:
+    """The configuration of the model a run trains: its preset with the run's overrides."""
+    if cfg.policy_preset == TrajectoryDiffuserConfig.name:
+        return TrajectoryDiffuserConfig(**cfg.policy)
+    return preset(cfg.policy_preset, **cfg.policy)
+
+
 def dataset_config(cfg: TrainConfig) -> DatasetConfig:
     """The samples a run trains and validates on."""
     policy_cfg = preset(cfg.policy_preset, **cfg.policy)
@@ -140,6 +156,24 @@ def dataset_config(cfg: TrainConfig) -> DatasetConfig:
     gravmap_cfg = GravMapConfig(**{**cfg.gravmap, "maps": policy_cfg.gravmap_variant})
     return DatasetConfig(num_points=cfg.num_points, history=policy_cfg.proprio_history, gravmap=gravmap_cfg,
                          seed=cfg.seed, subgoals=cfg.subgoals)
+
+
+def _datasets(cfg: TrainConfig, model_cfg: ModelConfig
+              ) -> tuple[WithNegatives, KeyposeDataset | SegmentDataset, WorkspaceBounds, dict[str, Any]]:
+    """The run's training data (with its negatives and augmentation), its held-out samples, the
+    workspace they live in, and what the checkpoint keeps of them."""
+    train_eps, val_eps = _split(cfg)
+    if isinstance(model_cfg, TrajectoryDiffuserConfig):
+        seg_cfg = SegmentConfig(num_points=cfg.num_points, horizon=model_cfg.horizon, seed=cfg.seed)
+        train_set = SegmentDataset(train_eps, seg_cfg, train=True)
+        return (WithNegatives(train_set, 0, cfg.seed), SegmentDataset(val_eps, seg_cfg, train=False), seg_cfg.bounds,
+                {"dataset_stats": train_set.stats()})
+    data_cfg = dataset_config(cfg)
+    keyposes = KeyposeDataset(train_eps, data_cfg, train=True)
+    negatives = model_cfg.contrastive_negatives if model_cfg.contrastive else 0
+    return (WithNegatives(keyposes, negatives, cfg.seed, Augmentation(**cfg.augment)),
+            KeyposeDataset(val_eps, data_cfg, train=False), data_cfg.bounds_for(""),
+            {"gravmap": dataclasses.asdict(data_cfg.gravmap), "dataset_stats": keyposes.stats()})
 
 
 def validation_set(cfg: TrainConfig) -> KeyposeDataset:
@@ -209,11 +243,17 @@ def _to_torch(batch: dict[str, Any]) -> dict[str, Any]:
     return {k: v.float() if torch.is_tensor(v) and v.is_floating_point() else v for k, v in batch.items()}
 
 
-def validate(policy: ScenePolicy, loader: DataLoader, steps: int) -> dict[str, float]:
-    """Shares of position errors < 1 cm and rotation errors < 0.025, and openness accuracy.
+KEYPOSE_METRICS = ("val_pos_lt_1cm", "val_rot_lt_0.025", "val_open_acc")
+PATH_METRICS = ("val_path_err_rad", "val_path_lt_0.05rad")
 
-    Rotation error: mean absolute difference of the rotation matrices' entries (3D Diffuser
-    Actor reports an L1 error on the rotation with this threshold)."""
+
+def validate(policy: ScenePolicy | TrajectoryDiffuser, loader: DataLoader, steps: int) -> dict[str, float]:
+    """Keypose policies: shares of position errors < 1 cm and rotation errors < 0.025, and
+    openness accuracy (KEYPOSE_METRICS). Rotation error: mean absolute difference of the rotation
+    matrices' entries (3D Diffuser Actor reports an L1 error on the rotation with this threshold).
+    The trajectory diffuser: PATH_METRICS, below."""
+    if isinstance(policy, TrajectoryDiffuser):
+        return validate_paths(policy, loader, steps)
     policy.eval()
     pos_ok, rot_ok, open_ok, n = 0, 0, 0, 0
     generator = torch.Generator().manual_seed(0)
@@ -230,6 +270,21 @@ def validate(policy: ScenePolicy, loader: DataLoader, steps: int) -> dict[str, f
     return {"val_pos_lt_1cm": pos_ok / n, "val_rot_lt_0.025": rot_ok / n, "val_open_acc": open_ok / n}
 
 
+def validate_paths(policy: TrajectoryDiffuser, loader: DataLoader, steps: int) -> dict[str, float]:
+    """A path's error: the largest joint difference (rad) between the diffused path and the
+    demo's, over its configurations; the mean error and the share of paths within 0.05 rad."""
+    policy.eval()
+    errors = []
+    generator = torch.Generator().manual_seed(0)
+    for batch in loader:
+        batch = _to_torch(batch)
+        path = policy.predict_action(batch, steps=steps, generator=generator)["path"]
+        errors.append((path - batch[segments.PATH]).abs().amax(dim=(-1, -2)))
+    policy.train()
+    err = torch.cat(errors)
+    return {"val_path_err_rad": float(err.mean()), "val_path_lt_0.05rad": float((err < 0.05).float().mean())}
+
+
 def train(cfg: TrainConfig, resume: bool = False) -> Path:
     """Train; return the checkpoint folder (`<out>/checkpoint`)."""
     distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
@@ -243,13 +298,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         notes = _tidy_run_folder(out, ckpt_dir, resume)
     if distributed:
         dist.barrier()  # the other ranks read the checkpoint that rank 0 may have put back
-    policy_cfg = preset(cfg.policy_preset, **cfg.policy)
-    data_cfg = dataset_config(cfg)
-    train_eps, val_eps = _split(cfg)
-    train_set = KeyposeDataset(train_eps, data_cfg, train=True)
-    val_set = KeyposeDataset(val_eps, data_cfg, train=False)
-    negatives = policy_cfg.contrastive_negatives if policy_cfg.contrastive else 0
-    train_data = WithNegatives(train_set, negatives, cfg.seed, Augmentation(**cfg.augment))
+    policy_cfg = model_config(cfg)
+    train_data, val_set, bounds, data_meta = _datasets(cfg, policy_cfg)
 
     start_step = 0
     if resume and ckpt_dir.exists():
@@ -257,11 +307,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
         start_step = int(meta["step"])
     elif cfg.init_from:
         policy, _ = load_checkpoint(cfg.init_from, expect=policy_cfg)  # CheckpointError (a ValueError) names it
-        bounds = data_cfg.bounds_for("")
         if not (np.allclose(policy.ws_lower.numpy(), bounds.lower) and np.allclose(policy.ws_upper.numpy(), bounds.upper)):
             raise ValueError(f"init_from {cfg.init_from}: its workspace bounds differ from this data's")
     else:
-        bounds = data_cfg.bounds_for("")
         policy = make_policy(policy_cfg, bounds.lower, bounds.upper)
     if rank == 0:  # say which: the next run of a killed one resumes or starts clean
         what = (f"resuming {out} from its checkpoint at step {start_step} of {cfg.steps}" if start_step
@@ -292,8 +340,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
             _trim_log(log_path, start_step)
         new_log = not log_path.exists() or not resume
         log = open(log_path, "w" if new_log else "a", newline="")
-    extra = {"train_config": dataclasses.asdict(cfg), "gravmap": dataclasses.asdict(data_cfg.gravmap),
-             "dataset_stats": train_set.stats()}
+    extra = {"train_config": dataclasses.asdict(cfg), **data_meta}
+    metrics = PATH_METRICS if isinstance(policy_cfg, TrajectoryDiffuserConfig) else KEYPOSE_METRICS
 
     step, t0 = start_step, time.perf_counter()
     saved_at = t0
@@ -320,8 +368,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> Path:
                 if k != "step":
                     writer.add_scalar(k, v, step)
             if csv_writer is None:
-                csv_writer = csv.DictWriter(log, fieldnames=list(row) + ["val_pos_lt_1cm", "val_rot_lt_0.025",
-                                                                          "val_open_acc"], extrasaction="ignore")
+                csv_writer = csv.DictWriter(log, fieldnames=list(row) + list(metrics), extrasaction="ignore")
                 if log.tell() == 0:
                     csv_writer.writeheader()
             csv_writer.writerow(row)

@@ -108,12 +108,7 @@ class KeyposePlanner:
         against what it stands on now. ``touched``: obstacles the arm touches now, left out of
         ``obstacles``; an open, empty hand first backs out DEPART_M along its approach axis
         and plans on around them too (when that backing out is possible)."""
-        self.checker.set_obstacles(obstacles)
-        self.checker.set_gripper(finger_width)
-        if held:
-            self.checker.attach(held, q_now, lifted_off=True)
-        else:
-            self.checker.detach()
+        self._set_scene(q_now, finger_width, obstacles, held)
         if target.motion == "linear":
             path = self.planner.plan_linear(q_now, target.position, target.orientation)
         else:
@@ -124,6 +119,33 @@ class KeyposePlanner:
         trajectory = time_parameterize(path, dt=dt, velocity_scale=self.velocity_scale)
         check_trajectory(trajectory)
         return trajectory
+
+    def follow_path(self, q_now: np.ndarray, finger_width: float, path: np.ndarray, obstacles: list[Obstacle],
+                    dt: float = 0.05, held: Sequence[Obstacle] = ()) -> JointTrajectory:
+        """The trajectory (dt samples) along a joint path (M, 7) rad that a method made itself,
+        from the measured ``q_now``: PlanningError where the path does not start at the arm
+        (within GOAL_TOLERANCE_RAD) or collides with ``obstacles`` (checked every resolution_rad
+        along it, ``held`` moving with the hand), LimitViolation outside the Panda's limits."""
+        path = np.asarray(path, dtype=float)
+        if path.ndim != 2 or path.shape[1] != len(q_now) or len(path) < 2 or not np.isfinite(path).all():
+            raise PlanningError(f"a joint path needs finite (M >= 2, {len(q_now)}) values, got shape {path.shape}")
+        if float(np.max(np.abs(path[0] - q_now))) > GOAL_TOLERANCE_RAD:
+            raise PlanningError(f"the path starts {float(np.max(np.abs(path[0] - q_now))):.3f} rad from the arm")
+        self._set_scene(q_now, finger_width, obstacles, held)
+        path = np.concatenate([np.asarray(q_now, dtype=float)[None], path[1:]])
+        self.planner.check_path(path)
+        trajectory = time_parameterize(path, dt=dt, velocity_scale=self.velocity_scale)
+        check_trajectory(trajectory)
+        return trajectory
+
+    def _set_scene(self, q_now: np.ndarray, finger_width: float, obstacles: list[Obstacle],
+                   held: Sequence[Obstacle]) -> None:
+        self.checker.set_obstacles(obstacles)
+        self.checker.set_gripper(finger_width)
+        if held:
+            self.checker.attach(held, q_now, lifted_off=True)
+        else:
+            self.checker.detach()
 
     def _depart_then_plan(self, q_now: np.ndarray, target: KeyposeTarget, obstacles: list[Obstacle],
                           touched: Sequence[Obstacle], seed: int) -> np.ndarray | None:

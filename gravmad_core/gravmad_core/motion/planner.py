@@ -101,6 +101,19 @@ class MotionPlanner:
             return self._densify(np.array([q_start, q_goal]))
         return self._densify(self._rrt_connect(q_start, q_goal, seed, allowed))
 
+    def check_path(self, path: np.ndarray, allowed: Collection[str] = ()) -> None:
+        """PlanningError naming where the piecewise-linear joint path (N, 7) rad first collides
+        (checked every resolution_rad; its start as measured, pulled back within a joint limit as
+        a plan's start is)."""
+        q = self._check_config(self._clip_measured(path[0]), "start", allowed)
+        for k, qb in enumerate(path[1:], 1):
+            n = max(1, math.ceil(float(np.linalg.norm(qb - q)) / self.config.resolution_rad))
+            for i in range(1, n + 1):
+                reason = self.checker.why_invalid(q + (qb - q) * (i / n), allowed)
+                if reason is not None:
+                    raise PlanningError(f"the path collides between its configurations {k - 1} and {k}: {reason}")
+            q = qb
+
     def plan_pose(
         self,
         q_start: np.ndarray,
