@@ -163,15 +163,14 @@ def run_episode(predictor: Policy, world: World, runner: ExpertRunner, task_name
     the offline planner unless given), the policy seeded with the episode's seed as the policy
     node seeds it; `on_tick` runs after each control period. A policy that takes oracle keyposes
     (ChainedDiffuser (Oracle)) is given the expert's, recorded on this world for the same task,
-    variation and seed before the episode starts."""
-    start = time.perf_counter()
-    refusals_before = world.limit_refusals
+    variation and seed before the episode starts (not in its times: the oracle is not the system's)."""
     if isinstance(predictor, OracleGuided):
         try:
             predictor.set_oracle(oracle_keyposes(world, runner, task_name, variation, seed))
         except ExpertFailed as e:
-            return EpisodeResult(task_name, variation, seed, False, 0, f"no oracle: {e}",
-                                 episode_s=time.perf_counter() - start)
+            return EpisodeResult(task_name, variation, seed, False, 0, f"no oracle: {e}")
+    start = time.perf_counter()
+    refusals_before = world.limit_refusals
     task = make_task(task_name, world, variation, seed)
     reset_s = time.perf_counter() - start
     sim = SimPorts(task, runner, detector or ManualDetector(), on_tick)
