@@ -479,6 +479,33 @@ def timing_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+# The paper's average success (%) on its 12 base and 8 novel tasks (Tables 1 and 2 and the appendix's
+# additional baselines; None: not reported), by the label a system has in this project's tables.
+PAPER_SUCCESS = {"GravMAD (Manual)": (69.17, None), "GravMAD (SoM)": (56.72, 62.92),
+                 "3D Diffuser Actor": (55.81, 29.38), "Act3D": (34.11, 17.83), "VoxPoser": (15.11, 34.29),
+                 "VoxPoser (Manual)": (22.06, None),
+                 "ChainedDiffuser (Oracle)": (29.72, 43.22)}
+PAPER_SUCCESS_NOTE = "the paper's GravMAD (VLM) is this project's GravMAD (SoM)"
+
+
+def paper_table(report: dict) -> str:
+    """Per system whose label is one of PAPER_SUCCESS: its base and novel averages here beside the
+    paper's (empty when no model has such a label)."""
+    lines = []
+    for name, m in report["models"].items():
+        if name not in PAPER_SUCCESS:
+            continue
+        ours = [m["groups"].get(g, {}).get("success") for g in ("base", "novel")]
+        cells = [("-" if v is None else f"{100 * v:.1f}", "-" if p is None else f"{p:.2f}")
+                 for v, p in zip(ours, PAPER_SUCCESS[name])]
+        lines.append(f"| {name} | " + " | ".join(c for pair in cells for c in pair) + " |")
+    if not lines:
+        return ""
+    return "\n".join([f"Beside the paper ({PAPER_SUCCESS_NOTE}):", "",
+                      "| system | base 12 | paper: base 12 | novel 8 | paper: novel 8 |", "|---|---|---|---|---|",
+                      *lines])
+
+
 def eval_command(report: dict, name: str) -> str:
     """The `gravmad-sim eval` command line that reproduces one model's rows of a report."""
     p, m = report["protocol"], report["models"][name]
@@ -509,8 +536,8 @@ def write_report(report: dict, out_dir: str | Path, preamble: str = "") -> list[
             timing.append(f"| {name} | {t} | {v['keypose_ms_median']:.1f} | {v['context_ms_median']:.1f} | "
                           f"{v['episode_s_median']:.1f} | {v['steps_mean']:.1f} | {outcomes} |")
     commands = "\n".join(f"- {name}: `{eval_command(report, name)}`" for name in report["models"])
-    text = "\n\n".join(part for part in (preamble, report_table(report), commands, timing_table(report),
-                                          "\n".join(timing)) if part)
+    parts = (preamble, report_table(report), paper_table(report), commands, timing_table(report), "\n".join(timing))
+    text = "\n\n".join(part for part in parts if part)
     atomic_write_bytes(out / "report.md", (text + "\n").encode())
     fig, ax = new_figure(1, 1, figsize=(max(6.0, 1.1 * len(tasks) + 2), 3.6))
     width = 0.8 / len(report["models"])

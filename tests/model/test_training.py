@@ -295,3 +295,14 @@ def test_each_systems_times_stand_beside_the_papers():
     assert rows == ["| gravmad | 50.0 | 40.0 | 2.0 | 3.0 | 1.81 | 97.04 |",
                     "| VoxPoser (Manual) | - | 40.0 | 9.0 | 0.0 | - | 448.01 |",
                     "| mine | 5.0 | 40.0 | 1.0 | 1.0 | - | - |"]
+
+
+def test_the_systems_success_stands_beside_the_papers():
+    from sim_bridge.evaluation import paper_table
+
+    report = {"models": {"GravMAD (Manual)": {"groups": {"base": {"success": 0.9}, "novel": {"success": 0.85}}},
+                         "VoxPoser": {"groups": {"base": {"success": 0.1}}},
+                         "mine": {"groups": {"base": {"success": 0.5}}}}}
+    rows = paper_table(report).splitlines()[4:]
+    assert rows == ["| GravMAD (Manual) | 90.0 | 69.17 | 85.0 | - |", "| VoxPoser | 10.0 | 15.11 | - | 34.29 |"]
+    assert paper_table({"models": {"mine": report["models"]["mine"]}}) == ""
