@@ -12,8 +12,22 @@ POSITION_FRAMES = ("workspace", "gravmap", "target")
 ACTION_HEADS = ("diffusion", "ghost_points")
 
 
+class SavedConfig:
+    """A model configuration's dataclass as the JSON its checkpoint keeps, and back."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Any:
+        unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown {cls.__name__} keys {sorted(unknown)}")
+        return cls(**data)
+
+
 @dataclass
-class GravMADConfig:
+class GravMADConfig(SavedConfig):
     """Hyper-parameters (paper Table "hyper-parameters" where it gives them).
 
     guidance: what conditions the prediction heads.
@@ -107,17 +121,6 @@ class GravMADConfig:
         for key in ("fps_tokens", "diffusion_steps", "fast_sampling_steps", "num_layers"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key} must be positive")
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> GravMADConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown policy config keys {sorted(unknown)}")
-        return cls(**data)
 
 
 # The paper's comparisons as configurations of the same code (no copies).

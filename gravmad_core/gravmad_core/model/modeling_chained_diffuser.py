@@ -13,9 +13,7 @@ GravMap uses). Trained with the sample prediction the keypose policies use (conf
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
-from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -24,11 +22,12 @@ from torch import nn
 
 from ..data import segments as S
 from ..motion.panda import ARM_DOF, JOINT_LOWER, JOINT_UPPER
+from .configuration_gravmad import SavedConfig
 from .layers import DP3Encoder, sinusoidal_embedding
 
 
 @dataclass
-class TrajectoryDiffuserConfig:
+class TrajectoryDiffuserConfig(SavedConfig):
     """The trajectory diffuser's hyper-parameters; saved with its weights (checkpoint.py)."""
 
     name: str = "chained_diffuser"
@@ -49,17 +48,6 @@ class TrajectoryDiffuserConfig:
                 raise ValueError(f"{key} must be positive")
         if not self.residual_scale_rad > 0:
             raise ValueError(f"residual_scale_rad must be positive, got {self.residual_scale_rad}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TrajectoryDiffuserConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown trajectory diffuser config keys {sorted(unknown)}")
-        return cls(**data)
 
 
 class TrajectoryDiffuser(nn.Module):
