@@ -355,22 +355,27 @@ def _protocol(settings: EvalSettings) -> dict:
     return {**asdict(settings), "tasks": list(settings.tasks)}
 
 
-SAME_PROTOCOL = ("tasks", "episodes", "seeds", "foundation")  # what makes evaluations comparable
+SAME_PROTOCOL = ("tasks", "episodes", "seeds")  # what makes evaluations comparable: the same episodes
 
 
 def combine_reports(reports: list[dict], labels: list[str] | None = None) -> dict:
     """One report of the models of several, evaluated separately on the same episodes (the
-    same tasks, episodes, seeds and foundation backends), ranks recomputed. labels: a name
-    for each model, in the reports' order, e.g. to tell samplers apart."""
-    protocol = {k: reports[0]["protocol"][k] for k in SAME_PROTOCOL}
+    same tasks, episodes and seeds), ranks recomputed. Each model keeps the foundation backends
+    it ran with (a detector is part of a system: VoxPoser is VoxPoser (Manual) with `som`); the
+    combined protocol names them when all are the same. labels: a name for each model, in the
+    reports' order, e.g. to tell samplers apart."""
+    episodes = {k: reports[0]["protocol"][k] for k in SAME_PROTOCOL}
+    foundations = [r["protocol"]["foundation"] for r in reports]
+    same = all(f == foundations[0] for f in foundations)
+    protocol = {**episodes, **({"foundation": foundations[0]} if same else {})}
     if labels is not None and len(labels) != sum(len(r["models"]) for r in reports):
         raise ValueError(f"{len(labels)} labels for {sum(len(r['models']) for r in reports)} models")
     names = iter(labels) if labels is not None else None
     models: dict[str, dict] = {}
     for k, r in enumerate(reports):
         theirs = {key: r["protocol"][key] for key in SAME_PROTOCOL}
-        if theirs != protocol:
-            raise ValueError(f"report {k} was made on other episodes: {theirs} vs {protocol}")
+        if theirs != episodes:
+            raise ValueError(f"report {k} was made on other episodes: {theirs} vs {episodes}")
         for name, m in r["models"].items():
             name = next(names) if names is not None else name
             # A combined report keeps each model's sampling steps; a plain one has them in its protocol.
@@ -378,7 +383,8 @@ def combine_reports(reports: list[dict], labels: list[str] | None = None) -> dic
             # Reports older than the floor lift were made without it.
             lift = m.get("floor_lift_m", r["protocol"].get("floor_lift_m", 0.0))
             models[name if name not in models else f"{name}-{len(models) + 1}"] = {
-                **m, "sampling_steps": steps, "floor_lift_m": lift}
+                **m, "sampling_steps": steps, "floor_lift_m": lift,
+                "foundation": m.get("foundation", r["protocol"]["foundation"])}
     return _ranked({"protocol": protocol, "models": models})
 
 
@@ -393,7 +399,7 @@ def restrict_report(report: dict, episodes: int, seeds: int) -> dict:
     for name, m in report["models"].items():
         kept = [EpisodeResult(**e) for e in m["episodes"]
                 if e["seed"] // 10_000 <= seeds and e["seed"] % 10_000 < episodes]
-        extra = {k: v for k, v in m.items() if k in ("checkpoint", "sampling_steps", "floor_lift_m")}
+        extra = {k: v for k, v in m.items() if k in ("checkpoint", "sampling_steps", "floor_lift_m", "foundation")}
         models[name] = {**extra, **_summary(kept, p["tasks"], seeds)}
     return _ranked({"protocol": {**p, "episodes": episodes, "seeds": seeds}, "models": models})
 
@@ -511,7 +517,7 @@ def eval_command(report: dict, name: str) -> str:
     p, m = report["protocol"], report["models"][name]
     steps = m.get("sampling_steps", p.get("sampling_steps"))
     lift = m.get("floor_lift_m", p.get("floor_lift_m", 0.0))
-    f = p["foundation"]
+    f = m.get("foundation", p.get("foundation"))
     return (f"gravmad-sim eval --checkpoint {m['checkpoint']} --tasks {' '.join(p['tasks'])} "
             f"--episodes {p['episodes']} --seeds {p['seeds']}" + (f" --sampling-steps {steps}" if steps else "")
             + (f" --floor-lift-m {lift:g}" if lift != PlannerConfig.floor_lift_m else "")

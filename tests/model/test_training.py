@@ -217,6 +217,14 @@ def test_separate_evaluations_combine_with_ranks():
     assert list(combined["models"]) == ["x", "y", "z"] and combined["models"]["y"]["average_rank"] == 2.0
     with pytest.raises(ValueError, match="2 labels for 3 models"):
         combine_reports([two, report([0.5, 0.2])], ["x", "y"])
+    # Systems that differ in their detector (GravMAD (Manual) and (SoM)) are compared on the same
+    # episodes; each keeps its own, and the combined protocol names none.
+    som = report([0.5, 0.5])
+    som["protocol"]["foundation"] = {"detector": "som"}
+    combined = combine_reports([report([1.0, 0.2]), som], ["manual", "som"])
+    assert "foundation" not in combined["protocol"]
+    assert [m["foundation"]["detector"] for m in combined["models"].values()] == ["manual", "som"]
+    assert combine_reports([report([1.0, 0.2]), report([0.5, 0.2])])["protocol"]["foundation"] == {"detector": "manual"}
 
 
 def test_reports_average_and_rank_each_task_group():
