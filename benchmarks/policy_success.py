@@ -17,7 +17,7 @@ from pathlib import Path
 
 from scipy.stats import binomtest
 
-from sim_bridge.evaluation import combine_reports, load_reports, write_report
+from sim_bridge.evaluation import combine_reports, foundation_summary, load_reports, write_report
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -62,7 +62,7 @@ def main() -> None:
         parser.error(str(e))
     p = combined["protocol"]
     preamble = (f"# Policy success in simulation\n\n{p['episodes']} episodes x {p['seeds']} seed sets per task, "
-                f"detector {p['foundation']['detector']}, planner {p['foundation']['planner']}. {args.note}"
+                f"{foundation_summary(combined)}. {args.note}"
                 + paired(combined))
     for path in write_report(combined, args.out, preamble):
         print(f"wrote {path}")

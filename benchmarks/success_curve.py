@@ -21,7 +21,7 @@ from pathlib import Path
 
 from gravmad_core.fileio import atomic_write_bytes
 from gravmad_core.viz.figures import new_figure, save_png
-from sim_bridge.evaluation import combine_reports, load_reports
+from sim_bridge.evaluation import combine_reports, foundation_summary, load_reports
 
 AXES = {"steps": ("training step", "training step (batch 8)"), "demos": ("demos a task", "demos per task")}
 
@@ -57,8 +57,7 @@ def main() -> None:
     column, label = AXES[args.axis]
     p = combined["protocol"]
     lines = [f"# Success against {label}\n\n{p['episodes']} episodes x {p['seeds']} seed sets of "
-             f"{len(tasks)} tasks ({', '.join(tasks)}), detector {p['foundation']['detector']}, planner "
-             f"{p['foundation']['planner']}. {args.note}\n",
+             f"{len(tasks)} tasks ({', '.join(tasks)}), {foundation_summary(combined)}. {args.note}\n",
              f"| run | {column} | average % | base % | novel % |", "|---|---|---|---|---|"]
     groups = [(i, g) for i, g in ((2, "base 12"), (3, "novel 8"))
               if not any(math.isnan(pt[i]) for pts in curves.values() for pt in pts)] or [(1, "all tasks")]

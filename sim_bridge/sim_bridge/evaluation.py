@@ -388,6 +388,17 @@ def combine_reports(reports: list[dict], labels: list[str] | None = None) -> dic
     return _ranked({"protocol": protocol, "models": models})
 
 
+def foundation_summary(report: dict) -> str:
+    """How the report's systems got their context: "detector D, planner P" when all share them,
+    else each system's."""
+    used = {name: m.get("foundation", report["protocol"].get("foundation")) for name, m in report["models"].items()}
+    pairs = {name: (f["detector"], f["planner"]) for name, f in used.items()}
+    if len(set(pairs.values())) == 1:
+        detector, planner = next(iter(pairs.values()))
+        return f"detector {detector}, planner {planner}"
+    return "per system: " + "; ".join(f"{name} detector {d}, planner {p}" for name, (d, p) in pairs.items())
+
+
 def restrict_report(report: dict, episodes: int, seeds: int) -> dict:
     """The report its evaluation would have made with fewer episodes per seed set and fewer seed
     sets (the first of each: the same episodes a smaller run has), from its episodes' outcomes."""

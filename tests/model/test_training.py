@@ -314,3 +314,13 @@ def test_the_systems_success_stands_beside_the_papers():
     rows = paper_table(report).splitlines()[4:]
     assert rows == ["| GravMAD (Manual) | 90.0 | 69.17 | 85.0 | - |", "| VoxPoser | 10.0 | 15.11 | - | 34.29 |"]
     assert paper_table({"models": {"mine": report["models"]["mine"]}}) == ""
+
+
+def test_a_reports_context_is_said_once_or_per_system():
+    from sim_bridge.evaluation import foundation_summary
+
+    manual, som = {"detector": "manual", "planner": "offline"}, {"detector": "som", "planner": "offline"}
+    assert foundation_summary({"protocol": {"foundation": manual}, "models": {"a": {}, "b": {}}}) == \
+        "detector manual, planner offline"
+    assert foundation_summary({"protocol": {}, "models": {"a": {"foundation": manual}, "b": {"foundation": som}}}) == \
+        "per system: a detector manual, planner offline; b detector som, planner offline"
