@@ -169,6 +169,18 @@ def test_a_methods_own_joint_path_is_followed_only_where_it_is_free() -> None:
         ball = Obstacle("ball", "sphere", (0.03,), middle)
         with pytest.raises(PlanningError, match="collides between its configurations 1 and 2"):
             planner.follow_path(np.asarray(HOME_Q), panda.FINGER_MAX, path, [ball])
+        # A keypose that is a contact: what the goal configuration touches is allowed on the last
+        # segment only, so the same ball there is reached, and the same ball midway is not.
+        coarse = np.linspace(HOME_Q, goal, 3)
+        at_goal = Obstacle("ball", "sphere", (0.04,), planner.checker.fk(goal)[0])
+        planner.checker.set_obstacles([at_goal])
+        planner.checker.set_gripper(panda.FINGER_MAX)
+        assert "ball" in planner.checker.touching(goal)  # the keypose is a contact
+        trajectory = planner.follow_path(np.asarray(HOME_Q), panda.FINGER_MAX, coarse, [at_goal])
+        assert np.allclose(trajectory.positions[-1], goal)
+        midway = Obstacle("ball", "sphere", (0.04,), planner.checker.fk(coarse[1])[0])
+        with pytest.raises(PlanningError, match="collides between its configurations 0 and 1"):
+            planner.follow_path(np.asarray(HOME_Q), panda.FINGER_MAX, coarse, [midway])
         with pytest.raises(PlanningError, match="starts 0.200 rad from the arm"):
             planner.follow_path(np.asarray(HOME_Q) + 0.2, panda.FINGER_MAX, path, [])
         with pytest.raises(PlanningError, match="finite"):

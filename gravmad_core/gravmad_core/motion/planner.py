@@ -104,12 +104,16 @@ class MotionPlanner:
     def check_path(self, path: np.ndarray, allowed: Collection[str] = ()) -> None:
         """PlanningError naming where the piecewise-linear joint path (N, 7) rad first collides
         (checked every resolution_rad; its start as measured, pulled back within a joint limit as
-        a plan's start is)."""
+        a plan's start is). A keypose may be a contact (a block set on the table, a cup in its
+        holder): on the last segment, what the goal configuration itself touches is allowed, as
+        the expert's waypoints allow their contacts."""
         q = self._check_config(self._clip_measured(path[0]), "start", allowed)
+        goal_contacts = self.checker.touching(path[-1])
         for k, qb in enumerate(path[1:], 1):
             n = max(1, math.ceil(float(np.linalg.norm(qb - q)) / self.config.resolution_rad))
+            here = {*allowed, *goal_contacts} if k == len(path) - 1 else allowed
             for i in range(1, n + 1):
-                reason = self.checker.why_invalid(q + (qb - q) * (i / n), allowed)
+                reason = self.checker.why_invalid(q + (qb - q) * (i / n), here)
                 if reason is not None:
                     raise PlanningError(f"the path collides between its configurations {k - 1} and {k}: {reason}")
             q = qb
