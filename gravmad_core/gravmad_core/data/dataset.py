@@ -227,7 +227,7 @@ class KeyposeDataset:
         self.config, self.train, self.transforms = config, train, tuple(transforms)
         self.epoch = 0
         self._cache_dir = Path(cache_dir) if cache_dir is not None else None
-        self._episodes = [self._index(p) for p in _expand(sources)]
+        self._episodes = [self._index(p) for p in source_paths(sources)]
         if not self._episodes:
             raise DatasetError(f"no episode files in {[str(s) for s in sources]}")
         self._samples = [(e, j) for e, ep in enumerate(self._episodes) for j in range(len(ep.segmentation.keyframes))]
@@ -408,7 +408,8 @@ class KeyposeDataset:
         return out
 
 
-def _expand(sources: Sequence[str | os.PathLike]) -> list[Path]:
+def source_paths(sources: Sequence[str | os.PathLike]) -> list[Path]:
+    """The episode files of recording folders and episode files, in order."""
     paths: list[Path] = []
     for s in sources:
         p = Path(s)

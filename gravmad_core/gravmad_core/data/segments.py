@@ -26,7 +26,7 @@ import numpy as np
 
 from ..geometry.workspace import WORKSPACE, WorkspaceBounds
 from ..keyposes.subgoals import SubgoalError, segment_episode
-from .dataset import DatasetError, _expand, scene_points, subsample
+from .dataset import DatasetError, scene_points, source_paths, subsample
 from .episodes import EpisodeReader
 
 POINTS, Q_START, Q_GOAL, GRIPPER_OPEN, PATH = "points", "q_start", "q_goal", "gripper_open", "path"
@@ -66,7 +66,7 @@ class SegmentDataset:
         self.config, self.train = config, train
         self.epoch = 0
         self._samples: list[dict[str, Any]] = []
-        self._paths = _expand(sources)
+        self._paths = source_paths(sources)
         if not self._paths:
             raise DatasetError(f"no episode files in {[str(s) for s in sources]}")
         for path in self._paths:
@@ -105,16 +105,22 @@ class SegmentDataset:
 
     def _scene(self, i: int) -> np.ndarray:
         if i not in self._points:
-            s, cfg = self._samples[i], self.config
-            with EpisodeReader(s[EPISODE]) as r:
-                k = s["_image"]
-                K = np.asarray(r.meta["cameras"][cfg.camera]["K"])
-                depth = r.image(cfg.camera, "depth_mm")[k] / 1000.0
-                points, colors = scene_points(r.image(cfg.camera, "rgb")[k], depth, K,
-                                              r.image(cfg.camera, "T_base_cam")[k], cfg.bounds)
-            rng = np.random.default_rng([cfg.seed, zlib.crc32(Path(s[EPISODE]).name.encode()), s[FRAME]])
-            self._points[i] = subsample(points, colors, cfg.num_points, rng)[0]
+            self._load_scenes(self._samples[i][EPISODE])
         return self._points[i]
+
+    def _load_scenes(self, episode: str) -> None:
+        """The points of every sample of one episode, its images read once."""
+        cfg = self.config
+        with EpisodeReader(episode) as r:
+            K = np.asarray(r.meta["cameras"][cfg.camera]["K"])
+            rgb, depth, poses = (r.image(cfg.camera, key) for key in ("rgb", "depth_mm", "T_base_cam"))
+            for j, s in enumerate(self._samples):
+                if s[EPISODE] != episode:
+                    continue
+                k = s["_image"]
+                points, colors = scene_points(rgb[k], depth[k] / 1000.0, K, poses[k], cfg.bounds)
+                rng = np.random.default_rng([cfg.seed, zlib.crc32(Path(episode).name.encode()), s[FRAME]])
+                self._points[j] = subsample(points, colors, cfg.num_points, rng)[0]
 
     def __getitem__(self, i: int) -> dict[str, Any]:
         if not -len(self) <= i < len(self):

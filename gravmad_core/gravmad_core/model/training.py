@@ -29,10 +29,9 @@ from torch.utils.data import DataLoader, Dataset, default_collate
 from tqdm import tqdm
 
 from ..data import dataset as K
-from ..data import segments
 from ..data.augmentation import Augmentation
 from ..data.dataset import DatasetConfig, KeyposeDataset
-from ..data.segments import SegmentConfig, SegmentDataset
+from ..data.segments import PATH, SegmentConfig, SegmentDataset
 from ..fileio import atomic_write_bytes, recover_folder, remove_temp_files
 from ..geometry.rotations import rot6d_to_matrix
 from ..geometry.workspace import WorkspaceBounds
@@ -151,7 +150,7 @@ def model_config(cfg: TrainConfig) -> ModelConfig:
 
 def dataset_config(cfg: TrainConfig) -> DatasetConfig:
     """The samples a run trains and validates on."""
-    policy_cfg = preset(cfg.policy_preset, **cfg.policy)
+    policy_cfg = model_config(cfg)
     # The ablations without the cost or the gripper map change the GravMaps the data carry.
     gravmap_cfg = GravMapConfig(**{**cfg.gravmap, "maps": policy_cfg.gravmap_variant})
     return DatasetConfig(num_points=cfg.num_points, history=policy_cfg.proprio_history, gravmap=gravmap_cfg,
@@ -279,7 +278,7 @@ def validate_paths(policy: TrajectoryDiffuser, loader: DataLoader, steps: int) -
     for batch in loader:
         batch = _to_torch(batch)
         path = policy.predict_action(batch, steps=steps, generator=generator)["path"]
-        errors.append((path - batch[segments.PATH]).abs().amax(dim=(-1, -2)))
+        errors.append((path - batch[PATH]).abs().amax(dim=(-1, -2)))
     policy.train()
     err = torch.cat(errors)
     return {"val_path_err_rad": float(err.mean()), "val_path_lt_0.05rad": float((err < 0.05).float().mean())}
