@@ -181,6 +181,14 @@ def test_a_methods_own_joint_path_is_followed_only_where_it_is_free() -> None:
         midway = Obstacle("ball", "sphere", (0.04,), planner.checker.fk(coarse[1])[0])
         with pytest.raises(PlanningError, match="collides between its configurations 0 and 1"):
             planner.follow_path(np.asarray(HOME_Q), panda.FINGER_MAX, coarse, [midway])
+        # A path leaves the contact the last keypose made: what the start touches is allowed on the
+        # first segment only, so a path back into it later is refused.
+        at_start = Obstacle("ball", "sphere", (0.04,), planner.checker.fk(np.asarray(HOME_Q))[0])
+        trajectory = planner.follow_path(np.asarray(HOME_Q), panda.FINGER_MAX, coarse, [at_start])
+        assert np.allclose(trajectory.positions[-1], goal)
+        away = np.asarray(HOME_Q) - np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        with pytest.raises(PlanningError, match="collides between its configurations 1 and 2"):
+            planner.follow_path(np.asarray(HOME_Q), panda.FINGER_MAX, np.stack([HOME_Q, goal, HOME_Q, away]), [at_start])
         with pytest.raises(PlanningError, match="starts 0.200 rad from the arm"):
             planner.follow_path(np.asarray(HOME_Q) + 0.2, panda.FINGER_MAX, path, [])
         with pytest.raises(PlanningError, match="finite"):

@@ -106,12 +106,14 @@ class MotionPlanner:
         (checked every resolution_rad; its start as measured, pulled back within a joint limit as
         a plan's start is). A keypose may be a contact (a block set on the table, a cup in its
         holder): on the last segment, what the goal configuration itself touches is allowed, as
-        the expert's waypoints allow their contacts."""
-        q = self._check_config(self._clip_measured(path[0]), "start", allowed)
-        goal_contacts = self.checker.touching(path[-1])
+        the expert's waypoints allow their contacts; on the first, what the start touches, so
+        that the path leaves the contact the last keypose made."""
+        q = self._clip_measured(path[0])
+        start_contacts, goal_contacts = self.checker.touching(q), self.checker.touching(path[-1])
+        q = self._check_config(q, "start", {*allowed, *start_contacts})
         for k, qb in enumerate(path[1:], 1):
             n = max(1, math.ceil(float(np.linalg.norm(qb - q)) / self.config.resolution_rad))
-            here = {*allowed, *goal_contacts} if k == len(path) - 1 else allowed
+            here = {*allowed, *(start_contacts if k == 1 else ()), *(goal_contacts if k == len(path) - 1 else ())}
             for i in range(1, n + 1):
                 reason = self.checker.why_invalid(q + (qb - q) * (i / n), here)
                 if reason is not None:
