@@ -29,7 +29,9 @@ setup(
             "policy_node = gravmad_nodes.policy_node:main",
             "executor_node = gravmad_nodes.executor_node:main",
             "camera_pose_node = gravmad_nodes.camera_pose_node:main",
+            "recorder_node = gravmad_nodes.recorder_node:main",
             "gravmad-bringup = gravmad_nodes.bringup:main",
+            "gravmad-bag = gravmad_nodes.bags:main",
         ],
     },
 )

@@ -18,12 +18,20 @@ os.umask(_UMASK)
 _TEMP_SUFFIX = ".tmp"
 
 
+def temp_file_beside(path: str | os.PathLike) -> tuple[int, str]:
+    """A new temporary (fd, name) beside `path`, named as `remove_temp_files` knows them, with
+    the permissions a plain new file gets; rename it onto `path` once it is whole."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TEMP_SUFFIX)
+    os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600
+    return fd, tmp
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write `data` to `path` so that readers see the old file or the whole new one."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=_TEMP_SUFFIX)
+    fd, tmp = temp_file_beside(path)
     try:
-        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

@@ -40,6 +40,7 @@ NODES: dict[str, NodeSpec] = {
     "gravmap": NodeSpec("gravmad_nodes", "gravmad_nodes.gravmap_node", "gravmap.yaml"),
     "policy": NodeSpec("gravmad_nodes", "gravmad_nodes.policy_node", "policy.yaml"),
     "executor": NodeSpec("gravmad_nodes", "gravmad_nodes.executor_node", "executor.yaml"),
+    "recorder": NodeSpec("gravmad_nodes", "gravmad_nodes.recorder_node", "recorder.yaml"),
 }
 _PIPELINE = ["detector", "planner", "gravmap", "policy", "executor"]
 GRAPHS: dict[str, list[str]] = {
@@ -194,8 +195,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     episode.add_argument("--instruction", help="publish this on /task_instruction (default: the task's own)")
     episode.add_argument("--gif", default="runs/graph/front.gif", help="where to save the front camera's GIF")
     episode.add_argument("--episode-timeout", type=float, default=1800.0, help="seconds to wait for the result")
+    parser.add_argument("--record", metavar="FILE.mcap", help="also start the recorder: every topic into this new bag, "
+                                                             "closed when the graph stops (gravmad-bag info reads it)")
     args = parser.parse_args(argv)
     args.node_list = args.nodes.split(",") if args.nodes else GRAPHS[args.graph]
+    if args.record:
+        if Path(args.record).suffix != ".mcap" or Path(args.record).exists():
+            parser.error(f"--record {args.record!r}: expected a new .mcap file (a bag is never overwritten)")
+        args.node_list = ["recorder", *(n for n in args.node_list if n != "recorder")]  # first: it misses nothing
     unknown = [n for n in args.node_list if n not in NODES]
     if unknown:
         parser.error(f"unknown node(s) {unknown}; known: {sorted(NODES)}")
@@ -209,6 +216,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    for n in args.node_list}
     for node in args.node_list:  # first, so that -p can override it
         args.params[node][:0] = sim_time_params(node, args.node_list)
+    if args.record:
+        args.params["recorder"].append(f"output:={Path(args.record).resolve()}")
     if args.checkpoint:
         for node in {"policy", "gravmap"} & set(args.node_list):
             args.params[node].append(f"checkpoint:={Path(args.checkpoint).resolve()}")

@@ -55,6 +55,10 @@ class EpisodeClient:
         self._needed = [self.node.create_client(t, n) for t, n in ((Detect, "detect"), (Plan, "plan"),
                                                                     (MakeGravMap, "make_gravmap"))]
         self._execute = ActionClient(self.node, ExecuteKeypose, "execute_keypose", **ACTION_QOS_ARGS)
+        # The policy's own endpoint, made after its instruction subscription: another reader of
+        # /task_instruction (the recorder) must not pass for it, or the instruction goes out
+        # before the policy started, which then ignores it as a stale latched one.
+        self._policy = ActionClient(self.node, RunEpisode, "run_episode", **ACTION_QOS_ARGS)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._executor.spin, daemon=True)
@@ -84,8 +88,8 @@ class EpisodeClient:
             missing = [c.srv_name for c in clients if not c.service_is_ready()]
             if not self._execute.server_is_ready():
                 missing.append("execute_keypose")
-            if self._instruction.get_subscription_count() == 0:
-                missing.append("/task_instruction (the policy node)")
+            if not self._policy.server_is_ready():
+                missing.append("run_episode (the policy node)")
             if not missing:
                 return None
             time.sleep(0.2)
