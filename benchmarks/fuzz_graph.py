@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import importlib
 import json
 import os
 import platform
@@ -40,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from gravmad_core.fileio import atomic_write_bytes
+from gravmad_nodes.ros_types import interface_class
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
@@ -96,7 +96,7 @@ class Generator:
             return s[: int(bound.group(1))] if bound else s
         if type_str in INT_RANGES or type_str in ("boolean", "float", "double"):
             return self.number(type_str)
-        return self.message(message_class(type_str), depth + 1)
+        return self.message(interface_class(type_str), depth + 1)
 
     def message(self, cls, depth: int = 0):
         msg = cls()
@@ -121,18 +121,6 @@ def _leaves(msg, depth: int = 0):
             yield from _leaves(value, depth + 1)
         else:
             yield msg, name, type_str
-
-
-def message_class(type_str: str):
-    """'geometry_msgs/Point' or 'geometry_msgs/msg/Point' -> the Python class."""
-    parts = type_str.split("/")
-    return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[-1])
-
-
-def interface_class(type_str: str):
-    """'gravmad_interfaces/srv/Detect' -> the Python class (msg, srv or action)."""
-    pkg, kind, name = type_str.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 # -- inputs broken by construction, for the endpoints that can move the arm -------------------
