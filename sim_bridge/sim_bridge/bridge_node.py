@@ -7,8 +7,9 @@ waits on the world count simulated time: a loaded machine slows the simulation, 
 With real_time_factor 0 the world runs as fast as the graph consumes it: while anything moves it
 steps back to back (a motion costs its physics, not its duration), at rest one tick per control
 period of wall time, so that waits for the world and the nodes' computing time count as at 1x.
-On demand the cameras render at their rate in wall time and once the world comes to rest, and at
-rest their last render goes out again every tick with the tick's stamp (nothing in view moved).
+On demand the cameras render at their rate in simulated time (as many frames a simulated second
+as a camera gives), in wall time, and once the world comes to rest, and at rest their last render
+goes out again every tick with the tick's stamp (nothing in view moved).
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
@@ -210,6 +211,7 @@ class SimBridgeNode(Node):
         self._tick_count = 0  # ticks since the node started: the simulated clock
         self._moving_ticks = 0  # on demand: ticks left to step fast (SETTLE_TICKS after the last motion)
         self._last_frame_wall = 0.0  # on demand: time.monotonic() of the last render
+        self._last_frame_tick = 0  # on demand: the tick of the last render
         self._rest_frames: dict[str, CameraFrame] | None = None  # on demand: the last render at rest
 
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
@@ -278,19 +280,24 @@ class SimBridgeNode(Node):
     def on_demand_tick(self) -> None:
         """real_time_factor 0: ticks back to back while the world moves (up to FAST_SLICE_S of wall
         time a call, the fast timer calling again at once), else one per control period of wall
-        time; /clock and the joint state at the end of each call. The cameras render at their rate
-        in wall time (a render costs ten times a tick's physics) and on the first tick at rest; at
-        rest their last render goes out again every tick (nothing in view moved), so that a node
-        waiting for a fresh frame waits a tick, not a camera period."""
+        time; /clock and the joint state at the end of each call. The cameras render (a render
+        costs ten times a tick's physics) at their rate in simulated time, at most once a call:
+        a node waits for a fresh frame in simulated time, and at their rate in wall time only, a
+        world moving for long (an object that slides on) ran seconds of simulated time without
+        one (seen: "no complete camera frame ... within 2.0 s" in the main job). Also at their
+        rate in wall time, and on the first tick at rest; at rest their last render goes out
+        again every tick (nothing in view moved), so that a node waiting for a fresh frame waits
+        a tick, not a camera period."""
         now = time.monotonic()
         self._step_on_demand()
         while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S:
             self._step_on_demand()
         at_rest, frames = self._moving_ticks == 0, None
-        rendered = now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
-            (at_rest and self._rest_frames is None)  # the scene as the motion left it, at once
+        period = 1.0 / self.get_parameter("camera_rate_hz").value
+        rendered = now - self._last_frame_wall >= period or (self._tick_count - self._last_frame_tick) * CONTROL_DT \
+            >= period or (at_rest and self._rest_frames is None)  # the scene as the motion left it, at once
         if rendered:
-            self._last_frame_wall = now
+            self._last_frame_wall, self._last_frame_tick = now, self._tick_count
             frames = self.world.render(list(self._camera_pubs))
         elif at_rest:
             frames = self._rest_frames

@@ -19,7 +19,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from ros_helpers import call, get_result, wait_for, wait_future
@@ -197,6 +197,26 @@ def test_on_demand_the_world_steps_fast_while_the_arm_moves_and_in_real_time_at_
     # The camera renders every 2 s (camera_rate_hz 0.5): at most one render in the second. At rest
     # its frame goes out again every tick, each with its tick's stamp.
     assert len(seen) >= max(2, ticks // 2) and len(set(seen)) == len(seen), (len(seen), ticks)
+
+
+def test_on_demand_a_moving_world_renders_at_the_camera_rate_in_simulated_time(graph) -> None:
+    """Nodes wait for a fresh frame in simulated time: while the world steps fast, frames must come
+    as often in it as a camera sends them (at the rate in wall time only, seconds of simulated time
+    passed without one, and the policy's frame wait ran out)."""
+    bridge, action, _ = _arm(graph, 0.0)
+    bridge.set_parameters([Parameter("camera_rate_hz", value=5.0)])
+    stamps: list[int] = []
+    graph.node("frames").create_subscription(PoseStamped, "/camera/pose",
+                                             lambda m: stamps.append(Time.from_msg(m.header.stamp).nanoseconds),
+                                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
+    time.sleep(0.5)  # the subscription matched
+    ticks = bridge._tick_count
+    handle = wait_future(action.send_goal_async(_goal((0.45, 0.2, 0.25), gripper_open=0.0)), 10.0, "acceptance")
+    assert get_result(handle, 90.0, "the result").result.success
+    moving = sorted(t for t in set(stamps) if t >= ticks * CONTROL_DT * 1e9)
+    gaps = np.diff(moving) / 1e9
+    world_s = (bridge._tick_count - ticks) * CONTROL_DT
+    assert world_s > 2.0 and gaps.size and gaps.max() <= 1.0, (world_s, gaps.max(initial=0.0))
 
 
 def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> None:
