@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import shutil
 import statistics
 import sys
@@ -36,6 +37,7 @@ from gravmad_nodes.bags import BagWriter, summarize
 from gravmad_nodes.ros_types import typestore_for
 
 ROOT = Path(__file__).resolve().parent.parent
+RECORDER_CPU = re.compile(r"\(recorder CPU ([\d.]+) s\)")  # the recorder's last line, when it closes the bag
 
 
 def write_with_rosbags(messages: list, connections: dict, out: Path) -> Path:
@@ -89,12 +91,15 @@ def markdown(report: dict) -> str:
              f"`{report['command']}`", "", f"Machine: {m['nproc']} CPUs ({m['cpu']}), Python {m['python']}.", "",
              f"The main job (`{' '.join(report['job'])}`), {len(report['pairs'])} pairs of runs, alternating "
              "plain and `--record BAG`; episode s: the policy's own timing of the episode.", "",
-             "| pair | plain episode s | recorded episode s | plain success | recorded success |", "|---|---|---|---|---|"]
+             "recorder CPU s: the recorder process's CPU time, start-up to shutdown (the whole job's run).", "",
+             "| pair | plain episode s | recorded episode s | plain success | recorded success | recorder CPU s |",
+             "|---|---|---|---|---|---|"]
     for i, p in enumerate(report["pairs"], 1):
         lines.append(f"| {i} | {p['plain']['episode_s']} | {p['recorded']['episode_s']} | "
-                     f"{p['plain']['success']} | {p['recorded']['success']} |")
+                     f"{p['plain']['success']} | {p['recorded']['success']} | {p['recorded'].get('recorder_cpu_s')} |")
     lines += ["", f"Median episode: {report['plain_median_s']:.2f} s plain, {report['recorded_median_s']:.2f} s "
-                  f"recorded: **{report['overhead_percent']:+.1f}%** (target <= +10%).", "",
+                  f"recorded: **{report['overhead_percent']:+.1f}%** (target <= +10%); median of the pairs' "
+                  f"differences {report['paired_median_s']:+.2f} s.", "",
               f"## The bag of the last recorded run: {b['messages']} messages on {len(b['topics'])} topics, "
               f"{b['duration_s']:.1f} s of the graph's clock, {b['mb']:.1f} MB", "",
               "| topic | type | messages |", "|---|---|---|",
@@ -126,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                     (scratch / "bag.mcap").unlink(missing_ok=True)
                     cmd += ["--record", str(scratch / "bag.mcap")]
                 pair[kind] = one_run(cmd, ROOT, args.timeout, scratch / "runs.log")
+                if kind == "recorded":
+                    cpu = RECORDER_CPU.findall((scratch / "runs.log").read_text(errors="replace"))
+                    pair[kind]["recorder_cpu_s"] = float(cpu[-1]) if cpu else None
                 print(f"pair {i + 1} {kind}: {pair[kind]['episode_s']} s, success {pair[kind]['success']}", flush=True)
             pairs.append(pair)
         summary = summarize(scratch / "bag.mcap")
@@ -136,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
             "machine": {"cpu": cpu_model(), "nproc": os.cpu_count(), "python": platform.python_version()},
             "job": [Path(a).name if a.startswith("/") else a for a in job], "pairs": pairs,
             "plain_median_s": plain, "recorded_median_s": recorded, "overhead_percent": 100 * (recorded / plain - 1),
+            "paired_median_s": statistics.median(p["recorded"]["episode_s"] - p["plain"]["episode_s"] for p in pairs),
             "bag": {"messages": summary.messages, "duration_s": summary.duration_s, "mb": summary.size_bytes / 1e6,
                     "topics": {t: {"type": s.type, "count": s.count} for t, s in summary.topics.items()}},
             "writers": compare_writers(scratch / "bag.mcap", scratch / "writers"),

@@ -15,6 +15,7 @@ is reported once on ~/status, what was written is dropped, and the node keeps ru
 
 from __future__ import annotations
 
+import resource
 import sys
 from functools import partial
 from typing import Any
@@ -116,8 +117,9 @@ class RecorderNode(Node):
         if self._writer is not None:
             try:
                 path = self._writer.close()
-                print(f"bag {path}: {sum(self._writer.counts.values())} messages on {len(self._writer.counts)} topics",
-                      flush=True)
+                usage = resource.getrusage(resource.RUSAGE_SELF)
+                print(f"bag {path}: {sum(self._writer.counts.values())} messages on {len(self._writer.counts)} topics "
+                      f"(recorder CPU {usage.ru_utime + usage.ru_stime:.1f} s)", flush=True)
             except OSError as e:
                 self._writer.abort()
                 print(f"error: the bag could not be closed and is dropped: {e}", file=sys.stderr, flush=True)

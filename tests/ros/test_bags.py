@@ -204,7 +204,7 @@ def test_bringup_records_an_episode_of_the_graph(tmp_path) -> None:
         graph.close()
     assert run.returncode in (0, 1), out[-6000:]  # an untrained policy may fail the episode
     assert "[episode] success: " in out, out[-6000:]
-    written = re.search(r"\[recorder *\] bag .*: (\d+) messages on (\d+) topics", out)
+    written = re.search(r"\[recorder *\] bag .*: (\d+) messages on (\d+) topics \(recorder CPU [\d.]+ s\)", out)
     assert written, out[-6000:]
 
     summary = summarize(bag)
