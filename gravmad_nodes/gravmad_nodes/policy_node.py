@@ -76,7 +76,9 @@ SERVER_GONE_S = 2.0  # s without the action server in the graph: it is gone, not
 # registered (rclpy#1123): the result is asked for again after this long unanswered (the
 # server keeps it, so asking twice is harmless).
 ASK_AGAIN_S = 3.0
-_RANGES = {"service_timeout_s": (1.0, 300.0), "execute_timeout_s": (1.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE}
+MAX_STEPS = 1000  # keyposes an episode may take at most (the tasks' limits are under 30): 1e12 ran for ever
+_RANGES = {"service_timeout_s": (1.0, 300.0), "execute_timeout_s": (1.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE,
+           "max_steps": (0, MAX_STEPS)}
 
 
 @dataclass(eq=False)
@@ -118,7 +120,7 @@ class PolicyNode(Node):
         self.declare_parameter("execute_timeout_s", 120.0, described("one keypose's execution deadline"))
         self.declare_parameter("input_timeout_s", 2.0, described("s to wait for a fresh camera frame / joint state"))
         self.add_on_set_parameters_callback(self._validate_parameters)
-        check = self._validate_parameters([self.get_parameter(n) for n in ("seed", "max_steps", *_RANGES)])
+        check = self._validate_parameters([self.get_parameter(n) for n in ("seed", *_RANGES)])
         if not check.successful:
             raise ValueError(check.reason)
         checkpoint = self.get_parameter("checkpoint").value
@@ -159,7 +161,7 @@ class PolicyNode(Node):
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for param in params:
-            if param.name in ("seed", "max_steps") and param.value < (0 if param.name == "seed" else 1):
+            if param.name == "seed" and param.value < 0:
                 return SetParametersResult(successful=False, reason=f"{param.name} out of range: {param.value}")
         return check_ranges(params, _RANGES)
 
@@ -243,8 +245,9 @@ class PolicyNode(Node):
 
     def _episode(self, episode: Episode, timings: dict[str, list[float]]) -> EpisodeOutcome:
         """The request's checks and the simulated task's reset, then the core's episode loop."""
-        if episode.seed < 0 or episode.max_steps < 0:
-            raise EpisodeEnded(f"refused: seed and max_steps must be >= 0, got {episode.seed} and {episode.max_steps}")
+        if episode.seed < 0 or not 0 <= episode.max_steps <= MAX_STEPS:
+            raise EpisodeEnded(f"refused: seed must be >= 0 and max_steps in 0..{MAX_STEPS}, got {episode.seed} and "
+                               f"{episode.max_steps}")
         instruction, max_steps = episode.instruction, episode.max_steps or self.get_parameter("max_steps").value
         if episode.task:
             if instruction:  # refused before anything moves

@@ -195,9 +195,11 @@ def test_the_executor_refuses_time_limits_that_never_end(graph, name, value) -> 
 
 
 @pytest.mark.parametrize("name, value", [("service_timeout_s", 1e-300), ("execute_timeout_s", 0.5),
-                                         ("input_timeout_s", 1e-300), ("service_timeout_s", math.inf)])
+                                         ("input_timeout_s", 1e-300), ("service_timeout_s", math.inf),
+                                         ("max_steps", 10**12), ("max_steps", 0)])
 def test_the_policy_refuses_deadlines_too_short_or_endless(graph, name, value) -> None:
-    # The fuzzer's service_timeout_s = 1e-300 was accepted: the next episode failed at once.
+    # The fuzzer's service_timeout_s = 1e-300 was accepted: the next episode failed at once; its
+    # max_steps = 1e12 was accepted too: an episode that does not succeed would run for ever.
     from gravmad_nodes.policy_node import PolicyNode
 
     with pytest.raises(ValueError, match=f"{name} must be in"):
