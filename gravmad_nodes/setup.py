@@ -15,7 +15,7 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         ("share/" + package_name + "/rviz", glob("rviz/*.rviz")),
     ],
-    install_requires=["setuptools", "gravmad-core"],
+    install_requires=["setuptools", "gravmad-core", "mcap", "rosbags"],
     zip_safe=True,
     maintainer="GravMAD-ROS developers",
     maintainer_email="dev@gravmad-ros.org",

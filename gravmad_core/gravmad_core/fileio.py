@@ -57,9 +57,10 @@ def replace_folder(folder: str | os.PathLike, fill: Callable[[Path], None]) -> N
     try:
         os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700
         fill(tmp)
-        for f in tmp.iterdir():  # on disk before the rename makes them the current version
-            with open(f, "rb") as fh:
-                os.fsync(fh.fileno())
+        for f in tmp.rglob("*"):  # on disk before the rename makes them the current version
+            if f.is_file():
+                with open(f, "rb") as fh:
+                    os.fsync(fh.fileno())
         shutil.rmtree(old, ignore_errors=True)  # a kill during an earlier removal left part of it
         if folder.exists():
             os.replace(folder, old)

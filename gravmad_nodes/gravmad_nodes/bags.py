@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +28,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.metadata import dump_qos_v9
 
+from gravmad_core.command import run_command
 from gravmad_core.fileio import temp_file_beside
 
 from .ros_types import interface_class, typestore_for
@@ -190,23 +190,18 @@ def summarize(path: str | os.PathLike) -> BagSummary:
     return BagSummary(Path(path), Path(path).stat().st_size, topics)
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None) -> None:
     """gravmad-bag info BAG: what `ros2 bag info` tells (a ROS install's tool; not in the wheels)."""
     parser = argparse.ArgumentParser(prog="gravmad-bag", description="Look into a bag of the graph's traffic.")
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="topics, types, message counts, duration and size")
     info.add_argument("bag", help="an .mcap file (gravmad-bringup --record FILE.mcap)")
-    args = parser.parse_args(argv)
-    try:
-        print(summarize(args.bag).table())
-    except BagError as e:
-        print(f"gravmad-bag: error: {e}", file=sys.stderr)
-        return 1
-    return 0
+    info.set_defaults(func=lambda args: print(summarize(args.bag).table()))
+    run_command("gravmad-bag", parser.parse_args(argv), (BagError,))
 
 
 __all__ = ["BagError", "BagSummary", "BagWriter", "TopicSummary", "offered_qos_yaml", "read_messages", "summarize"]
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main()

@@ -11,7 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from gravmad_core.command import run_command
+from gravmad_core.data.dataset import source_paths
 from gravmad_core.data.episodes import FolderBusyError
+from gravmad_core.data.lerobot import CODEBASE_VERSION, export_lerobot
 from gravmad_core.fileio import write_gif
 
 from .collect import CollectConfig, CollectionError, collect
@@ -104,6 +106,12 @@ def cmd_scenes(args: argparse.Namespace) -> None:
     print(f"wrote {out}")
 
 
+def cmd_export(args: argparse.Namespace) -> None:
+    summary = export_lerobot(source_paths(args.sources), args.out)
+    print(f"wrote {args.out}: a LeRobot {CODEBASE_VERSION} dataset of {summary.episodes} episodes, {summary.frames} "
+          f"keyframes, {summary.tasks} tasks; features: {', '.join(summary.features)}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gravmad-sim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -138,6 +146,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--image-size", type=int, default=256)
     s.set_defaults(func=cmd_scenes)
+
+    e = sub.add_parser("export", help="write recorded demos as a LeRobot dataset (v3.0: parquet, AV1 video, meta)")
+    e.add_argument("sources", nargs="+", help="recording folders (gravmad-sim collect --out) or episode files")
+    e.add_argument("--format", choices=["lerobot"], default="lerobot")
+    e.add_argument("--out", required=True, help="the dataset folder to write (must not exist)")
+    e.set_defaults(func=cmd_export)
 
     add_plan_parser(sub)
     add_eval_parser(sub)

@@ -122,7 +122,7 @@ def test_damaged_bags_give_a_clear_error(tmp_path) -> None:
         BagWriter(tmp_path / "folder")
     info = subprocess.run([sys.executable, "-m", "gravmad_nodes.bags", "info", str(bag)], capture_output=True,
                           text=True, timeout=60)
-    assert info.returncode == 1 and info.stderr.startswith("gravmad-bag: error: cannot read bag")
+    assert info.returncode == 2 and info.stderr.startswith("gravmad-bag: error: cannot read bag")
     assert "Traceback" not in info.stderr
     other = BagWriter(tmp_path / "other.mcap")
     with pytest.raises(ValueError, match="no interface files of package 'no_such_pkg'"):
