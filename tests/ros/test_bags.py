@@ -238,6 +238,15 @@ def test_bringup_records_an_episode_of_the_graph(tmp_path) -> None:
                                       depth_to_metres(m))
     decoded = independent_decode(bag)
     assert {t: len(v) for t, v in decoded.items()} == {t: s.count for t, s in summary.topics.items()}
+    # Rerun reads it too: its ROS 2 decoders turn the camera into images and the GravMap into points.
+    rerun = str(Path(sys.executable).parent / "rerun")
+    subprocess.run([rerun, "mcap", "convert", str(bag), "-o", str(tmp_path / "episode.rrd")], check=True,
+                   capture_output=True, timeout=120)
+    chunks = subprocess.run([rerun, "rrd", "print", str(tmp_path / "episode.rrd")], check=True, capture_output=True,
+                            text=True, timeout=120).stdout.splitlines()
+    for entity, component in (("/gravmap/gravmap", "Points3D:positions"), ("/camera/color/image_raw", "Image:buffer"),
+                              ("/camera/aligned_depth_to_color/image_raw", "DepthImage:buffer")):
+        assert any(f" - {entity} - " in c and component in c for c in chunks), (entity, component)
 
 
 def test_a_recorder_on_the_instruction_topic_does_not_pass_for_the_policy(graph: Graph) -> None:
