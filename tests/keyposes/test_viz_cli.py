@@ -1,6 +1,11 @@
-"""`gravmad viz keyposes|gravmap`: PNGs from recorded episodes, one-line errors on bad input."""
+"""`gravmad viz keyposes|gravmap|rerun`: PNGs and Rerun recordings from recorded episodes, one-line
+errors on bad input."""
 
 from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +31,21 @@ def episode_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("viz") / "episode_00000.npz"
     write_episode(path, episode)
     return path, episode
+
+
+def test_viz_rerun_writes_a_recording_that_rerun_reads(episode_file, tmp_path):
+    path, episode = episode_file
+    main(["viz", "rerun", str(path), "--out", str(tmp_path / "episode.rrd")])
+    assert [p.name for p in tmp_path.iterdir()] == ["episode.rrd"]  # no temporary left
+    rerun = str(Path(sys.executable).parent / "rerun")
+    subprocess.run([rerun, "rrd", "verify", str(tmp_path / "episode.rrd")], check=True, capture_output=True, timeout=120)
+    chunks = subprocess.run([rerun, "rrd", "print", str(tmp_path / "episode.rrd")], check=True, capture_output=True,
+                            text=True, timeout=120).stdout
+    for entity, component in (("/world/front/rgb", "Image:buffer"), ("/world/front/depth", "DepthImage:buffer"),
+                              ("/world/front", "Pinhole:image_from_camera"), ("/world/keyposes", "Points3D:labels"),
+                              ("/world/path", "LineStrips3D:strips"), ("/world/hand", "Transform3D:translation"),
+                              ("/outcome", "TextLog:text")):
+        assert any(f" - {entity} - " in line and component in line for line in chunks.splitlines()), (entity, component)
 
 
 def test_viz_keyposes_and_gravmap_write_pngs(episode_file, tmp_path, capsys):

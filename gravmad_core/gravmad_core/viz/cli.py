@@ -1,4 +1,4 @@
-"""`gravmad viz keyposes|gravmap`: the command group of the viz package."""
+"""`gravmad viz keyposes|gravmap|rerun`: the command group of the viz package."""
 
 from __future__ import annotations
 
@@ -27,9 +27,17 @@ def cmd_gravmap(args: argparse.Namespace) -> None:
     print(f"wrote {out}")
 
 
+def cmd_rerun(args: argparse.Namespace) -> None:
+    from .rerun_episode import episode_to_rerun
+
+    out = args.out or f"{Path(args.episode).stem}.rrd"
+    episode_to_rerun(args.episode, out)
+    print(f"wrote {out} (open it with: rerun {out})")
+
+
 def add_viz_parser(subparsers: argparse._SubParsersAction) -> None:
     """Register `viz` and its subcommands on the `gravmad` parser's subparsers."""
-    viz = subparsers.add_parser("viz", help="pictures of keyposes, sub-goals and GravMaps (PNG)")
+    viz = subparsers.add_parser("viz", help="pictures of keyposes, sub-goals and GravMaps (PNG); Rerun recordings")
     sub = viz.add_subparsers(dest="viz_command", required=True)
     k = sub.add_parser("keyposes", help="timeline of gripper, touch and joint speed with keyposes and sub-goals")
     k.add_argument("episode", help="an episode file (episode_NNNNN.npz)")
@@ -41,3 +49,7 @@ def add_viz_parser(subparsers: argparse._SubParsersAction) -> None:
     g.add_argument("--maps", choices=("full", "no_cost", "no_gripper"), default="full", help="GravMap variant")
     g.add_argument("--out", help="PNG path (default: <episode>_gravmap_<keyframe>.png here)")
     g.set_defaults(func=cmd_gravmap)
+    r = sub.add_parser("rerun", help="a recorded episode as a Rerun recording: camera, depth, hand path, keyposes")
+    r.add_argument("episode", help="an episode file (episode_NNNNN.npz)")
+    r.add_argument("--out", help=".rrd path (default: <episode>.rrd here)")
+    r.set_defaults(func=cmd_rerun)
