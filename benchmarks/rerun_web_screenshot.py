@@ -18,7 +18,9 @@ import argparse
 import base64
 import io
 import json
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -102,15 +104,18 @@ def main(argv: list[str] | None = None) -> int:
     if not args.recording.is_file():
         parser.error(f"no recording {args.recording}")
     web, grpc, devtools = free_port(), free_port(), free_port()
+    # Own process groups, killed whole: .venv/bin/rerun is a wrapper whose child is the server (a
+    # kill of the wrapper alone left the server running, a core busy, for the next hour).
     server = subprocess.Popen([str(VENV_BIN / "rerun"), "--serve-web", "--web-viewer-port", str(web), "--port", str(grpc),
-                               str(args.recording)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                               str(args.recording)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
     browser = None
     try:
         wait_http(f"http://127.0.0.1:{web}/", 30.0)
         browser = subprocess.Popen([chromium, "--headless", "--no-sandbox", "--use-angle=swiftshader",
                                     "--enable-unsafe-swiftshader", f"--window-size={args.size}",
                                     f"--remote-debugging-port={devtools}", "--remote-allow-origins=*", "about:blank"],
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         page = DevTools(devtools, 30.0)
         source = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc}/relay", safe="")
         t0 = time.monotonic()
@@ -128,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for proc in (browser, server):
             if proc is not None:
-                proc.kill()
+                os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     png = io.BytesIO()
