@@ -13,7 +13,6 @@ import numpy as np
 from gravmad_core.command import run_command
 from gravmad_core.data.dataset import source_paths
 from gravmad_core.data.episodes import FolderBusyError
-from gravmad_core.data.lerobot import CODEBASE_VERSION, export_lerobot
 from gravmad_core.fileio import write_gif
 
 from .collect import CollectConfig, CollectionError, collect
@@ -107,6 +106,8 @@ def cmd_scenes(args: argparse.Namespace) -> None:
 
 
 def cmd_export(args: argparse.Namespace) -> None:
+    from gravmad_core.data.lerobot import CODEBASE_VERSION, export_lerobot  # pyarrow and PyAV: only here
+
     summary = export_lerobot(source_paths(args.sources), args.out)
     print(f"wrote {args.out}: a LeRobot {CODEBASE_VERSION} dataset of {summary.episodes} episodes, {summary.frames} "
           f"keyframes, {summary.tasks} tasks; features: {', '.join(summary.features)}")
