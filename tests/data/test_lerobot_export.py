@@ -75,7 +75,8 @@ def test_demos_export_to_a_lerobot_dataset_that_reads_back(demos, tmp_path) -> N
     assert np.abs(frames.astype(int) - original).mean() < 6.0  # AV1 at crf 30: lossy, close
     stats = json.loads((out / "meta" / "stats.json").read_text())
     assert np.asarray(stats[VIDEO_KEY]["mean"]).shape == (3, 1, 1)
-    assert stats["observation.state"]["count"] == [sum(lengths)]
+    assert stats["observation.state"]["count"] == [sum(lengths)] and len(stats["observation.state"]["mean"]) == 9
+    assert len(stats["observation.time_s"]["min"]) == len(stats["frame_index"]["max"]) == 1  # scalars as (1,)
     for r in readers:
         r.close()
 

@@ -70,9 +70,10 @@ def _episode_frames(reader: EpisodeReader) -> dict[str, np.ndarray]:
 
 
 def _stats(values: np.ndarray) -> dict[str, list]:
-    axes = tuple(i for i in range(values.ndim) if i != values.ndim - 1) if values.ndim > 1 else (0,)
-    return {"min": values.min(axis=axes).tolist(), "max": values.max(axis=axes).tolist(),
-            "mean": values.mean(axis=axes).tolist(), "std": values.std(axis=axes).tolist(), "count": [len(values)]}
+    """Per component over the frames; a scalar feature's as a list of one, as LeRobot keeps them."""
+    values = values.reshape(len(values), -1)
+    return {name: getattr(values, name)(axis=0).tolist() for name in ("min", "max", "mean", "std")} | \
+        {"count": [len(values)]}
 
 
 def _image_stats(images: np.ndarray) -> dict[str, list]:
