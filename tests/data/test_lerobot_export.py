@@ -4,6 +4,7 @@ against the format (the lerobot package pins its own torch and is not installed 
 from __future__ import annotations
 
 import json
+import os
 
 import av
 import numpy as np
@@ -72,7 +73,10 @@ def test_demos_export_to_a_lerobot_dataset_that_reads_back(demos, tmp_path) -> N
         frames = np.stack([f.to_ndarray(format="rgb24") for f in container.decode(video=0)])
     original = np.concatenate([r.image("front", "rgb") for r in readers])
     assert frames.shape == original.shape
-    assert np.abs(frames.astype(int) - original).mean() < 6.0  # AV1 at crf 30: lossy, close
+    assert np.abs(frames.astype(int) - original).mean() < 6.0  # H.264 at crf 23: lossy, close
+    # The encoder left this process's scheduling alone (SVT-AV1 run as root set it to real time, and
+    # every later thread and child process inherited it: a test suite starved).
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
     stats = json.loads((out / "meta" / "stats.json").read_text())
     assert np.asarray(stats[VIDEO_KEY]["mean"]).shape == (3, 1, 1)
     assert stats["observation.state"]["count"] == [sum(lengths)] and len(stats["observation.state"]["mean"]) == 9

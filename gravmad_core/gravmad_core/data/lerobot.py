@@ -9,8 +9,9 @@ and `observation.time_s` keeps each keyframe's time in the episode.
 
 Layout (huggingface/lerobot, CODEBASE_VERSION v3.0): meta/info.json, meta/stats.json,
 meta/tasks.parquet, meta/episodes/chunk-000/file-000.parquet, data/chunk-000/file-000.parquet,
-videos/<key>/chunk-000/file-000.mp4 (every episode's frames in one AV1 file, LeRobot's
-default codec, through PyAV). Written into a temporary folder and renamed: a dataset folder
+videos/<key>/chunk-000/file-000.mp4 (every episode's frames in one H.264 file through PyAV;
+LeRobot's default, SVT-AV1, sets its calling thread to real-time priority when run as root,
+which every thread and child process after it inherits: seen starving a whole test suite). Written into a temporary folder and renamed: a dataset folder
 is whole or absent.
 """
 
@@ -39,7 +40,7 @@ VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.m
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 JOINT_NAMES = [*(f"panda_joint{i}" for i in range(1, 8)), "panda_finger_joint1", "panda_finger_joint2"]
 POSE_NAMES = ["x", "y", "z", "qx", "qy", "qz", "qw", "gripper_open"]
-VIDEO = {"vcodec": "libsvtav1", "pix_fmt": "yuv420p", "g": 2, "crf": 30}  # LeRobot's encoding defaults
+VIDEO = {"vcodec": "libx264", "pix_fmt": "yuv420p", "g": 2, "crf": 23}  # h264: one of LeRobot's codecs
 
 
 class ExportError(ValueError):
@@ -85,7 +86,6 @@ def _image_stats(images: np.ndarray) -> dict[str, list]:
 
 def _write_video(path: Path, frames: np.ndarray) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1's errors only, not its banner of settings
     with av.open(str(path), "w") as container:
         stream = container.add_stream(VIDEO["vcodec"], rate=KEYFRAME_FPS)
         stream.width, stream.height = frames.shape[2], frames.shape[1]
@@ -139,7 +139,7 @@ def export_lerobot(episode_files: Sequence[str | os.PathLike], out: str | os.Pat
         **{key: {"dtype": "float32", "shape": [len(names)], "names": names} for key, names in vector_feature.items()},
         "observation.time_s": {"dtype": "float32", "shape": [1], "names": None},
         VIDEO_KEY: {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channels"],
-                    "info": {"video.height": h, "video.width": w, "video.codec": "av1",
+                    "info": {"video.height": h, "video.width": w, "video.codec": "h264",
                              "video.pix_fmt": VIDEO["pix_fmt"], "video.is_depth_map": False,
                              "video.fps": KEYFRAME_FPS, "video.channels": 3, "has_audio": False}},
         "timestamp": {"dtype": "float32", "shape": [1], "names": None},
