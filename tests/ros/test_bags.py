@@ -41,11 +41,13 @@ GRAPH_TOPICS = {  # what an episode of the simulated graph publishes, at the lea
 
 
 def independent_decode(bag: Path) -> dict[str, list]:
-    """Every message of the bag, decoded by mcap_ros2 from the file's schemas alone."""
+    """Every message of the bag by topic (a channel without messages too), decoded by mcap_ros2
+    from the file's schemas alone."""
     with open(bag, "rb") as f:
-        out: dict[str, list] = {}
-        for _, channel, _, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
-            out.setdefault(channel.topic, []).append(decoded)
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        out: dict[str, list] = {channel.topic: [] for channel in reader.get_summary().channels.values()}
+        for _, channel, _, decoded in reader.iter_decoded_messages():
+            out[channel.topic].append(decoded)
     return out
 
 
