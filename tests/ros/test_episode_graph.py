@@ -340,9 +340,10 @@ def test_policy_node_killed_and_restarted_mid_episode(procs, client) -> None:
     client.say(INSTRUCTION)
     wait_for(lambda: len(client.keyposes) > n_keyposes, 120.0, "the episode's first keypose")
     # Killed while it waits for the keypose's execution, not in the burst of messages it writes
-    # to this process right after the keypose: Fast DDS 2.14's shared-memory transport (forced by
-    # the LOCALHOST discovery range) can leave a reader's port unusable when its writer dies
-    # mid-write (eProsima/Fast-DDS#5053, #5469); once (CI) this process heard nothing after it.
+    # to this process right after the keypose. Once (CI) this process heard nothing of the
+    # restarted policy; suspected, not reproduced (25 kills of a writer mid-stream here): Fast
+    # DDS 2.14's shared-memory transport, which the LOCALHOST range forces, after a writer dies
+    # mid-write (eProsima/Fast-DDS#5053, #5469).
     time.sleep(0.5)
     procs.kill("policy")
     time.sleep(2.0)
