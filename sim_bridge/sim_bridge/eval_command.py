@@ -20,7 +20,7 @@ def _eval(args: argparse.Namespace) -> None:
     settings = EvalSettings(expand_tasks(args.tasks), episodes=args.episodes, seeds=args.seeds, workers=args.workers,
                             sampling_steps=args.sampling_steps,
                             foundation=FoundationSettings(args.detector, args.selector, args.planner, args.llm_config),
-                            gif_dir=args.gifs, floor_lift_m=args.floor_lift_m, ray_address=args.ray_address)
+                            gif_dir=args.gifs, rerun_dir=args.rerun, floor_lift_m=args.floor_lift_m, ray_address=args.ray_address)
     try:
         report = evaluate(args.checkpoint, settings, args.out, args.resume)
     except WorkerError as e:
@@ -56,6 +56,8 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--planner", choices=PLANNERS, default="offline")
     p.add_argument("--llm-config", metavar="YAML", help="LLM settings for --planner llm / --selector vlm")
     p.add_argument("--gifs", metavar="DIR", help="save a GIF of each task's first episode here")
+    p.add_argument("--rerun", metavar="DIR", help="save a Rerun recording (.rrd) of each task's first episode here: "
+                   "camera, scene cloud, sub-goals, GravMaps, keyposes, the hand's path, the outcome")
     p.add_argument("--out", metavar="DIR", help="write report.json, report.md and success.png here; each episode is "
                    "journaled there as it finishes")
     p.add_argument("--resume", action="store_true",

@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -42,7 +43,11 @@ from .tasks import TASK_GROUPS, Task, UnknownTaskError, make_task, task_class
 from .workers import connect_ray, worker_results
 from .world.world import CONTROL_DT, World
 
+if TYPE_CHECKING:
+    from gravmad_core.viz.rerun_live import EpisodeRecorder
+
 GIF_EVERY = 8  # control ticks between GIF frames (about 12 frames per simulated second)
+HAND_EVERY = 4  # control ticks between samples of the hand's path in a Rerun recording
 FIRST_SEED = 10_000  # the first episode of each task (seed set 0, episode 0)
 # After a keypose that moves the gripper, the fingers may go on closing for a few control
 # periods (a close reaches 11 mm per finger in the first): they are given up to this many,
@@ -158,12 +163,13 @@ class SimPorts:
 
 def run_episode(predictor: Policy, world: World, runner: ExpertRunner, task_name: str,
                 variation: int, seed: int, detector: Detector | None = None, planner: Planner | None = None,
-                on_tick: Callable[[], None] = lambda: None) -> EpisodeResult:
+                on_tick: Callable[[], None] = lambda: None, recorder: EpisodeRecorder | None = None) -> EpisodeResult:
     """One episode of `task_name` (variation, seed) driven by the policy (manual context and
     the offline planner unless given), the policy seeded with the episode's seed as the policy
     node seeds it; `on_tick` runs after each control period. A policy that takes oracle keyposes
     (ChainedDiffuser (Oracle)) is given the expert's, recorded on this world for the same task,
-    variation and seed before the episode starts (not in its times: the oracle is not the system's)."""
+    variation and seed before the episode starts (not in its times: the oracle is not the system's).
+    A ``recorder`` logs the episode through its ports (a Rerun recording, closed here)."""
     if isinstance(predictor, OracleGuided):
         try:
             predictor.set_oracle(oracle_keyposes(world, runner, task_name, variation, seed))
@@ -176,7 +182,14 @@ def run_episode(predictor: Policy, world: World, runner: ExpertRunner, task_name
     sim = SimPorts(task, runner, detector or ManualDetector(), on_tick)
     ports = EpisodePorts(perception=sim, context=sim, planner=planner or OfflinePlanner(), policy=predictor,
                          motion=sim, success=sim)
-    outcome = episode.run_episode(task.instruction, task.max_steps, seed, ports)
+    if recorder is None:
+        outcome = episode.run_episode(task.instruction, task.max_steps, seed, ports)
+    else:
+        outcome = None
+        try:
+            outcome = episode.run_episode(task.instruction, task.max_steps, seed, recorder.wrap(ports), recorder.on_stage)
+        finally:
+            recorder.close(outcome)
     return EpisodeResult(
         task_name, variation, seed, outcome.success, outcome.steps, outcome.reason,
         keypose_ms=[1000 * s for s in outcome.timings.get("policy", [])],
@@ -196,13 +209,14 @@ class EvalSettings:
     sampling_steps: int | None = None  # None: the policy's fast sampler; >= diffusion steps: DDPM
     foundation: FoundationSettings = FoundationSettings()
     gif_dir: str | None = None  # a GIF of the first episode of each task, when set
+    rerun_dir: str | None = None  # a Rerun recording (.rrd) of the first episode of each task, when set
     floor_lift_m: float = PlannerConfig.floor_lift_m  # how far a keypose too low may be lifted off the table
     ray_address: str | None = None  # run the episodes on this Ray cluster instead ('auto', 'host:port', 'ray://...')
 
     def __post_init__(self) -> None:
-        if self.ray_address is not None and (self.workers != 1 or self.gif_dir):
-            raise ValueError("on a Ray cluster its CPUs decide the workers (no --workers), and GIFs would be "
-                             "written on the workers' machines (no --gifs)")
+        if self.ray_address is not None and (self.workers != 1 or self.gif_dir or self.rerun_dir):
+            raise ValueError("on a Ray cluster its CPUs decide the workers (no --workers), and GIFs and recordings "
+                             "would be written on the workers' machines (no --gifs, no --rerun)")
         if not self.tasks:
             raise ValueError("name at least one task")
         for t in self.tasks:
@@ -230,22 +244,32 @@ class _Rig:
         self.detector, self.planner = build_foundation(settings.foundation)
         self.label = label
         self.gif_dir = Path(settings.gif_dir) if settings.gif_dir else None
+        self.rerun_dir = Path(settings.rerun_dir) if settings.rerun_dir else None
 
     def episode(self, job: tuple[str, int, int]) -> EpisodeResult:
         task, variation, seed = job
         frames: list[np.ndarray] = []
         ticks = [0]
         record = self.gif_dir is not None and seed == FIRST_SEED
+        name = f"{self.label}_{task}_v{variation}_s{seed}"
+        recorder = None
+        if self.rerun_dir is not None and seed == FIRST_SEED:
+            from gravmad_core.viz.rerun_live import EpisodeRecorder  # rerun loads only when recording
+
+            self.rerun_dir.mkdir(parents=True, exist_ok=True)
+            recorder = EpisodeRecorder(self.rerun_dir / f"{name}.rrd", name, getattr(self.predictor, "generator", None))
 
         def grab() -> None:
             ticks[0] += 1
             if record and ticks[0] % GIF_EVERY == 0:
                 frames.append(self.world.render(["front"])["front"].rgb)
+            if recorder is not None and ticks[0] % HAND_EVERY == 0:
+                recorder.hand(self.world.robot.state().ee_position, self.world.time)
 
         result = run_episode(self.predictor, self.world, self.runner, task, variation, seed, self.detector,
-                             self.planner, grab)
+                             self.planner, grab, recorder)
         if record and frames:
-            write_gif(self.gif_dir / f"{self.label}_{task}_v{variation}_s{seed}.gif", frames, frame_ms=80)
+            write_gif(self.gif_dir / f"{name}.gif", frames, frame_ms=80)
         return result
 
 
