@@ -12,3 +12,4 @@
     service_timeout_s: 30.0           # wall s: detect, plan, GravMap and reset answers
     execute_timeout_s: 120.0          # wall s: one keypose's execution (the executor bounds its own waits)
     input_timeout_s: 2.0              # s (node clock: simulated in simulation) waiting for a fresh camera frame / joint state
+    record_dir: ""                    # a folder: each episode's traffic into a bag of its own there (a real robot's --record)

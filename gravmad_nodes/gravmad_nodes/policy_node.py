@@ -22,12 +22,15 @@ heavy, and the service and action calls it makes are answered through the execut
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -119,6 +122,8 @@ class PolicyNode(Node):
         self.declare_parameter("service_timeout_s", 30.0, described("detect, plan, GravMap, reset: answer deadline"))
         self.declare_parameter("execute_timeout_s", 120.0, described("one keypose's execution deadline"))
         self.declare_parameter("input_timeout_s", 2.0, described("s to wait for a fresh camera frame / joint state"))
+        self.declare_parameter("record_dir", "", described(
+            "a folder: each episode's traffic (every visible topic) into a bag of its own there; '' = none", True))
         self.add_on_set_parameters_callback(self._validate_parameters)
         check = self._validate_parameters([self.get_parameter(n) for n in ("seed", *_RANGES)])
         if not check.successful:
@@ -151,6 +156,7 @@ class PolicyNode(Node):
                                     cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=calls,
                                     **ACTION_QOS_ARGS)
 
+        self._recorded = 0  # episodes recorded so far: numbers the bags
         self._queue: deque[Episode] = deque()
         self._current: Episode | None = None
         self._cond = threading.Condition()
@@ -231,7 +237,8 @@ class PolicyNode(Node):
         try:
             if episode.stop_reason is not None:
                 raise EpisodeEnded(f"{episode.stop_reason} before it started")
-            outcome = self._episode(episode, timings)
+            with self._recording(episode):
+                outcome = self._episode(episode, timings)
             result.success, result.message, result.steps = outcome.success, outcome.reason, outcome.steps
             timings.update(outcome.timings)
         except EpisodeEnded as e:
@@ -242,6 +249,40 @@ class PolicyNode(Node):
         result.duration_s = time.monotonic() - start
         result.timings = [StageTiming(stage=s, seconds=sum(v), count=len(v)) for s, v in timings.items()]
         return result
+
+    @contextmanager
+    def _recording(self, episode: Episode) -> Iterator[None]:
+        """With record_dir set: a recorder node in this process, on this node's executor, writes
+        every topic into <record_dir>/<date-time>-<number>-<task>.mcap while the episode runs.
+        A bag that cannot be written is reported once; the episode runs all the same."""
+        folder = self.get_parameter("record_dir").value
+        if not folder:
+            yield
+            return
+        from .recorder_node import RecorderNode  # mcap and rosbags load only when recording
+
+        self._recorded += 1
+        task = episode.task if re.fullmatch(r"[a-z0-9_]{1,64}", episode.task) else "instruction"
+        bag = Path(folder) / f"{time.strftime('%Y%m%d-%H%M%S')}-{self._recorded:04d}-{task}.mcap"
+        try:
+            bag.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            self._report(f"error: episode not recorded: {e}")
+            yield
+            return
+        recorder = RecorderNode("policy_recorder", context=self.context,
+                                parameter_overrides=[Parameter("output", value=str(bag))])
+        self.executor.add_node(recorder)
+        try:
+            yield
+        finally:
+            self.executor.remove_node(recorder)
+            line = recorder.close_bag()
+            recorder.destroy_node()
+            if recorder.failure:
+                self._report(f"error: episode not recorded: {recorder.failure}")
+            elif line:
+                self._report(f"recorded the episode: {line}")
 
     def _episode(self, episode: Episode, timings: dict[str, list[float]]) -> EpisodeOutcome:
         """The request's checks and the simulated task's reset, then the core's episode loop."""

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import resource
 import sys
+import threading
 from functools import partial
 from typing import Any
 
@@ -50,9 +51,10 @@ def hidden(topic: str) -> bool:
 class RecorderNode(Node):
     """Writes every visible topic's messages into the bag ``output``."""
 
-    def __init__(self, **node_kwargs: Any) -> None:
-        """``node_kwargs`` go to rclpy's Node (context, parameter_overrides: tests use them)."""
-        super().__init__("recorder", **node_kwargs)
+    def __init__(self, node_name: str = "recorder", **node_kwargs: Any) -> None:
+        """``node_kwargs`` go to rclpy's Node (context, parameter_overrides: tests and the policy
+        node's per-episode bags use them)."""
+        super().__init__(node_name, **node_kwargs)
         self.declare_parameter("output", "", ParameterDescriptor(
             read_only=True, description="the bag to write, FILE.mcap (must not exist)"))
         self.declare_parameter("discovery_period_s", 0.5, ParameterDescriptor(
@@ -64,12 +66,15 @@ class RecorderNode(Node):
         if not output:
             raise ValueError("output: the bag to write (FILE.mcap) is required")
         self._report = StatusReporter(self)
+        self._lock = threading.Lock()  # a message callback may still run while the node is destroyed
         self._writer: BagWriter | None = None
         self._skipped: set[str] = set()
+        self.failure = ""  # why the bag is not (or no longer) being written, once it is not
         try:
             self._writer = BagWriter(output)
         except (BagError, OSError) as e:
-            self._report(f"error: not recording: {e}")
+            self.failure = f"not recording: {e}"
+            self._report(f"error: {self.failure}")
         self._recorded: dict[str, Any] = {}
         self._timer = self.create_timer(self.get_parameter("discovery_period_s").value, self.discover)
         if self._writer is not None:
@@ -90,7 +95,10 @@ class RecorderNode(Node):
                 if len(types) != 1:
                     raise ValueError(f"{len(types)} types on one topic: {types}")
                 msg_type = interface_class(types[0])
-                self._writer.add_topic(topic, types[0], offered)
+                with self._lock:
+                    if self._writer is None:  # closed meanwhile
+                        return
+                    self._writer.add_topic(topic, types[0], offered)
             except ValueError as e:
                 self._skipped.add(topic)
                 self._report(f"error: not recording {topic}: {e}")
@@ -99,31 +107,44 @@ class RecorderNode(Node):
                 msg_type, topic, partial(self.on_message, topic), subscription_qos(offered), raw=True)
 
     def on_message(self, topic: str, data: bytes) -> None:
-        if self._writer is None:
-            return
-        try:
-            self._writer.write(topic, self.get_clock().now().nanoseconds, data)
-        except OSError as e:  # a full disk, a folder gone: once, then no more recording
-            self._writer.abort()
-            self._writer = None
-            self._report(f"error: recording stopped, the bag is dropped: {e}")
+        with self._lock:
+            if self._writer is None:
+                return
+            try:
+                self._writer.write(topic, self.get_clock().now().nanoseconds, data)
+                return
+            except OSError as e:  # a full disk, a folder gone: once, then no more recording
+                self._writer.abort()
+                self._writer = None
+                self.failure = f"recording stopped, the bag is dropped: {e}"
+        self._report(f"error: {self.failure}")
 
     @property
     def counts(self) -> dict[str, int]:
         return dict(self._writer.counts) if self._writer is not None else {}
 
+    def close_bag(self) -> str:
+        """Close the bag and put it in place (once; later calls do nothing): what was written, as a
+        line ('' when nothing is recorded), starting with 'error:' when the bag is dropped."""
+        with self._lock:
+            writer, self._writer = self._writer, None
+        if writer is None:
+            return ""
+        try:
+            path = writer.close()
+        except OSError as e:
+            writer.abort()
+            return f"error: the bag could not be closed and is dropped: {e}"
+        return f"bag {path}: {sum(writer.counts.values())} messages on {len(writer.counts)} topics"
+
     def destroy_node(self) -> None:
         # Printed, not logged: after Ctrl-C the context is gone, and /rosout with it.
-        if self._writer is not None:
-            try:
-                path = self._writer.close()
-                usage = resource.getrusage(resource.RUSAGE_SELF)
-                print(f"bag {path}: {sum(self._writer.counts.values())} messages on {len(self._writer.counts)} topics "
-                      f"(recorder CPU {usage.ru_utime + usage.ru_stime:.1f} s)", flush=True)
-            except OSError as e:
-                self._writer.abort()
-                print(f"error: the bag could not be closed and is dropped: {e}", file=sys.stderr, flush=True)
-            self._writer = None
+        line = self.close_bag()
+        if line.startswith("error:"):
+            print(line, file=sys.stderr, flush=True)
+        elif line:
+            usage = resource.getrusage(resource.RUSAGE_SELF)
+            print(f"{line} (recorder CPU {usage.ru_utime + usage.ru_stime:.1f} s)", flush=True)
         super().destroy_node()
 
 

@@ -179,7 +179,8 @@ def test_a_bag_that_cannot_be_written_is_reported_once_and_the_recorder_keeps_ru
 
 def test_bringup_records_an_episode_of_the_graph(tmp_path) -> None:
     """`gravmad-bringup --record BAG --task ...`: the bag holds every topic of the episode; the GravMaps
-    and depth frames the test saw decode from it to the same arrays; stamps and counts agree."""
+    and depth frames the test saw decode from it to the same arrays; stamps and counts agree. The
+    policy's own per-episode bag (its record_dir parameter, a real robot's recording) holds it too."""
     checkpoint = make_tiny_checkpoint(tmp_path / "tiny")
     bag = tmp_path / "episode.mcap"
     graph = Graph()
@@ -194,7 +195,8 @@ def test_bringup_records_an_episode_of_the_graph(tmp_path) -> None:
         run = subprocess.Popen(
             [sys.executable, "-m", "gravmad_nodes.bringup", "--graph", "sim", "--checkpoint", checkpoint,
              "--task", "push_button_light", "--seed", "3", "-p", "policy:max_steps:=2", "-p",
-             "policy:sampling_steps:=2", "--record", str(bag), "--gif", str(tmp_path / "front.gif")],
+             "policy:sampling_steps:=2", "-p", f"policy:record_dir:={tmp_path / 'episodes'}", "--record", str(bag),
+             "--gif", str(tmp_path / "front.gif")],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
         try:
             out, _ = run.communicate(timeout=600)
@@ -240,6 +242,14 @@ def test_bringup_records_an_episode_of_the_graph(tmp_path) -> None:
                                       depth_to_metres(m))
     decoded = independent_decode(bag)
     assert {t: len(v) for t, v in decoded.items()} == {t: s.count for t, s in summary.topics.items()}
+    (episode_bag,) = (tmp_path / "episodes").iterdir()
+    # The episode client resets the task itself and then sends the instruction: no task in the name.
+    assert re.fullmatch(r"\d{8}-\d{6}-0001-instruction\.mcap", episode_bag.name), episode_bag.name
+    assert re.search(r"\[policy\].*recorded the episode: bag .*: \d+ messages on \d+ topics", out), out[-6000:]
+    own = summarize(episode_bag)
+    assert {"/policy/keypose", "/gravmap/gravmap", "/camera/aligned_depth_to_color/image_raw", "/joint_states",
+            "/detector/context", "/policy/status"} <= set(own.topics), sorted(own.topics)
+    assert own.topics["/policy/keypose"].count == summary.topics["/policy/keypose"].count >= 1
     # Rerun reads it too: its ROS 2 decoders turn the camera into images and the GravMap into points.
     rerun = str(Path(sys.executable).parent / "rerun")
     subprocess.run([rerun, "mcap", "convert", str(bag), "-o", str(tmp_path / "episode.rrd")], check=True,

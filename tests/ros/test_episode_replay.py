@@ -23,10 +23,10 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionClient, ActionServer
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from ros_helpers import get_result, wait_for, wait_future
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 
 from gravmad_core import episode
 from gravmad_core.episode import EpisodePorts, MotionResult, RobotState
@@ -271,11 +271,17 @@ def recordings() -> list[Recording]:
         runner.close()
 
 
-def test_the_in_process_ports_and_the_graph_ports_make_the_same_calls(graph, recordings) -> None:
+def test_the_in_process_ports_and_the_graph_ports_make_the_same_calls(graph, recordings, tmp_path) -> None:
+    """... and a record_dir that cannot be made (under a file) changes nothing but a status line."""
     replay = Replay(graph.node("replay_world"))
+    (tmp_path / "a_file").write_text("")
     graph.add(PolicyNode(context=graph.context, parameter_overrides=[
         Parameter("checkpoint", value=CHECKPOINT), Parameter("sampling_steps", value=SAMPLING_STEPS),
-        Parameter("input_timeout_s", value=30.0)]))
+        Parameter("input_timeout_s", value=30.0), Parameter("record_dir", value=str(tmp_path / "a_file" / "bags"))]))
+    status: list[str] = []
+    graph.node("replay_status").create_subscription(String, "/policy/status", lambda m: status.append(m.data),
+                                                    QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
+                                                               durability=DurabilityPolicy.TRANSIENT_LOCAL))
     client = ActionClient(graph.node("replay_client"), RunEpisode, "run_episode")
     wait_for(client.server_is_ready, 60.0, "the policy node's run_episode")
     for rec in recordings:
@@ -291,3 +297,5 @@ def test_the_in_process_ports_and_the_graph_ports_make_the_same_calls(graph, rec
         assert same_calls(replay.calls, rec.calls), (replay.calls, rec.calls)
         stages = {t.stage: t.count for t in result.timings}
         assert stages["policy"] == stages["gravmap"] == rec.outcome.steps
+    wait_for(lambda: sum("error: episode not recorded" in s for s in status) == len(recordings), 10.0,
+             f"one 'not recorded' status an episode: {status}")
