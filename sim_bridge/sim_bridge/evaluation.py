@@ -169,26 +169,28 @@ def run_episode(predictor: Policy, world: World, runner: ExpertRunner, task_name
     node seeds it; `on_tick` runs after each control period. A policy that takes oracle keyposes
     (ChainedDiffuser (Oracle)) is given the expert's, recorded on this world for the same task,
     variation and seed before the episode starts (not in its times: the oracle is not the system's).
-    A ``recorder`` logs the episode through its ports (a Rerun recording, closed here)."""
-    if isinstance(predictor, OracleGuided):
-        try:
-            predictor.set_oracle(oracle_keyposes(world, runner, task_name, variation, seed))
-        except ExpertFailed as e:
-            return EpisodeResult(task_name, variation, seed, False, 0, f"no oracle: {e}")
-    start = time.perf_counter()
-    refusals_before = world.limit_refusals
-    task = make_task(task_name, world, variation, seed)
-    reset_s = time.perf_counter() - start
-    sim = SimPorts(task, runner, detector or ManualDetector(), on_tick)
-    ports = EpisodePorts(perception=sim, context=sim, planner=planner or OfflinePlanner(), policy=predictor,
-                         motion=sim, success=sim)
-    if recorder is None:
-        outcome = episode.run_episode(task.instruction, task.max_steps, seed, ports)
-    else:
-        outcome = None
-        try:
+    A ``recorder`` logs the episode through its ports (a Rerun recording, closed here; none is
+    kept of an episode that does not run)."""
+    outcome = None
+    try:
+        if isinstance(predictor, OracleGuided):
+            try:
+                predictor.set_oracle(oracle_keyposes(world, runner, task_name, variation, seed))
+            except ExpertFailed as e:
+                return EpisodeResult(task_name, variation, seed, False, 0, f"no oracle: {e}")
+        start = time.perf_counter()
+        refusals_before = world.limit_refusals
+        task = make_task(task_name, world, variation, seed)
+        reset_s = time.perf_counter() - start
+        sim = SimPorts(task, runner, detector or ManualDetector(), on_tick)
+        ports = EpisodePorts(perception=sim, context=sim, planner=planner or OfflinePlanner(), policy=predictor,
+                             motion=sim, success=sim)
+        if recorder is None:
+            outcome = episode.run_episode(task.instruction, task.max_steps, seed, ports)
+        else:
             outcome = episode.run_episode(task.instruction, task.max_steps, seed, recorder.wrap(ports), recorder.on_stage)
-        finally:
+    finally:
+        if recorder is not None:
             recorder.close(outcome)
     return EpisodeResult(
         task_name, variation, seed, outcome.success, outcome.steps, outcome.reason,

@@ -75,17 +75,20 @@ class EpisodeRecorder:
 
     def close(self, outcome: EpisodeOutcome | None) -> Path | None:
         """End the recording: the executed path and the outcome logged, the file renamed into
-        place; None (the temporary removed) when there is no outcome (the episode raised)."""
+        place; None (the temporary removed) when there is no outcome (the episode did not run,
+        or raised)."""
         try:
-            if outcome is None:
-                return None
-            if len(self._path) > 1:
-                self.rec.log("world/executed_path", rr.LineStrips3D([np.stack(self._path)], colors=[[255, 255, 255]]),
-                             static=True)
-            self.rec.log("outcome", rr.TextLog(f"success {outcome.success}: {outcome.reason} ({outcome.steps} keyposes)",
-                                               level="INFO" if outcome.success else "WARN"))
+            if outcome is not None:
+                if len(self._path) > 1:
+                    self.rec.log("world/executed_path",
+                                 rr.LineStrips3D([np.stack(self._path)], colors=[[255, 255, 255]]), static=True)
+                self.rec.log("outcome", rr.TextLog(f"success {outcome.success}: {outcome.reason} "
+                                                   f"({outcome.steps} keyposes)",
+                                                   level="INFO" if outcome.success else "WARN"))
             self.rec.flush()
             self.rec.disconnect()
+            if outcome is None:
+                return None
             os.replace(self._tmp, self.out)
             return self.out
         finally:
