@@ -25,6 +25,19 @@ def stop_executor(executor: Executor, timeout_sec: float = CALLBACK_GRACE_S) -> 
     multi-threaded executor publish through a destroyed handle ("cannot use Destroyable because
     destruction was requested", printed at exit) or could block ``destroy_node`` behind it."""
     executor.shutdown(timeout_sec=0)
+    pool = getattr(executor, "_executor", None)  # a MultiThreadedExecutor's thread pool
+    if pool is not None:
+        # Callbacks queued but not started would run on the node's destroyed handles: rclpy keeps
+        # the InvalidHandle in their task and prints it at exit ("The following exception was never
+        # retrieved: cannot use Destroyable ...", seen at some stops of the graph). They are dropped,
+        # and their tasks cancelled (which closes their coroutines, else "never awaited" at exit).
+        pool.shutdown(wait=False, cancel_futures=True)
+        for task in list(executor._futures):
+            if not task.done() and not task.executing():
+                try:
+                    task.cancel()
+                except ValueError:  # it started meanwhile: it runs to its end
+                    pass
     return executor._work_tracker.wait(timeout_sec)  # the wait shutdown means to do
 
 

@@ -105,3 +105,55 @@ def test_stop_executor_waits_for_a_running_callback_before_the_node_goes(graph) 
     timer = node.create_timer(0.01, on_tick)
     assert started.wait(10.0)
     assert stop_executor(graph.executor, 5.0) and ended.is_set()
+
+
+QUEUED_CALLBACKS = textwrap.dedent("""
+    import gc, threading, time
+    import rclpy
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.executors import MultiThreadedExecutor
+    from gravmad_nodes.node_main import stop_executor
+
+    rclpy.init()
+    node = rclpy.create_node("queued_probe")
+    group = ReentrantCallbackGroup()
+    busy = threading.Event()
+
+    def slow() -> None:
+        busy.set()
+        time.sleep(0.3)
+
+    node.create_timer(0.001, slow, callback_group=group)
+    for _ in range(8):
+        node.create_timer(0.001, lambda: None, callback_group=group)
+    executor = MultiThreadedExecutor(num_threads=1)  # one worker, busy: the other callbacks queue
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.01)
+
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    busy.wait(10.0)
+    time.sleep(0.1)
+    stop.set()
+    spinner.join()
+    stop_executor(executor, 5.0)
+    node.destroy_node()
+    time.sleep(0.5)  # a queued callback that still runs does so now, on destroyed handles
+    gc.collect()
+    rclpy.try_shutdown()
+    print("done", flush=True)
+""")
+
+
+def test_callbacks_still_queued_when_the_executor_stops_never_run_on_destroyed_handles() -> None:
+    """A MultiThreadedExecutor's callbacks queued behind a busy worker ran after the node was
+    destroyed: each printed "The following exception was never retrieved: cannot use Destroyable
+    because destruction was requested" at exit (9 here before stop_executor dropped them)."""
+    proc = subprocess.run([sys.executable, "-W", "ignore::UserWarning", "-c", QUEUED_CALLBACKS], capture_output=True,
+                          text=True, timeout=60, env=os.environ)
+    assert proc.returncode == 0 and proc.stdout.strip() == "done", proc.stdout + proc.stderr
+    assert "never retrieved" not in proc.stderr and "never awaited" not in proc.stderr, proc.stderr
