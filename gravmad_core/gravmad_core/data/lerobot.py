@@ -11,8 +11,8 @@ Layout (huggingface/lerobot, CODEBASE_VERSION v3.0): meta/info.json, meta/stats.
 meta/tasks.parquet, meta/episodes/chunk-000/file-000.parquet, data/chunk-000/file-000.parquet,
 videos/<key>/chunk-000/file-000.mp4 (every episode's frames in one H.264 file through PyAV;
 LeRobot's default, SVT-AV1, sets its calling thread to real-time priority when run as root,
-which every thread and child process after it inherits: seen starving a whole test suite). Written into a temporary folder and renamed: a dataset folder
-is whole or absent.
+which every thread and child process after it inherits: seen starving a whole test suite).
+Written into a temporary folder and renamed: a dataset folder is whole or absent.
 """
 
 from __future__ import annotations

@@ -20,6 +20,15 @@ from ..fileio import temp_file_beside
 from ..keyposes import segment_episode
 
 
+def log_camera(rec: rr.RecordingStream, entity: str, K: np.ndarray, T_base_cam: np.ndarray, rgb: np.ndarray) -> None:
+    """A camera at ``entity``: its optical frame's pose in the base frame, its pinhole (x right,
+    y down, z forward) and its colour image at ``entity``/rgb."""
+    rec.log(entity, rr.Transform3D(translation=T_base_cam[:3, 3], mat3x3=T_base_cam[:3, :3]))
+    rec.log(entity, rr.Pinhole(image_from_camera=K, resolution=[rgb.shape[1], rgb.shape[0]],
+                               camera_xyz=rr.ViewCoordinates.RDF))
+    rec.log(f"{entity}/rgb", rr.Image(rgb))
+
+
 def episode_to_rerun(episode: str | os.PathLike, out: str | os.PathLike) -> Path:
     """Write the Rerun recording of an episode file; its path."""
     out = Path(out)
@@ -50,12 +59,8 @@ def episode_to_rerun(episode: str | os.PathLike, out: str | os.PathLike) -> Path
             rec.set_time("step", sequence=int(t))
             rec.set_time("time", duration=float(low["time"][t]))
             for name, data in cameras.items():
-                spec, pose = meta["cameras"][name], data["T_base_cam"][i]
-                rec.log(f"world/{name}", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
-                rec.log(f"world/{name}", rr.Pinhole(image_from_camera=np.asarray(spec["K"]),
-                                                    resolution=[spec["width"], spec["height"]],
-                                                    camera_xyz=rr.ViewCoordinates.RDF))
-                rec.log(f"world/{name}/rgb", rr.Image(data["rgb"][i]))
+                log_camera(rec, f"world/{name}", np.asarray(meta["cameras"][name]["K"]), data["T_base_cam"][i],
+                           data["rgb"][i])
                 rec.log(f"world/{name}/depth", rr.DepthImage(data["depth_mm"][i], meter=1000.0))
         rec.log("outcome", rr.TextLog(f"{meta['task']} variation {meta['variation']} seed {meta['seed']}: "
                                       f"{meta['instruction']!r}, success {meta['success']}"))
@@ -68,4 +73,4 @@ def episode_to_rerun(episode: str | os.PathLike, out: str | os.PathLike) -> Path
     return out
 
 
-__all__ = ["episode_to_rerun"]
+__all__ = ["episode_to_rerun", "log_camera"]

@@ -29,6 +29,7 @@ from ..fileio import temp_file_beside
 from ..foundation.context import CameraView, Plan, SceneContext, SubGoal
 from ..geometry.pointcloud import depth_to_points
 from ..gravmap import COLUMNS, GravMapGenerator
+from .rerun_episode import log_camera
 
 GRIPPER_AXIS_M = 0.06  # length of a keypose frame's axes in the viewer
 _COST, _GRIPPER = COLUMNS.index("cost"), COLUMNS.index("gripper")
@@ -51,7 +52,7 @@ class EpisodeRecorder:
         self.rec = rr.RecordingStream("gravmad", recording_id=recording_id)
         self.rec.save(self._tmp)
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        self._view: CameraView | None = None
+        self._points: np.ndarray | None = None  # (H, W, 3) of the last observation, NaN without depth
         self._path: list[np.ndarray] = []
         self._keyposes = 0
 
@@ -96,13 +97,9 @@ class EpisodeRecorder:
 
     # -- what the wrapped ports log -------------------------------------------------------
     def _log_view(self, view: CameraView, robot: RobotState) -> None:
-        self._view = view
         cam = f"world/{view.name}"
-        self.rec.log(cam, rr.Transform3D(translation=view.T_base_cam[:3, 3], mat3x3=view.T_base_cam[:3, :3]))
-        h, w = view.depth.shape
-        self.rec.log(cam, rr.Pinhole(image_from_camera=view.K, resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF))
-        self.rec.log(f"{cam}/rgb", rr.Image(view.rgb))
-        points = depth_to_points(view.depth, view.K, view.T_base_cam)
+        log_camera(self.rec, cam, view.K, view.T_base_cam, view.rgb)
+        self._points = points = depth_to_points(view.depth, view.K, view.T_base_cam)
         valid = np.isfinite(points).all(axis=-1)
         self.rec.log("world/scene", rr.Points3D(points[valid], colors=view.rgb[valid], radii=0.002))
         self.rec.log("world/ee", rr.Transform3D(translation=robot.ee_position, quaternion=robot.ee_quat_xyzw))
@@ -121,12 +118,10 @@ class EpisodeRecorder:
         self.rec.log("plan", rr.TextLog(plan.error or "; ".join(g.describe() for g in plan.subgoals)))
 
     def _log_gravmap(self, goal: SubGoal) -> None:
-        if self._view is None:
+        if self._points is None:
             return
-        view = self._view
-        points = depth_to_points(view.depth, view.K, view.T_base_cam).reshape(-1, 3)
-        gravmap = self.generator.generate(self.generator.prepare(points), goal.position, goal.gripper_at,
-                                          goal.gripper_before)
+        scene = self.generator.prepare(self._points.reshape(-1, 3))
+        gravmap = self.generator.generate(scene, goal.position, goal.gripper_at, goal.gripper_before)
         self.rec.log("world/gravmap/cost", rr.Points3D(gravmap[:, :3], colors=_colours(gravmap[:, _COST], "viridis"),
                                                        radii=0.004))
         self.rec.log("world/gravmap/gripper", rr.Points3D(gravmap[:, :3], radii=0.004,
