@@ -158,7 +158,9 @@ def _run(instruction: str, max_steps: int, seed: int, ports: EpisodePorts, on_st
     if not plan.subgoals:
         raise EpisodeEnded("the plan has no sub-goals: nothing to do")
     tracker = ProgressTracker(plan)
+    checked = None  # the success check after the last motion, when it was made
     for step in range(max_steps):
+        checked = None
         with timed(outcome.timings, "observe"):
             view, robot = ports.perception.observe()
         goal = tracker.current or plan.subgoals[-1]  # done without success: keep at the last one
@@ -188,11 +190,15 @@ def _run(instruction: str, max_steps: int, seed: int, ports: EpisodePorts, on_st
         if ports.success is not None:
             on_stage("check", step, tracker.index, None)
             with timed(outcome.timings, "check"):
-                if ports.success.succeeded():
-                    break
+                checked = ports.success.succeeded()
+            if checked:
+                break
         elif tracker.done:
             break
-    outcome.success = ports.success.succeeded() if ports.success is not None else tracker.done
+    if ports.success is None:
+        outcome.success = tracker.done
+    else:  # asked again only when the last motion was not checked (through the graph, a round trip)
+        outcome.success = checked if checked is not None else ports.success.succeeded()
     outcome.reason = "success" if outcome.success else (outcome.reason or "step limit")
 
 

@@ -7,9 +7,9 @@ waits on the world count simulated time: a loaded machine slows the simulation, 
 With real_time_factor 0 the world runs as fast as the graph consumes it: while anything moves it
 steps back to back (a motion costs its physics, not its duration), at rest one tick per control
 period of wall time, so that waits for the world and the nodes' computing time count as at 1x.
-On demand the cameras render at their rate in simulated time (as many frames a simulated second
-as a camera gives), in wall time, and once the world comes to rest, and at rest their last render
-goes out again every tick with the tick's stamp (nothing in view moved).
+On demand the cameras render while anything moves at their rate in wall time and at least once a
+simulated second, and once the world comes to rest; at rest that render goes out again every tick
+with the tick's stamp (nothing in view moved).
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
@@ -74,6 +74,15 @@ REST_SPEED = 0.005
 SETTLE_TICKS = 10
 FAST_SLICE_S = 0.01
 FAST_POLL_S = 0.002
+# At rest nothing in view moves: the last render goes out again, rendered anew this often (wall s)
+# only against a creep slower than REST_SPEED. A render costs about 10 ms of the bridge's one
+# thread, in which a service call waits (check_success's round trip: 14 ms median, 59 ms p90
+# when the bridge rendered at rest at the camera rate).
+REST_RENDER_S = 2.0
+# While the world steps fast, a render at least this often in simulated time (s), beside the camera
+# rate in wall time: the nodes wait for a fresh frame in simulated time (input_timeout_s, 2 s by
+# default). At the camera rate in simulated time a motion rendered twice as long as it stepped.
+MOVING_FRAME_GAP_S = 1.0
 
 
 class TrajectoryRejected(ValueError):
@@ -280,22 +289,25 @@ class SimBridgeNode(Node):
     def on_demand_tick(self) -> None:
         """real_time_factor 0: ticks back to back while the world moves (up to FAST_SLICE_S of wall
         time a call, the fast timer calling again at once), else one per control period of wall
-        time; /clock and the joint state at the end of each call. The cameras render (a render
-        costs ten times a tick's physics) at their rate in simulated time, at most once a call:
-        a node waits for a fresh frame in simulated time, and at their rate in wall time only, a
-        world moving for long (an object that slides on) ran seconds of simulated time without
-        one (seen: "no complete camera frame ... within 2.0 s" in the main job). Also at their
-        rate in wall time, and on the first tick at rest; at rest their last render goes out
-        again every tick (nothing in view moved), so that a node waiting for a fresh frame waits
-        a tick, not a camera period."""
+        time; /clock and the joint state at the end of each call. While the world moves the cameras
+        render (a render costs several ticks' physics) at their rate in wall time and at least
+        every MOVING_FRAME_GAP_S of simulated time, at most once a call: a node waits for a fresh
+        frame in simulated time, and at their rate in wall time only, a world moving for long (an
+        object that slides on) ran seconds of simulated time without one (seen: "no complete
+        camera frame ... within 2.0 s" in the main job). On the first tick at rest they render
+        the scene as the motion left it; at rest that render goes out again every tick (nothing
+        in view moved), so that a node waiting for a fresh frame waits a tick, not a camera
+        period, and is rendered anew every REST_RENDER_S."""
         now = time.monotonic()
         self._step_on_demand()
         while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S:
             self._step_on_demand()
         at_rest, frames = self._moving_ticks == 0, None
-        period = 1.0 / self.get_parameter("camera_rate_hz").value
-        rendered = now - self._last_frame_wall >= period or (self._tick_count - self._last_frame_tick) * CONTROL_DT \
-            >= period or (at_rest and self._rest_frames is None)  # the scene as the motion left it, at once
+        if at_rest:  # the scene as the motion left it, at once; then again only against a creep
+            rendered = self._rest_frames is None or now - self._last_frame_wall >= REST_RENDER_S
+        else:
+            rendered = now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
+                (self._tick_count - self._last_frame_tick) * CONTROL_DT >= MOVING_FRAME_GAP_S
         if rendered:
             self._last_frame_wall, self._last_frame_tick = now, self._tick_count
             frames = self.world.render(list(self._camera_pubs))

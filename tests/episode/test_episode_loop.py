@@ -91,7 +91,7 @@ def test_a_solved_episode_calls_the_ports_in_order() -> None:
     out = run_episode("put the block on the pad", 5, 7, ports(world))
     assert (out.success, out.reason, out.steps) == (True, "success", 2)
     assert world.calls == [("reset", 7), ("detect", "put the block on the pad"), ("plan", "put the block on the pad"),
-                           *step("grasp the block"), *step("put it on the pad"), ("succeeded",)]
+                           *step("grasp the block"), *step("put it on the pad")]  # not asked twice after the last motion
     assert set(out.timings) == {"detect", "plan", "observe", "policy", "check", "planning"}
     assert len(out.timings["policy"]) == 2 and out.timings["planning"] == [0.5, 0.5]
 
@@ -102,7 +102,7 @@ def test_the_step_limit_keeps_the_policy_at_the_current_sub_goal() -> None:
     out = run_episode("put the block on the pad", 3, 0, ports(world, gravmap=True),
                       on_stage=lambda *a: stages.append((a[0], a[1], a[2], a[3] is not None)))
     assert (out.success, out.reason, out.steps) == (False, "step limit", 3)
-    assert world.calls[3:] == [*step("grasp the block", gravmap=True)] * 3 + [("succeeded",)]
+    assert world.calls[3:] == [*step("grasp the block", gravmap=True)] * 3
     assert stages[:2] == [("detect", 0, 0, False), ("plan", 0, 0, False)]
     assert stages[2:6] == [("gravmap", 0, 0, False), ("policy", 0, 0, False), ("execute", 0, 0, True),
                            ("check", 0, 0, False)]
@@ -133,6 +133,15 @@ def test_every_stop_reason(world: World, reason: str, steps: int, last: str) -> 
     out = run_episode("put the block on the pad", 5, 0, ports(world))
     assert (out.success, out.reason, out.steps) == (False, reason, steps)
     assert world.calls[-1][0] == last, world.calls
+
+
+def test_an_unreachable_keypose_ends_with_a_check_of_the_scene_it_left() -> None:
+    """A failed motion may still have moved something (a push half done): the success is asked
+    again after it; after a checked motion it is not asked twice."""
+    world = World(unreachable_at=1)
+    run_episode("put the block on the pad", 5, 0, ports(world))
+    assert world.calls[3:] == [*step("grasp the block"), ("observe",), ("policy", "put it on the pad"), ("execute",),
+                               ("succeeded",)]
 
 
 def test_the_keypose_of_a_push_goes_in_a_line_and_may_move_what_is_in_its_way() -> None:

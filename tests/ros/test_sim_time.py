@@ -33,7 +33,7 @@ from gravmad_nodes.conversions import joint_arrays
 from gravmad_nodes.executor_node import ExecutorNode
 from gravmad_nodes.inputs import InputTimeout, JointInput
 from gravmad_nodes.world_time import WorldStalled, WorldTimer
-from sim_bridge.bridge_node import SimBridgeNode
+from sim_bridge.bridge_node import MOVING_FRAME_GAP_S, SimBridgeNode
 from sim_bridge.tasks.base import top_down
 from sim_bridge.world.world import CONTROL_DT
 
@@ -199,10 +199,10 @@ def test_on_demand_the_world_steps_fast_while_the_arm_moves_and_in_real_time_at_
     assert len(seen) >= max(2, ticks // 2) and len(set(seen)) == len(seen), (len(seen), ticks)
 
 
-def test_on_demand_a_moving_world_renders_at_the_camera_rate_in_simulated_time(graph) -> None:
+def test_on_demand_a_moving_world_renders_at_least_once_a_simulated_second(graph) -> None:
     """Nodes wait for a fresh frame in simulated time: while the world steps fast, frames must come
-    as often in it as a camera sends them (at the rate in wall time only, seconds of simulated time
-    passed without one, and the policy's frame wait ran out)."""
+    often enough in it (at the rate in wall time only, seconds of simulated time passed without
+    one, and the policy's frame wait ran out)."""
     bridge, action, _ = _arm(graph, 0.0)
     bridge.set_parameters([Parameter("camera_rate_hz", value=5.0)])
     stamps: list[int] = []
@@ -216,7 +216,7 @@ def test_on_demand_a_moving_world_renders_at_the_camera_rate_in_simulated_time(g
     moving = sorted(t for t in set(stamps) if t >= ticks * CONTROL_DT * 1e9)
     gaps = np.diff(moving) / 1e9
     world_s = (bridge._tick_count - ticks) * CONTROL_DT
-    assert world_s > 2.0 and gaps.size and gaps.max() <= 1.0, (world_s, gaps.max(initial=0.0))
+    assert world_s > 2.0 and gaps.size and gaps.max() <= MOVING_FRAME_GAP_S + 1e-9, (world_s, gaps.max(initial=0.0))
 
 
 def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> None:
