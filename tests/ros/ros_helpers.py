@@ -11,20 +11,30 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
-from gravmad_nodes.node_main import stop_executor
+from gravmad_nodes.node_main import SPIN_POLL_S, stop_executor
 from gravmad_nodes.service_call import CallFailed, call_service
 
 
 class Graph:
-    """A context with a multi-threaded executor spinning on a thread; nodes added on the way."""
+    """A context with a multi-threaded executor spinning on a thread; nodes added on the way.
+
+    The spin stops before the executor is shut down (as run_node's does): shut down while it
+    spun, rclpy 7.1.6 destroyed the guard condition that a running callback then triggered
+    (an unhandled thread exception), and callbacks queued after the stop ran on destroyed
+    handles ("never retrieved: cannot use Destroyable" at exit)."""
 
     def __init__(self) -> None:
         self.context = Context()
         rclpy.init(context=self.context)
         self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
         self.nodes: list[rclpy.node.Node] = []
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
         self._started = False
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=SPIN_POLL_S)
 
     def add(self, node: rclpy.node.Node) -> rclpy.node.Node:
         self.nodes.append(node)
@@ -38,9 +48,10 @@ class Graph:
         return self.add(rclpy.create_node(name, context=self.context))
 
     def close(self) -> None:
-        stop_executor(self.executor)
+        self._stop.set()
         if self._started:
             self._thread.join(timeout=5.0)
+        stop_executor(self.executor)
         for node in self.nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
