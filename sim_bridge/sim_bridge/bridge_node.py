@@ -75,9 +75,9 @@ SETTLE_TICKS = 10
 FAST_SLICE_S = 0.01
 FAST_POLL_S = 0.002
 # At rest nothing in view moves: the last render goes out again, rendered anew this often (wall s)
-# only against a creep slower than REST_SPEED. A render costs about 10 ms of the bridge's one
-# thread, in which a service call waits (check_success's round trip: 14 ms median, 59 ms p90
-# when the bridge rendered at rest at the camera rate).
+# only against a creep slower than REST_SPEED. A render takes the bridge's one thread for 10 ms
+# or more, and a service call waits behind it (check_success's round trip, idle graph: 14 ms
+# median and 59 ms p90 when the bridge rendered at rest at the camera rate, 11 and 18 ms now).
 REST_RENDER_S = 2.0
 # While the world steps fast, a render at least this often in simulated time (s), beside the camera
 # rate in wall time: the nodes wait for a fresh frame in simulated time (input_timeout_s, 2 s by
