@@ -17,7 +17,6 @@ from typing import Any
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
@@ -34,7 +33,7 @@ from gravmad_interfaces.srv import Detect
 
 from .conversions import context_markers, context_to_msg, ground_truth_from_msg, numpy_to_image
 from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput, Latest
-from .node_main import run_node
+from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import SERVICE_QOS
 from .status import LATCHED, StatusReporter
@@ -71,13 +70,11 @@ class DetectorNode(Node):
             llm_config=self.get_parameter("llm_config").value or None, fallback=self.get_parameter("fallback").value))
 
         self._report = StatusReporter(self)
-        inputs = MutuallyExclusiveCallbackGroup()
-        self._cameras = [CameraInput(self, ns, self._report, inputs)
-                         for ns in self.get_parameter("camera_namespaces").value]
-        self._joints = JointInput(self, self._report, inputs)
+        self._cameras = [CameraInput(self, ns, self._report) for ns in self.get_parameter("camera_namespaces").value]
+        self._joints = JointInput(self, self._report)
         self._ground_truth = Latest()  # (receipt, objects, table z)
         self.create_subscription(SceneContext, self.get_parameter("ground_truth_topic").value, self.on_ground_truth,
-                                 LATCHED, callback_group=inputs)
+                                 LATCHED, callback_group=MutuallyExclusiveCallbackGroup())
         self._context_pub = self.create_publisher(SceneContext, "~/context", LATCHED)
         self._marker_pub = self.create_publisher(MarkerArray, "~/context_markers", LATCHED)
         self._image_pub = self.create_publisher(Image, "~/som_image", LATCHED)
@@ -152,7 +149,7 @@ def _view(name: str, frame: CameraFrame) -> CameraView:
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(DetectorNode, args, executor=lambda: MultiThreadedExecutor(num_threads=3))
+    run_node(DetectorNode, args, executor=lambda: BoundedMultiThreadedExecutor(num_threads=3))
 
 
 if __name__ == "__main__":

@@ -25,7 +25,6 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from scipy.spatial.transform import Rotation
@@ -46,7 +45,7 @@ from gravmad_interfaces.msg import Keypose
 
 from .conversions import markers_to_obstacles, pose_to_arrays, seconds_to_duration, trajectory_to_msg
 from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
-from .node_main import run_node
+from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import ACTION_QOS_ARGS
 from .status import LATCHED, StatusReporter, limit_refusals_text
@@ -112,14 +111,13 @@ class ExecutorNode(Node):
         self._goals = 0
         self._limit_refusals = 0  # goals refused for the workspace or the Panda's limits
 
-        inputs = MutuallyExclusiveCallbackGroup()
         self._status = StatusReporter(self, lambda: limit_refusals_text(self._limit_refusals))
         self._arm_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("arm_command_topic").value, 10)
         self._gripper_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("gripper_command_topic").value, 10)
-        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._status, inputs, rgb=False)
-        self._joints = JointInput(self, self._status, inputs)
+        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._status, rgb=False)
+        self._joints = JointInput(self, self._status)
         self.create_subscription(MarkerArray, self.get_parameter("obstacles_topic").value, self.on_obstacles, LATCHED,
-                                 callback_group=inputs)
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         self._server = ActionServer(
             self, ExecuteKeypose, "execute_keypose", execute_callback=self.execute,
             goal_callback=self.on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
@@ -363,7 +361,7 @@ class ExecutorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(ExecutorNode, args, executor=lambda: MultiThreadedExecutor(num_threads=3))
+    run_node(ExecutorNode, args, executor=lambda: BoundedMultiThreadedExecutor(num_threads=3))
 
 
 if __name__ == "__main__":

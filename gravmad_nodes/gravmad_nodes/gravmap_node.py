@@ -17,7 +17,6 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2
@@ -31,7 +30,7 @@ from gravmad_interfaces.srv import MakeGravMap
 
 from .conversions import gravmap_to_cloud, sub_goal_from_msg
 from .inputs import CameraInput, InputTimeout
-from .node_main import run_node
+from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import SERVICE_QOS
 from .status import LATCHED, StatusReporter
@@ -69,8 +68,7 @@ class GravMapNode(Node):
             raise ValueError(f"checkpoint {self.get_parameter('checkpoint').value!r}: {e}") from None
 
         self._report = StatusReporter(self)
-        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report,
-                                   MutuallyExclusiveCallbackGroup(), rgb=False)
+        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report, rgb=False)
         self._pub = self.create_publisher(PointCloud2, "~/gravmap", LATCHED)
         # One request at a time, queued: a thread blocked per request would starve the inputs and /clock
         # once requests outnumber the executor's threads (a burst of preempted episodes did).
@@ -103,7 +101,7 @@ class GravMapNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(GravMapNode, args, executor=lambda: MultiThreadedExecutor(num_threads=2))
+    run_node(GravMapNode, args, executor=lambda: BoundedMultiThreadedExecutor(num_threads=2))
 
 
 if __name__ == "__main__":

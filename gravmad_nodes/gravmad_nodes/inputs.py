@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rclpy.callback_groups import CallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -88,10 +88,13 @@ class Latest:
 
 class CameraInput:
     """Subscribes to /<ns>/color/image_raw (if ``rgb``), /<ns>/aligned_depth_to_color/{image_raw,
-    camera_info} and /<ns>/pose; keeps the latest complete, checked frame."""
+    camera_info} and /<ns>/pose; keeps the latest complete, checked frame.
 
-    def __init__(self, node: Node, namespace: str, report: Callable[..., None],
-                 callback_group: CallbackGroup, rgb: bool = True) -> None:
+    Each subscription has a callback group of its own (as JointInput's): in one group, a part
+    waiting while another was decoded made the executor take it again and again, a busy loop
+    (rclpy 7.1.6 resubmits a callback its group refuses at once)."""
+
+    def __init__(self, node: Node, namespace: str, report: Callable[..., None], rgb: bool = True) -> None:
         self.namespace = namespace
         self._report = report
         self._clock = node.get_clock()
@@ -100,13 +103,14 @@ class CameraInput:
         # stamped in the future would otherwise outrank every real frame and never complete.
         self._pending: dict[tuple[int, int], tuple[float, dict[str, object]]] = {}
         self._lock = threading.Lock()
+        self._decode_lock = threading.Lock()  # frames become the latest in the order they completed
         self._latest = Latest()
         topics = {"rgb": "color/image_raw", "depth": "aligned_depth_to_color/image_raw",
                   "info": "aligned_depth_to_color/camera_info", "pose": "pose"}
         for part, msg_type in self._parts.items():
             node.create_subscription(msg_type, f"/{namespace}/{topics[part]}",
                                      lambda msg, part=part: self._on_part(part, msg), qos_profile_sensor_data,
-                                     callback_group=callback_group)
+                                     callback_group=MutuallyExclusiveCallbackGroup())
 
     def _on_part(self, part: str, msg: Image | CameraInfo | PoseStamped) -> None:
         stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
@@ -118,12 +122,13 @@ class CameraInput:
             if len(parts) < len(self._parts):
                 return
             self._pending.pop(stamp, None)  # it may just have been evicted
-        try:
-            frame = self._decode(stamp, parts)
-        except ValueError as e:
-            self._report(f"error: ignored a camera frame on /{self.namespace}: {e}", throttle=True)
-            return
-        self._latest.set(frame)
+        with self._decode_lock:
+            try:
+                frame = self._decode(stamp, parts)
+            except ValueError as e:
+                self._report(f"error: ignored a camera frame on /{self.namespace}: {e}", throttle=True)
+                return
+            self._latest.set(frame)
 
     @staticmethod
     def _decode(stamp: tuple[int, int], parts: dict[str, object]) -> CameraFrame:
@@ -164,12 +169,12 @@ class CameraInput:
 class JointInput:
     """Subscribes to /joint_states; keeps the latest checked state of the arm and fingers."""
 
-    def __init__(self, node: Node, report: Callable[..., None], callback_group: CallbackGroup) -> None:
+    def __init__(self, node: Node, report: Callable[..., None]) -> None:
         self._report = report
         self._clock = node.get_clock()
         self._latest = Latest()
         node.create_subscription(JointState, "/joint_states", self._on_joint_state, qos_profile_sensor_data,
-                                 callback_group=callback_group)
+                                 callback_group=MutuallyExclusiveCallbackGroup())
 
     def _on_joint_state(self, msg: JointState) -> None:
         try:

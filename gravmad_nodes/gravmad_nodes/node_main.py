@@ -9,13 +9,53 @@ import threading
 from collections.abc import Callable
 
 import rclpy
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdownException, MultiThreadedExecutor,
+                             ShutdownException, SingleThreadedExecutor, TimeoutException)
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 
 SPIN_POLL_S = 0.1  # s: how often the spin looks whether the context was shut down
 CLEANUP_LIMIT_S = 10.0  # s: a clean-up still running after this is abandoned, with every thread's stack
 CALLBACK_GRACE_S = 5.0  # s: running callbacks get this long to end before their node is destroyed
+
+
+class BoundedMultiThreadedExecutor(MultiThreadedExecutor):
+    """A MultiThreadedExecutor that takes the next ready callback only when one of its threads is
+    free: every node of this project that needs threads spins one.
+
+    rclpy 7.1.6's own takes every ready entity whatever its pool's backlog, and scans the list of
+    its unfinished tasks on every spin. Fed faster than its threads run the callbacks (a camera
+    at 20 Hz, decoded under the GIL), its queue grew to thousands of tasks and the node spun a
+    core for good (measured: the detector beside the bridge at rest, 1.0 core and 1000-3000 tasks
+    pending; a bare listener of /clock and one camera, 1.0 core and 13 of 100 messages a second
+    received in one run of three, against 0.08-0.10 cores and every message bounded:
+    benchmarks/executor_cost.py)."""
+
+    def __init__(self, num_threads: int, **kwargs) -> None:
+        super().__init__(num_threads, **kwargs)
+        self._free = threading.Semaphore(num_threads)
+
+    def _run(self, handler: Callable[[], None]) -> None:
+        try:
+            handler()
+        finally:
+            self._free.release()
+
+    def _spin_once_impl(self, timeout_sec: float | None = None,
+                        wait_condition: Callable[[], bool] = lambda: False) -> None:
+        if not self._free.acquire(timeout=None if timeout_sec is None or timeout_sec < 0 else timeout_sec):
+            return  # every thread busy for the whole timeout
+        try:
+            handler, _, _ = self.wait_for_ready_callbacks(timeout_sec, None, wait_condition)
+        except (ExternalShutdownException, ShutdownException, TimeoutException, ConditionReachedException):
+            self._free.release()
+            return
+        self._executor.submit(self._run, handler)
+        self._futures.append(handler)
+        for future in self._futures[:]:  # at most a few: as many as threads, and the finished
+            if future.done():
+                self._futures.remove(future)
+                future.result()  # raise any exceptions
 
 
 def stop_executor(executor: Executor, timeout_sec: float = CALLBACK_GRACE_S) -> bool:

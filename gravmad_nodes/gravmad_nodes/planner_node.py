@@ -13,14 +13,13 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
 from gravmad_core.foundation import FoundationSettings, build_foundation
 from gravmad_interfaces.srv import Plan
 
 from .conversions import context_from_msg, sub_goal_to_msg
-from .node_main import run_node
+from .node_main import BoundedMultiThreadedExecutor, run_node
 from .qos import SERVICE_QOS
 from .status import StatusReporter
 
@@ -65,7 +64,7 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(PlannerNode, args, executor=lambda: MultiThreadedExecutor(num_threads=2))
+    run_node(PlannerNode, args, executor=lambda: BoundedMultiThreadedExecutor(num_threads=2))
 
 
 if __name__ == "__main__":

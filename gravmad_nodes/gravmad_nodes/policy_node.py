@@ -41,7 +41,6 @@ from rclpy.action import ActionClient, ActionServer, CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.client import Client
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
@@ -63,7 +62,7 @@ from gravmad_interfaces.srv import Plan as PlanSrv
 
 from .conversions import context_from_msg, context_to_msg, joint_arrays, sub_goal_from_msg, sub_goal_to_msg
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
-from .node_main import run_node
+from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import ACTION_QOS_ARGS, INSTRUCTION_QOS
 from .service_call import CallFailed, call_service
@@ -136,11 +135,11 @@ class PolicyNode(Node):
         self._kinematics = CollisionChecker()  # forward kinematics of the measured joints only
 
         self._report = StatusReporter(self)
-        inputs = MutuallyExclusiveCallbackGroup()
-        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report, inputs)
-        self._joints = JointInput(self, self._report, inputs)
+        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._report)
+        self._joints = JointInput(self, self._report)
         self._started_ns = time.time_ns()
-        self.create_subscription(String, "/task_instruction", self.on_instruction, INSTRUCTION_QOS, callback_group=inputs)
+        self.create_subscription(String, "/task_instruction", self.on_instruction, INSTRUCTION_QOS,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         calls = ReentrantCallbackGroup()  # answers arrive while the worker waits for them
         self._detect = self.create_client(Detect, "detect", callback_group=calls)
         self._plan = self.create_client(PlanSrv, "plan", callback_group=calls)
@@ -500,7 +499,7 @@ def _checked(instruction: str) -> str:
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(PolicyNode, args, executor=lambda: MultiThreadedExecutor(num_threads=4))
+    run_node(PolicyNode, args, executor=lambda: BoundedMultiThreadedExecutor(num_threads=4))
 
 
 if __name__ == "__main__":

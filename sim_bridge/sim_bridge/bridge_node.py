@@ -300,7 +300,8 @@ class SimBridgeNode(Node):
         period, and is rendered anew every REST_RENDER_S."""
         now = time.monotonic()
         self._step_on_demand()
-        while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S:
+        while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S and \
+                (self._tick_count - self._last_frame_tick) * CONTROL_DT < MOVING_FRAME_GAP_S:  # a frame is due
             self._step_on_demand()
         at_rest, frames = self._moving_ticks == 0, None
         if at_rest:  # the scene as the motion left it, at once; then again only against a creep

@@ -9,9 +9,8 @@ from collections.abc import Callable
 import pytest
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
 
-from gravmad_nodes.node_main import SPIN_POLL_S, stop_executor
+from gravmad_nodes.node_main import SPIN_POLL_S, BoundedMultiThreadedExecutor, stop_executor
 from gravmad_nodes.service_call import CallFailed, call_service
 
 
@@ -26,7 +25,7 @@ class Graph:
     def __init__(self) -> None:
         self.context = Context()
         rclpy.init(context=self.context)
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
+        self.executor = BoundedMultiThreadedExecutor(num_threads=4, context=self.context)
         self.nodes: list[rclpy.node.Node] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)

@@ -143,15 +143,13 @@ def test_a_bad_backend_or_checkpoint_refuses_to_start(graph, make, params, reaso
 def test_parts_stamped_in_the_future_do_not_hide_the_real_frames(graph) -> None:
     from builtin_interfaces.msg import Time
     from geometry_msgs.msg import PoseStamped
-    from rclpy.callback_groups import ReentrantCallbackGroup
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo
 
     from gravmad_nodes.conversions import numpy_to_image
     from gravmad_nodes.inputs import CameraInput
 
-    camera = CameraInput(graph.node("reader"), "camera_fuzz", lambda *a, **k: None, ReentrantCallbackGroup(),
-                         rgb=False)
+    camera = CameraInput(graph.node("reader"), "camera_fuzz", lambda *a, **k: None, rgb=False)
     probe = graph.node("publisher")
     depth = probe.create_publisher(Image, "/camera_fuzz/aligned_depth_to_color/image_raw", qos_profile_sensor_data)
     info = probe.create_publisher(CameraInfo, "/camera_fuzz/aligned_depth_to_color/camera_info",

@@ -72,7 +72,7 @@ def test_the_timer_counts_only_the_clock_running_forward() -> None:
 
 def test_an_input_wait_counts_the_clock_and_names_a_stall(graph) -> None:
     node = graph.add(rclpy.create_node("inputs_under_sim_time", context=graph.context, parameter_overrides=[SIM_TIME]))
-    joints = JointInput(node, lambda *a, **k: None, node.default_callback_group)
+    joints = JointInput(node, lambda *a, **k: None)
     clock_pub = graph.node("fake_clock").create_publisher(ClockMsg, "/clock", 10)
     running = threading.Event()
     running.set()
