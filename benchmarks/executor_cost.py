@@ -4,11 +4,16 @@ what every node of the simulated graph receives at rest.
 
     .venv/bin/python benchmarks/executor_cost.py [--seconds 10]
 
-Kinds: `mt_spin_once` (MultiThreadedExecutor(3) spun by spin_once(0.1) in a loop, as
+Kinds: `mt_spin_once` (rclpy's MultiThreadedExecutor(3) spun by spin_once(0.1) in a loop, as
 gravmad_nodes.node_main.run_node spins the nodes), `mt_spin` (the same executor's own spin()),
-`single` (SingleThreadedExecutor.spin()), `events` (rclpy.experimental.EventsExecutor.spin()).
-Each subscriber is its own process, its callbacks count messages and do nothing else; the CPU is
-the process's user + system time over the window. Writes benchmarks/results/executor_cost.{json,md}.
+`bounded_spin_once` (node_main.BoundedMultiThreadedExecutor(3), which the nodes spin, the same
+way), `bounded_own_groups` (the same, each subscription in a callback group of its own, as the
+nodes' inputs), `single` (SingleThreadedExecutor.spin()), `events`
+(rclpy.experimental.EventsExecutor.spin()). Every kind but `bounded_own_groups` has its five
+subscriptions in one mutually exclusive group. Each subscriber is its own process; its callbacks
+count the messages and, for an image, convert its data to float32 and sum it (a node decodes
+each frame); the CPU is the process's user + system time over the window. Writes
+benchmarks/results/executor_cost.{json,md}.
 """
 
 from __future__ import annotations
@@ -25,11 +30,13 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 from gravmad_core.fileio import atomic_write_bytes
 from machine import cpu_model
 
 RESULTS = Path(__file__).resolve().parent / "results"
-KINDS = ("mt_spin_once", "mt_spin", "single", "events")
+KINDS = ("mt_spin_once", "mt_spin", "bounded_spin_once", "bounded_own_groups", "single", "events")
 RATE_HZ = 20.0
 SIZE = 256
 
@@ -77,29 +84,38 @@ def subscribe(kind: str, seconds: float) -> None:
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import CameraInfo, Image
 
+    from gravmad_nodes.node_main import BoundedMultiThreadedExecutor
+
     rclpy.init()
     node = rclpy.create_node("executor_cost_subscriber")
-    group = MutuallyExclusiveCallbackGroup()  # as the nodes' inputs
+    shared = MutuallyExclusiveCallbackGroup()
     received = [0]
 
-    def count(_msg: object) -> None:
+    def count(msg: object) -> None:
         received[0] += 1
+        if isinstance(msg, Image):
+            np.frombuffer(msg.data, dtype=np.uint8).astype(np.float32).sum()
 
-    node.create_subscription(Clock, "/clock", count, 10, callback_group=group)
+    def group() -> MutuallyExclusiveCallbackGroup:
+        return MutuallyExclusiveCallbackGroup() if kind == "bounded_own_groups" else shared
+
+    node.create_subscription(Clock, "/clock", count, 10, callback_group=group())
     for topic, msg_type in (("rgb", Image), ("depth", Image), ("info", CameraInfo), ("pose", PoseStamped)):
-        node.create_subscription(msg_type, f"/bench/{topic}", count, qos_profile_sensor_data, callback_group=group)
+        node.create_subscription(msg_type, f"/bench/{topic}", count, qos_profile_sensor_data, callback_group=group())
     if kind == "events":
         from rclpy.experimental import EventsExecutor
 
         executor = EventsExecutor()
     elif kind.startswith("mt"):
         executor = MultiThreadedExecutor(num_threads=3)
+    elif kind.startswith("bounded"):
+        executor = BoundedMultiThreadedExecutor(num_threads=3)
     else:
         executor = SingleThreadedExecutor()
     executor.add_node(node)
 
     def spin() -> None:
-        if kind == "mt_spin_once":
+        if kind.endswith("_spin_once") or kind == "bounded_own_groups":
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
         else:
@@ -149,7 +165,8 @@ def main() -> None:
              "`.venv/bin/python benchmarks/executor_cost.py " + " ".join(sys.argv[1:]) + "`", "",
              f"Machine: {result['machine']}. One subscriber process per executor, fed /clock and a {SIZE}x{SIZE} "
              f"camera (colour, depth, camera_info, pose) at {RATE_HZ:g} Hz ({expected:g} messages/s), the "
-             "callbacks only counting. CPU = the process's user + system time over the window.", "",
+             "callbacks counting and summing each image as float32 (the kinds: the script's docstring). CPU = the "
+             "process's user + system time over the window.", "",
              "| executor | cores | messages/s received |", "|---|---|---|"]
     lines += [f"| {r['kind']} | {r['cores']:.3f} | {r['messages_per_s']:g} |" for r in rows]
     atomic_write_bytes(out.with_suffix(".md"), ("\n".join(lines) + "\n").encode())
