@@ -27,9 +27,9 @@ class BoundedMultiThreadedExecutor(MultiThreadedExecutor):
     its unfinished tasks on every spin. Fed faster than its threads run the callbacks (a camera
     at 20 Hz, decoded under the GIL), its queue grew to thousands of tasks and the node spun a
     core for good (measured: the detector beside the bridge at rest, 1.0 core and 1000-3000 tasks
-    pending; a bare listener of /clock and one camera, 1.0 core and 13 of 100 messages a second
-    received in one run of three, against 0.08-0.10 cores and every message bounded:
-    benchmarks/executor_cost.py)."""
+    pending; a bare listener of /clock and one camera that decodes each image, 0.20 cores spun as
+    the nodes spin, 0.93 cores and 13 of 100 messages a second with the executor's own spin(),
+    against 0.08 cores and every message bounded: benchmarks/executor_cost.py)."""
 
     def __init__(self, num_threads: int, **kwargs) -> None:
         super().__init__(num_threads, **kwargs)
