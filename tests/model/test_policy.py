@@ -154,7 +154,7 @@ def test_overfits_a_tiny_problem():
         loss.backward()
         opt.step()
         first = first if first is not None else float(loss.detach())
-    assert float(loss) < 0.5 * first
+    assert float(loss.detach()) < 0.5 * first
     policy.eval()
     out = policy.predict_action(batch, steps=50, generator=torch.Generator().manual_seed(0))
     error = (out["position"] - batch[K.ACTION_POSITION]).norm(dim=-1)
