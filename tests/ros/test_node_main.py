@@ -157,3 +157,48 @@ def test_callbacks_still_queued_when_the_executor_stops_never_run_on_destroyed_h
                           text=True, timeout=60, env=os.environ)
     assert proc.returncode == 0 and proc.stdout.strip() == "done", proc.stdout + proc.stderr
     assert "never retrieved" not in proc.stderr and "never awaited" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_busy_bounded_executor_takes_no_more_callbacks_than_it_has_threads(threads: int) -> None:
+    """rclpy's MultiThreadedExecutor took every ready callback while its threads were busy: fed
+    faster than they ran (a camera at 20 Hz), its queue grew to thousands of tasks and the node
+    spun a core. Here timers always ready and a slow callback: the bounded executor has at most
+    one unfinished task per thread (rclpy's own: 53 with one thread, measured)."""
+    import rclpy
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.context import Context
+
+    from gravmad_nodes.node_main import BoundedMultiThreadedExecutor
+
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("bounded_probe", context=context)
+    runs: list[int] = []
+
+    def slow() -> None:
+        runs.append(1)
+        time.sleep(0.02)
+
+    group = ReentrantCallbackGroup()
+    for _ in range(4):
+        node.create_timer(0.001, slow, callback_group=group)
+    executor = BoundedMultiThreadedExecutor(num_threads=threads, context=context)
+    executor.add_node(node)
+    stop, most = threading.Event(), [0]
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.01)
+            most[0] = max(most[0], sum(not f.done() for f in executor._futures))
+
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    time.sleep(1.0)
+    stop.set()
+    spinner.join(5.0)
+    stop_executor(executor)
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+    assert len(runs) >= 10 * threads, len(runs)  # it ran them: up to 50 a thread in the second
+    assert most[0] <= threads, most[0]
