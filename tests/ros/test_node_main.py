@@ -159,6 +159,7 @@ def test_callbacks_still_queued_when_the_executor_stops_never_run_on_destroyed_h
     assert "never retrieved" not in proc.stderr and "never awaited" not in proc.stderr, proc.stderr
 
 
+@pytest.mark.filterwarnings("ignore:MultiThreadedExecutor is used with a single thread")  # one: the plainest case
 @pytest.mark.parametrize("threads", [1, 2])
 def test_a_busy_bounded_executor_takes_no_more_callbacks_than_it_has_threads(threads: int) -> None:
     """rclpy's MultiThreadedExecutor took every ready callback while its threads were busy: fed
