@@ -300,15 +300,14 @@ class SimBridgeNode(Node):
         period, and is rendered anew every REST_RENDER_S."""
         now = time.monotonic()
         self._step_on_demand()
-        while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S and \
-                (self._tick_count - self._last_frame_tick) * CONTROL_DT < MOVING_FRAME_GAP_S:  # a frame is due
+        while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S and not self._frame_due():
             self._step_on_demand()
         at_rest, frames = self._moving_ticks == 0, None
         if at_rest:  # the scene as the motion left it, at once; then again only against a creep
             rendered = self._rest_frames is None or now - self._last_frame_wall >= REST_RENDER_S
         else:
             rendered = now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
-                (self._tick_count - self._last_frame_tick) * CONTROL_DT >= MOVING_FRAME_GAP_S
+                self._frame_due()
         if rendered:
             self._last_frame_wall, self._last_frame_tick = now, self._tick_count
             frames = self.world.render(list(self._camera_pubs))
@@ -320,6 +319,10 @@ class SimBridgeNode(Node):
             self._fast_timer.cancel()
         elif self._fast_timer.is_canceled():  # it moves of itself (a fall, a reset's objects settling)
             self._fast_timer.reset()
+
+    def _frame_due(self) -> bool:
+        """MOVING_FRAME_GAP_S of simulated time since the last render."""
+        return (self._tick_count - self._last_frame_tick) * CONTROL_DT >= MOVING_FRAME_GAP_S
 
     def _wake(self) -> None:
         """A command: on demand, step fast from now on (the world is about to move)."""
