@@ -32,7 +32,7 @@ from gravmad_interfaces.msg import SceneContext
 from gravmad_interfaces.srv import Detect
 
 from .conversions import context_markers, context_to_msg, ground_truth_from_msg, numpy_to_image
-from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput, Latest
+from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput, Latest, is_fresh
 from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import SERVICE_QOS
@@ -72,7 +72,7 @@ class DetectorNode(Node):
         self._report = StatusReporter(self)
         self._cameras = [CameraInput(self, ns, self._report) for ns in self.get_parameter("camera_namespaces").value]
         self._joints = JointInput(self, self._report)
-        self._ground_truth = Latest()  # (receipt, objects, table z)
+        self._ground_truth = Latest()  # (receipt, the node's clock then, header stamp ns, objects, table z)
         self.create_subscription(SceneContext, self.get_parameter("ground_truth_topic").value, self.on_ground_truth,
                                  LATCHED, callback_group=MutuallyExclusiveCallbackGroup())
         self._context_pub = self.create_publisher(SceneContext, "~/context", LATCHED)
@@ -95,12 +95,14 @@ class DetectorNode(Node):
         except ValueError as e:
             self._report(f"error: ignored the ground truth: {e}", throttle=True)
             return
-        self._ground_truth.set((time.monotonic(), objects, msg.table_height))
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        received = time.monotonic(), self.get_clock().now().nanoseconds
+        self._ground_truth.set((*received, stamp_ns, objects, msg.table_height))
 
     def on_detect(self, request: Detect.Request, response: Detect.Response) -> Detect.Response:
-        asked = time.monotonic()
+        asked = time.monotonic(), self.get_clock().now().nanoseconds
         try:
-            response.context = self._detect(request.instruction, asked)
+            response.context = self._detect(request.instruction, *asked)
             response.success = True
             response.message = f"{len(response.context.objects)} objects ({self.get_parameter('backend').value})"
             self._report(f"detected: {response.message}")
@@ -109,17 +111,20 @@ class DetectorNode(Node):
             self._report(f"error: {response.message}")
         return response
 
-    def _detect(self, instruction: str, asked: float) -> SceneContext:
+    def _detect(self, instruction: str, asked: float, asked_ns: int) -> SceneContext:
+        """The context from inputs received after ``asked`` (monotonic s) or stamped at or after the
+        node's clock then (``asked_ns``): the scene as it is now."""
         timeout = self.get_parameter("input_timeout_s").value
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self.get_parameter("base_frame").value)
         joints = self._joints.latest()
         q = joints.positions[:panda.ARM_DOF] if joints is not None else None
         if isinstance(self._detector, SomDetector):
-            views = tuple(_view(c.namespace, c.wait(after=asked, timeout=timeout)) for c in self._cameras)
+            views = tuple(_view(c.namespace, c.wait(after=asked, timeout=timeout, stamp_ns=asked_ns))
+                          for c in self._cameras)
             result = self._detector.run(instruction, Observation(views=views, joint_positions=q))
             context, image = result.context, mosaic(list(result.images.values()))
         else:
-            objects, table_height = self._wait_ground_truth(asked, timeout)
+            objects, table_height = self._wait_ground_truth(asked, asked_ns, timeout)
             observation = Observation(ground_truth=objects, joint_positions=q, table_height=table_height)
             context = self._detector.detect(instruction, observation)
             frame = self._cameras[0].latest()  # only drawn on: the ground truth is the scene
@@ -131,17 +136,19 @@ class DetectorNode(Node):
             self._image_pub.publish(numpy_to_image(np.ascontiguousarray(image), "rgb8", header))
         return msg
 
-    def _wait_ground_truth(self, after: float, timeout: float) -> tuple[tuple[GroundTruthObject, ...], float]:
-        """The first ground truth received after ``after`` (monotonic s); ``timeout`` counts the node's
-        clock (simulated time in simulation)."""
+    def _wait_ground_truth(self, after: float, after_ns: int,
+                           timeout: float) -> tuple[tuple[GroundTruthObject, ...], float]:
+        """The first ground truth received after ``after`` (monotonic s) or stamped at or after
+        ``after_ns``; ``timeout`` counts the node's clock (simulated time in simulation)."""
         try:
-            latest = self._ground_truth.wait(lambda g: g[0] >= after, WorldTimer(self.get_clock()), timeout, None)
+            latest = self._ground_truth.wait(lambda g: is_fresh(*g[:3], after, after_ns), WorldTimer(self.get_clock()),
+                                             timeout, None)
         except WorldStalled as e:
             raise InputTimeout(f"{e}, waiting for the ground truth") from None
         if latest is None:
             raise InputTimeout(f"no ground truth on {self.get_parameter('ground_truth_topic').value} within "
                                f"{timeout} s: the manual backend needs the sim bridge")
-        return latest[1:]
+        return latest[3:]
 
 
 def _view(name: str, frame: CameraFrame) -> CameraView:

@@ -177,7 +177,7 @@ class ExecutorNode(Node):
 
     def _execute(self, goal_handle: ServerGoalHandle, result: ExecuteKeypose.Result) -> None:
         request: ExecuteKeypose.Goal = goal_handle.request
-        accepted = time.monotonic()
+        accepted, accepted_ns = time.monotonic(), self.get_clock().now().nanoseconds
         feedback = ExecuteKeypose.Feedback(stage="validating")
         goal_handle.publish_feedback(feedback)
         k = request.target
@@ -199,7 +199,7 @@ class ExecutorNode(Node):
 
         feedback.stage = "perceiving"
         goal_handle.publish_feedback(feedback)
-        q_all, _ = self._wait_joints(after=accepted)
+        q_all, _ = self._wait_joints(accepted, accepted_ns)
         q_now, width = q_all[:panda.ARM_DOF], float(np.mean(q_all[panda.ARM_DOF:]))
         region = target_region(target.position, target.orientation)
         source = self.get_parameter("scene_source").value
@@ -214,7 +214,7 @@ class ExecutorNode(Node):
             obstacles, touched = ground_truth_scene(known, self._planner.checker, q_now, width, region,
                                                     config=self._scene_config)
         else:
-            points = self._wait_cloud(after=accepted)
+            points = self._wait_cloud(accepted, accepted_ns)
             obstacles = scene_from_points(points, self._robot_shape.link_aabbs(q_now, width), region, self._scene_config)
 
         feedback.stage = "planning"
@@ -323,11 +323,13 @@ class ExecutorNode(Node):
             self._hold()
             raise GoalFailed(f"{e} {doing}") from None
 
-    def _wait_joints(self, after: float) -> tuple[np.ndarray, np.ndarray]:
+    def _wait_joints(self, after: float, after_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        """The arm now: the first joint state received after ``after`` (monotonic s) or stamped at or
+        after the node's clock then (``after_ns``)."""
         try:
             sample = self._joints.wait(after, self.get_parameter("input_timeout_s").value,
                                        stop=lambda: not self.context.ok(),
-                                       stall_timeout_s=self.get_parameter("stall_timeout_s").value)
+                                       stall_timeout_s=self.get_parameter("stall_timeout_s").value, stamp_ns=after_ns)
         except InputTimeout as e:
             raise GoalFailed(str(e)) from None
         return sample.positions.copy(), sample.velocities.copy()
@@ -342,12 +344,12 @@ class ExecutorNode(Node):
             raise GoalFailed("joint states stopped arriving on /joint_states")
         return sample.positions.copy(), sample.velocities.copy()
 
-    def _wait_cloud(self, after: float) -> np.ndarray:
-        """Points (H, W, 3), base frame, of the first depth frame received after the goal: the
-        scene now. Back-projected here, not per frame: only goals need it."""
+    def _wait_cloud(self, after: float, after_ns: int) -> np.ndarray:
+        """Points (H, W, 3), base frame, of the first depth frame received after the goal (or stamped
+        at or after it): the scene now. Back-projected here, not per frame: only goals need it."""
         try:
             frame = self._camera.wait(after, self.get_parameter("input_timeout_s").value,
-                                      stop=lambda: not self.context.ok(),
+                                      stop=lambda: not self.context.ok(), stamp_ns=after_ns,
                                       stall_timeout_s=self.get_parameter("stall_timeout_s").value)
         except InputTimeout as e:
             raise GoalFailed(str(e)) from None

@@ -3,7 +3,11 @@
 
 A malformed message is reported on the node's status topic (throttled) and ignored: consumers
 only ever see decoded, checked arrays. ``wait(after=...)`` gives the first input received after
-a moment (a request's arrival): the scene as it is now, not as it was before the arm moved.
+a moment (a request's arrival): the scene as it is now, not as it was before the arm moved; or,
+given the node's clock at that moment, one stamped at or after it, which may have arrived
+already: in simulation the bridge stamps a tick's messages with the tick's time and publishes
+/clock first, so the tick's joint state or frame shows the world as it is (a wait for the next
+tick cost 25 ms on average at rest, where the bridge ticks at 20 Hz).
 Arrival order is the monotonic clock's; a wait's timeout counts the node's clock (simulated time
 in simulation, gravmad_nodes.world_time), with the wall-clock guard against a stalled simulator.
 """
@@ -29,10 +33,21 @@ from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
 
 JOINT_NAMES = (*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES)
 _KEEP_STAMPS = 4  # incomplete frames: the 4 whose first part arrived last are kept
+# An input stamped further ahead of the node's clock at its receipt (a forged stamp, another clock)
+# is fresh only by its arrival. Ahead at all happens: /clock and the tick's messages take different
+# threads.
+FUTURE_STAMP_NS = 100_000_000
 
 
 class InputTimeout(Exception):
     """No fresh input within the timeout, or the simulator stalled; the message names the topics."""
+
+
+def is_fresh(received: float, received_clock_ns: int, stamp_ns: int, after: float, after_ns: int | None) -> bool:
+    """An input received at or after ``after`` (monotonic s), or stamped at or after ``after_ns``
+    (the node's clock when asked) and not ahead of the node's clock at its receipt by more than
+    FUTURE_STAMP_NS."""
+    return received >= after or (after_ns is not None and after_ns <= stamp_ns <= received_clock_ns + FUTURE_STAMP_NS)
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,11 +56,16 @@ class CameraFrame:
     (0 = no return); K (3, 3); T_base_cam (4, 4) optical frame in the base frame."""
 
     received: float  # time.monotonic() when the frame was complete
+    received_clock_ns: int  # the node's clock then (simulated time in simulation)
     stamp: tuple[int, int]  # header stamp (sec, nanosec) shared by the parts
     rgb: np.ndarray | None
     depth: np.ndarray
     K: np.ndarray
     T_base_cam: np.ndarray
+
+    @property
+    def stamp_ns(self) -> int:
+        return self.stamp[0] * 1_000_000_000 + self.stamp[1]
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +74,7 @@ class JointSample:
 
     received: float  # time.monotonic() at receipt
     received_clock_ns: int  # the node's clock at receipt (simulated time in simulation)
+    stamp_ns: int  # the message's header stamp
     positions: np.ndarray
     velocities: np.ndarray
 
@@ -124,14 +145,14 @@ class CameraInput:
             self._pending.pop(stamp, None)  # it may just have been evicted
         with self._decode_lock:
             try:
-                frame = self._decode(stamp, parts)
+                frame = self._decode(stamp, parts, self._clock.now().nanoseconds)
             except ValueError as e:
                 self._report(f"error: ignored a camera frame on /{self.namespace}: {e}", throttle=True)
                 return
             self._latest.set(frame)
 
     @staticmethod
-    def _decode(stamp: tuple[int, int], parts: dict[str, object]) -> CameraFrame:
+    def _decode(stamp: tuple[int, int], parts: dict[str, object], clock_ns: int) -> CameraFrame:
         depth = depth_to_metres(parts["depth"])
         if not np.all(np.isfinite(depth)) or np.any(depth < 0):
             raise ValueError("depth has negative or non-finite values")
@@ -145,19 +166,19 @@ class CameraInput:
             if rgb.shape[:2] != depth.shape:
                 raise ValueError(f"colour {rgb.shape[1]}x{rgb.shape[0]} and depth {depth.shape[1]}x{depth.shape[0]} "
                                  "differ: depth must be aligned to colour")
-        return CameraFrame(time.monotonic(), stamp, rgb, depth, camera_matrix(parts["info"], depth.shape),
+        return CameraFrame(time.monotonic(), clock_ns, stamp, rgb, depth, camera_matrix(parts["info"], depth.shape),
                            pose_to_matrix(parts["pose"].pose))
 
     def latest(self) -> CameraFrame | None:
         return self._latest.get()
 
     def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None,
-             stamp: tuple[int, int] | None = None, stall_timeout_s: float = STALL_TIMEOUT_S) -> CameraFrame:
+             stamp_ns: int | None = None, stall_timeout_s: float = STALL_TIMEOUT_S) -> CameraFrame:
         """The first frame received at or after ``after`` (monotonic s), or already one stamped at or
-        after ``stamp`` (sec, nanosec): the frame a caller has seen, or a newer one. ``timeout``
-        counts the node's clock."""
+        after ``stamp_ns`` (is_fresh): the scene now, or the frame a caller has seen or a newer one.
+        ``timeout`` counts the node's clock."""
         try:
-            frame = self._latest.wait(lambda f: f.received >= after or (stamp is not None and f.stamp >= stamp),
+            frame = self._latest.wait(lambda f: is_fresh(f.received, f.received_clock_ns, f.stamp_ns, after, stamp_ns),
                                       WorldTimer(self._clock, stall_timeout_s), timeout, stop)
         except WorldStalled as e:
             raise InputTimeout(f"{e}, waiting for a camera frame on /{self.namespace}/...") from None
@@ -182,18 +203,19 @@ class JointInput:
         except ValueError as e:
             self._report(f"error: ignored a joint state: {e}", throttle=True)
             return
-        self._latest.set(JointSample(time.monotonic(), self._clock.now().nanoseconds, q, v))
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._latest.set(JointSample(time.monotonic(), self._clock.now().nanoseconds, stamp_ns, q, v))
 
     def latest(self) -> JointSample | None:
         return self._latest.get()
 
     def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None,
-             stall_timeout_s: float = STALL_TIMEOUT_S) -> JointSample:
-        """The first joint state received at or after ``after`` (monotonic s); ``timeout`` counts the
-        node's clock."""
+             stall_timeout_s: float = STALL_TIMEOUT_S, stamp_ns: int | None = None) -> JointSample:
+        """The first joint state received at or after ``after`` (monotonic s), or already one stamped
+        at or after ``stamp_ns`` (is_fresh); ``timeout`` counts the node's clock."""
         try:
-            sample = self._latest.wait(lambda s: s.received >= after, WorldTimer(self._clock, stall_timeout_s),
-                                       timeout, stop)
+            sample = self._latest.wait(lambda s: is_fresh(s.received, s.received_clock_ns, s.stamp_ns, after, stamp_ns),
+                                       WorldTimer(self._clock, stall_timeout_s), timeout, stop)
         except WorldStalled as e:
             raise InputTimeout(f"{e}, waiting for joint states on /joint_states") from None
         if sample is None:

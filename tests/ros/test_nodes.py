@@ -176,6 +176,38 @@ def test_parts_stamped_in_the_future_do_not_hide_the_real_frames(graph) -> None:
     assert camera.latest().stamp[0] < 2147483647 and camera.latest().depth.shape == (8, 8)
 
 
+def test_a_joint_state_stamped_since_the_request_is_fresh_one_from_the_future_is_not(graph) -> None:
+    import time
+
+    from builtin_interfaces.msg import Time
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    from gravmad_nodes.inputs import JOINT_NAMES, InputTimeout, JointInput
+
+    reader = graph.node("reader")
+    joints = JointInput(reader, lambda *a, **k: None)
+    pub = graph.node("publisher").create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
+    wait_for(pub.get_subscription_count, 10.0, "the joint state subscription")
+
+    def publish(stamp_ns: int, position: float) -> None:
+        sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        pub.publish(JointState(header=Header(stamp=Time(sec=sec, nanosec=nanosec)), name=list(JOINT_NAMES),
+                               position=[position] * len(JOINT_NAMES), velocity=[0.0] * len(JOINT_NAMES)))
+
+    asked_ns = reader.get_clock().now().nanoseconds
+    publish(asked_ns, 0.1)  # the state at the moment of asking: the bridge's tick, with /clock
+    wait_for(lambda: joints.latest() is not None and joints.latest().positions[0] == 0.1, 10.0, "the joint state")
+    later = time.monotonic()  # received before this: fresh by its stamp only, and no other comes
+    assert joints.wait(later, 0.5, stamp_ns=asked_ns).positions[0] == 0.1
+    with pytest.raises(InputTimeout):
+        joints.wait(later, 0.5, stamp_ns=asked_ns + 1)  # asked after it was stamped: the next one is due
+    publish(2147483647 * 1_000_000_000, 0.2)  # from the year 2038: not the world's time
+    wait_for(lambda: joints.latest().positions[0] == 0.2, 10.0, "the future-stamped joint state")
+    with pytest.raises(InputTimeout):
+        joints.wait(time.monotonic(), 0.5, stamp_ns=reader.get_clock().now().nanoseconds)
+
+
 @pytest.mark.parametrize("name, value", [("arrival_timeout_s", math.inf), ("planning_time_s", 1e308),
                                          ("input_timeout_s", math.nan), ("gripper_timeout_s", 0.0),
                                          # the fuzzer's: accepted, they left the executor unable to move
