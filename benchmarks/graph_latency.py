@@ -13,7 +13,8 @@ Episode seeds follow `gravmad-sim eval`: 10_000 + i, variation i mod the task's 
 Stages: detect, plan, observe (each step's camera frame and joint state: in-process the render, in
 the graph the wait for a fresh frame), policy (inference; it builds its own GravMap, as in training), gravmap
 (in-process: the GravMap inside the policy stage; graph: the GravMap node's call, made in
-addition to publish the map), execute (in-process: the motion port's planning and motion;
+addition to publish the map, while the policy infers: the wait for its answer before the arm
+moves), execute (in-process: the motion port's planning and motion;
 graph: the executor's planning + execution), check. Writes benchmarks/results/graph_latency.{json,md}
 and the nodes' log to runs/graph_latency.log.
 """
@@ -152,6 +153,7 @@ def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], samplin
                 r = result_future.result().result
                 stages = {t.stage: t.seconds for t in r.timings}
                 stages["execute"] = stages.pop("motion_planning", 0.0) + stages.pop("execution", 0.0)
+                stages["gravmap"] = stages.get("gravmap", 0.0) + stages.pop("gravmap_wait", 0.0)  # overlaps inference
                 rows.append({"task": task, "variation": variation, "seed": seed, "success": r.success, "steps": r.steps,
                              "reason": r.message, "episode_s": r.duration_s, "client_s": time.perf_counter() - t0,
                              "stages": stages})

@@ -28,6 +28,8 @@ import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future as CallResult
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -144,6 +146,8 @@ class PolicyNode(Node):
         self._detect = self.create_client(Detect, "detect", callback_group=calls)
         self._plan = self.create_client(PlanSrv, "plan", callback_group=calls)
         self._gravmap = self.create_client(MakeGravMap, "make_gravmap", callback_group=calls)
+        # The GravMap node's call runs here, beside the policy's inference (GraphPorts.make).
+        self._background_calls = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gravmap_call")
         self._reset = self.create_client(ResetTask, self.get_parameter("reset_service").value, callback_group=calls)
         check_name = self.get_parameter("check_success_service").value
         self._check = self.create_client(CheckSuccess, check_name, callback_group=calls) if check_name else None
@@ -410,6 +414,7 @@ class PolicyNode(Node):
                 self._current.stop_reason = "the policy node shut down"
             self._cond.notify_all()
         self._worker.join(timeout=10.0)
+        self._background_calls.shutdown(wait=False, cancel_futures=True)
         self._server.destroy()
         self._executor_client.destroy()
         self._kinematics.close()
@@ -430,6 +435,7 @@ class GraphPorts:
         self._gripper_open: float | None = None  # commanded; read from the fingers at the start
         self._frame: CameraFrame | None = None
         self._context = SceneContextMsg()
+        self._gravmap: CallResult | None = None  # the GravMap node's answer, while it is pending
 
     def observe(self) -> tuple[CameraView, RobotState]:
         node = self._node
@@ -464,19 +470,35 @@ class GraphPorts:
         return Plan(instruction=instruction, subgoals=goals, backend=self.name)
 
     def make(self, goal: SubGoal) -> None:
+        """Asks the GravMap node for the sub-goal's map (RViz shows it) and returns at once: the
+        policy builds its own from the same frame, so the call runs beside its inference (a round
+        trip of 30 ms a keypose, more than the map). The answer is awaited before the arm moves
+        (execute): a map the node refuses still ends the episode with nothing moved."""
         stamp = self._frame.stamp
         request = MakeGravMap.Request(sub_goal=sub_goal_to_msg(goal), context=self._context,
                                       scene_stamp=Time(sec=stamp[0], nanosec=stamp[1]))
-        answer = self._node._call(self._node._gravmap, request, self._episode)
+        node = self._node
+        self._gravmap = node._background_calls.submit(node._call, node._gravmap, request, self._episode)
+
+    def _gravmap_made(self) -> float:
+        """Seconds waited for the pending GravMap answer; EpisodeEnded when the node refused."""
+        if self._gravmap is None:
+            return 0.0
+        pending, self._gravmap = self._gravmap, None
+        t0 = time.perf_counter()
+        answer = pending.result()  # the call's EpisodeEnded (no answer, the episode stopped) comes out here
         if not answer.success:
             raise EpisodeEnded(answer.message)
+        return time.perf_counter() - t0
 
     def execute(self, keypose: PredictedKeypose) -> MotionResult:
         node = self._node
+        gravmap_s = self._gravmap_made()
         target = node._keypose(keypose)
         node._keypose_pub.publish(PoseStamped(header=target.header, pose=target.pose))
         executed = node._execute(target, self._episode)
-        stage_s = {"motion_planning": executed.planning_time_s, "execution": executed.execution_time_s}
+        stage_s = {"gravmap_wait": gravmap_s, "motion_planning": executed.planning_time_s,
+                   "execution": executed.execution_time_s}
         if not executed.success:
             return MotionResult(False, executed.message, stage_s=stage_s)
         self._gripper_open = target.gripper_open

@@ -183,8 +183,9 @@ def test_an_episode_runs_end_to_end_over_dds(procs, client) -> None:
         result.message
     assert 1 <= result.steps <= 2 and result.duration_s > 0
     stages = {t.stage: t for t in result.timings}
-    assert {"reset", "detect", "plan", "gravmap", "policy", "motion_planning", "execution"} <= set(stages)
-    assert stages["gravmap"].count == stages["policy"].count == result.steps
+    assert {"reset", "detect", "plan", "gravmap", "gravmap_wait", "policy", "motion_planning",
+            "execution"} <= set(stages)
+    assert stages["gravmap"].count == stages["gravmap_wait"].count == stages["policy"].count == result.steps
     assert {"reset", "detect", "plan", "gravmap", "policy", "execute"} <= set(feedback), feedback
     assert client.next_result(n).message == result.message  # the same result on ~/episode_result
     assert client.keyposes and client.keyposes[-1].header.frame_id == "panda_link0"
