@@ -8,8 +8,8 @@ With real_time_factor 0 the world runs as fast as the graph consumes it: while a
 steps back to back (a motion costs its physics, not its duration), at rest one tick per control
 period of wall time, so that waits for the world and the nodes' computing time count as at 1x.
 On demand the cameras render while anything moves at their rate in wall time and at least once a
-simulated second, and once the world comes to rest; at rest that render goes out again every tick
-with the tick's stamp (nothing in view moved).
+simulated second, and REST_RENDER_DELAY_S after the world comes to rest; at rest that render goes
+out again every tick with the tick's stamp (nothing in view moved).
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
@@ -79,6 +79,10 @@ FAST_POLL_S = 0.002
 # or more, and a service call waits behind it (check_success's round trip, idle graph: 14 ms
 # median and 59 ms p90 when the bridge rendered at rest at the camera rate, 11 and 18 ms now).
 REST_RENDER_S = 2.0
+# The render of a world that came to rest waits this long (wall s), so that what came meanwhile is
+# served first: the gripper command that follows an arrival waited behind a render it made useless
+# (the world moves again), and so did the success check after the last motion.
+REST_RENDER_DELAY_S = 0.005
 # While the world steps fast, a render at least this often in simulated time (s), beside the camera
 # rate in wall time: the nodes wait for a fresh frame in simulated time (input_timeout_s, 2 s by
 # default). At the camera rate in simulated time a motion rendered twice as long as it stepped.
@@ -252,11 +256,13 @@ class SimBridgeNode(Node):
         # Paced by the steady clock, never by the node's own: with use_sim_time the node's clock
         # would wait for the /clock that this timer publishes.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._fast_timer = None
+        self._fast_timer = self._rest_timer = None
         if rtf == 0:  # one tick per control period; while anything moves the fast timer steps too
             self.create_timer(CONTROL_DT, self.on_demand_tick, clock=steady)
             self._fast_timer = self.create_timer(FAST_POLL_S, self.on_demand_tick, clock=steady)
             self._fast_timer.cancel()
+            self._rest_timer = self.create_timer(REST_RENDER_DELAY_S, self.on_rest_render, clock=steady)
+            self._rest_timer.cancel()
         else:
             self.create_timer(CONTROL_DT / rtf, self.on_tick, clock=steady)
         pace = "as fast as the graph consumes it" if rtf == 0 else f"{rtf}x real time"
@@ -294,16 +300,20 @@ class SimBridgeNode(Node):
         every MOVING_FRAME_GAP_S of simulated time, at most once a call: a node waits for a fresh
         frame in simulated time, and at their rate in wall time only, a world moving for long (an
         object that slides on) ran seconds of simulated time without one (seen: "no complete
-        camera frame ... within 2.0 s" in the main job). On the first tick at rest they render
-        the scene as the motion left it; at rest that render goes out again every tick (nothing
-        in view moved), so that a node waiting for a fresh frame waits a tick, not a camera
-        period, and is rendered anew every REST_RENDER_S."""
+        camera frame ... within 2.0 s" in the main job). When the world comes to rest they render
+        the scene as the motion left it (on_rest_render, or the next tick); at rest that render
+        goes out again every tick (nothing in view moved), so that a node waiting for a fresh
+        frame waits a tick, not a camera period, and is rendered anew every REST_RENDER_S."""
         now = time.monotonic()
+        was_moving = self._moving_ticks > 0
         self._step_on_demand()
         while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S and not self._frame_due():
             self._step_on_demand()
         at_rest, frames = self._moving_ticks == 0, None
-        if at_rest:  # the scene as the motion left it, at once; then again only against a creep
+        came_to_rest = at_rest and was_moving
+        if came_to_rest:  # rendered by on_rest_render, after what came meanwhile
+            rendered = False
+        elif at_rest:  # the scene as the motion left it; then again only against a creep
             rendered = self._rest_frames is None or now - self._last_frame_wall >= REST_RENDER_S
         else:
             rendered = now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
@@ -317,8 +327,19 @@ class SimBridgeNode(Node):
         self._publish(joints=True, frames=frames, rendered=rendered)
         if at_rest:
             self._fast_timer.cancel()
+            if came_to_rest:
+                self._rest_timer.reset()
         elif self._fast_timer.is_canceled():  # it moves of itself (a fall, a reset's objects settling)
             self._fast_timer.reset()
+
+    def on_rest_render(self) -> None:
+        """real_time_factor 0: the render of the world REST_RENDER_DELAY_S after it came to rest, if
+        it still rests and no tick rendered it since; stamped with the last tick."""
+        self._rest_timer.cancel()
+        if self._moving_ticks == 0 and self._rest_frames is None:
+            self._last_frame_wall, self._last_frame_tick = time.monotonic(), self._tick_count
+            self._rest_frames = self.world.render(list(self._camera_pubs))
+            self._publish(joints=False, frames=self._rest_frames)
 
     def _frame_due(self) -> bool:
         """MOVING_FRAME_GAP_S of simulated time since the last render."""
