@@ -223,9 +223,8 @@ class SimBridgeNode(Node):
         self._trajectory_start = 0.0
         self._tick_count = 0  # ticks since the node started: the simulated clock
         self._moving_ticks = 0  # on demand: ticks left to step fast (SETTLE_TICKS after the last motion)
-        self._last_render_wall = 0.0  # on demand: time.monotonic() of the last render
-        self._last_frame_wall = 0.0  # on demand: time.monotonic() of the last frame sent (rendered or again)
-        self._last_frame_tick = 0  # on demand: the tick of the last frame sent
+        self._last_frame_wall = 0.0  # on demand: time.monotonic() of the last render
+        self._last_frame_tick = 0  # on demand: the tick of the last render
         self._rest_frames: dict[str, CameraFrame] | None = None  # on demand: the last render at rest
 
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
@@ -297,9 +296,8 @@ class SimBridgeNode(Node):
         """real_time_factor 0: ticks back to back while the world moves (up to FAST_SLICE_S of wall
         time a call, the fast timer calling again at once), else one per control period of wall
         time; /clock and the joint state at the end of each call. While the world moves the cameras
-        render (a render costs 10-30 ticks' physics) at their rate in wall time and at least every
-        MOVING_FRAME_GAP_S of simulated time, both counted from the last frame sent (the rest frame
-        sent again: a motion shorter than both renders none), at most once a call: a node waits for a fresh
+        render (a render costs several ticks' physics) at their rate in wall time and at least
+        every MOVING_FRAME_GAP_S of simulated time, at most once a call: a node waits for a fresh
         frame in simulated time, and at their rate in wall time only, a world moving for long (an
         object that slides on) ran seconds of simulated time without one (seen: "no complete
         camera frame ... within 2.0 s" in the main job). When the world comes to rest they render
@@ -316,17 +314,15 @@ class SimBridgeNode(Node):
         if came_to_rest:  # rendered by on_rest_render, after what came meanwhile
             rendered = False
         elif at_rest:  # the scene as the motion left it; then again only against a creep
-            rendered = self._rest_frames is None or now - self._last_render_wall >= REST_RENDER_S
+            rendered = self._rest_frames is None or now - self._last_frame_wall >= REST_RENDER_S
         else:
             rendered = now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
                 self._frame_due()
         if rendered:
-            self._last_render_wall = now
+            self._last_frame_wall, self._last_frame_tick = now, self._tick_count
             frames = self.world.render(list(self._camera_pubs))
         elif at_rest:
             frames = self._rest_frames
-        if frames is not None:
-            self._last_frame_wall, self._last_frame_tick = now, self._tick_count
         self._rest_frames = frames if at_rest else None
         self._publish(joints=True, frames=frames, rendered=rendered)
         if came_to_rest:
@@ -348,13 +344,12 @@ class SimBridgeNode(Node):
         it still rests and no tick rendered it since; stamped with the last tick."""
         self._rest_timer.cancel()
         if self._moving_ticks == 0 and self._rest_frames is None:
-            self._last_render_wall = self._last_frame_wall = time.monotonic()
-            self._last_frame_tick = self._tick_count
+            self._last_frame_wall, self._last_frame_tick = time.monotonic(), self._tick_count
             self._rest_frames = self.world.render(list(self._camera_pubs))
             self._publish(joints=False, frames=self._rest_frames)
 
     def _frame_due(self) -> bool:
-        """MOVING_FRAME_GAP_S of simulated time since the last frame sent."""
+        """MOVING_FRAME_GAP_S of simulated time since the last render."""
         return (self._tick_count - self._last_frame_tick) * CONTROL_DT >= MOVING_FRAME_GAP_S
 
     def _wake(self) -> None:
