@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from builtin_interfaces.msg import Duration
+from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import Pose
 from scipy.spatial.transform import Rotation
@@ -125,6 +125,12 @@ def joint_arrays(msg: JointState, names: Sequence[str]) -> tuple[np.ndarray, np.
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
         raise ValueError("joint_states has non-finite values")
     return pos, vel
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """A header stamp in nanoseconds; any sec and nanosec (rclpy's Time.from_msg refuses a negative
+    sec, which a hostile message may carry, with an exception in the subscriber's callback)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def seconds_to_duration(t: float) -> Duration:

@@ -31,7 +31,7 @@ from gravmad_core.motion import panda
 from gravmad_interfaces.msg import SceneContext
 from gravmad_interfaces.srv import Detect
 
-from .conversions import context_markers, context_to_msg, ground_truth_from_msg, numpy_to_image
+from .conversions import context_markers, context_to_msg, ground_truth_from_msg, numpy_to_image, stamp_to_ns
 from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput, Latest, is_fresh
 from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
@@ -95,9 +95,8 @@ class DetectorNode(Node):
         except ValueError as e:
             self._report(f"error: ignored the ground truth: {e}", throttle=True)
             return
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         received = time.monotonic(), self.get_clock().now().nanoseconds
-        self._ground_truth.set((*received, stamp_ns, objects, msg.table_height))
+        self._ground_truth.set((*received, stamp_to_ns(msg.header.stamp), objects, msg.table_height))
 
     def on_detect(self, request: Detect.Request, response: Detect.Response) -> Detect.Response:
         asked = time.monotonic(), self.get_clock().now().nanoseconds

@@ -28,7 +28,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 
 from gravmad_core.motion import panda
 
-from .conversions import camera_matrix, depth_to_metres, image_to_numpy, joint_arrays, pose_to_matrix
+from .conversions import camera_matrix, depth_to_metres, image_to_numpy, joint_arrays, pose_to_matrix, stamp_to_ns
 from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
 
 JOINT_NAMES = (*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES)
@@ -203,8 +203,8 @@ class JointInput:
         except ValueError as e:
             self._report(f"error: ignored a joint state: {e}", throttle=True)
             return
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self._latest.set(JointSample(time.monotonic(), self._clock.now().nanoseconds, stamp_ns, q, v))
+        self._latest.set(JointSample(time.monotonic(), self._clock.now().nanoseconds, stamp_to_ns(msg.header.stamp),
+                                     q, v))
 
     def latest(self) -> JointSample | None:
         return self._latest.get()
