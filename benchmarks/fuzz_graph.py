@@ -297,7 +297,7 @@ class Probe:
         return got[0] if got else None
 
     def action_client(self, cls, name: str):
-        from rclpy.action import ActionClient
+        from gravmad_nodes.action_client import ActionClient
 
         client = ActionClient(self.node, cls, name)
         self.action_clients.append(client)

@@ -111,7 +111,7 @@ def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_s
 def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_steps: int | None,
                   real_time_factor: float, scene_source: str, log: Path) -> list[dict]:
     import rclpy
-    from rclpy.action import ActionClient
+    from gravmad_nodes.action_client import ActionClient
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 

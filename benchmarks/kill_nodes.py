@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
 
     import rclpy
-    from rclpy.action import ActionClient
+    from gravmad_nodes.action_client import ActionClient
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState

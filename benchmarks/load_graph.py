@@ -110,7 +110,7 @@ def burst(probe: Probe, results: Results, args) -> dict:
 def concurrent(probe: Probe, cls, name: str, goals: list, timeout: float) -> dict:
     """Send every goal at once; count the answers and the results."""
     from gravmad_nodes.qos import ACTION_QOS_ARGS
-    from rclpy.action import ActionClient
+    from gravmad_nodes.action_client import ActionClient
 
     client = ActionClient(probe.node, cls, name, **ACTION_QOS_ARGS)
     probe.action_clients.append(client)
@@ -134,7 +134,7 @@ def memory(probe: Probe, procs: dict, args) -> dict:
     from gravmad_interfaces.action import RunEpisode
 
     from gravmad_nodes.qos import ACTION_QOS_ARGS
-    from rclpy.action import ActionClient
+    from gravmad_nodes.action_client import ActionClient
     from tqdm import tqdm
 
     client = ActionClient(probe.node, RunEpisode, "run_episode", **ACTION_QOS_ARGS)

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from rcl_interfaces.srv import SetParameters
-from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -25,6 +24,7 @@ from gravmad_core.fileio import write_gif
 from gravmad_interfaces.action import ExecuteKeypose, RunEpisode
 from gravmad_interfaces.srv import Detect, MakeGravMap, Plan, ResetTask
 
+from .action_client import ActionClient
 from .conversions import image_to_numpy
 from .node_main import stop_executor
 from .qos import ACTION_QOS_ARGS

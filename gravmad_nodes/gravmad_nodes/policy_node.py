@@ -39,7 +39,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.action import ActionClient, ActionServer, CancelResponse
+from rclpy.action import ActionServer, CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.client import Client
@@ -62,6 +62,7 @@ from gravmad_interfaces.msg import SceneContext as SceneContextMsg
 from gravmad_interfaces.srv import CheckSuccess, Detect, MakeGravMap, ResetTask
 from gravmad_interfaces.srv import Plan as PlanSrv
 
+from .action_client import ActionClient
 from .conversions import context_from_msg, context_to_msg, joint_arrays, sub_goal_from_msg, sub_goal_to_msg
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
 from .node_main import BoundedMultiThreadedExecutor, run_node

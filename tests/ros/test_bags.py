@@ -72,6 +72,8 @@ def test_the_recorder_keeps_every_topic_and_what_it_wrote_decodes_to_what_was_se
     wait_for(lambda: {"/gravmap/gravmap", "/camera/color/image_raw", "/words"} <= set(recorder.counts), 20.0,
              "the recorder to subscribe to the source's topics")
     wait_for(lambda: recorder.counts["/gravmap/gravmap"] == 1, 10.0, "the latched GravMap")
+    # its own latched status too: on a loaded machine it was matched after the last string
+    wait_for(lambda: recorder.counts.get("/recorder/status") == 1, 20.0, "the recorder's own status")
     for k, image in enumerate(images):
         camera.publish(numpy_to_image(image, "rgb8", header(10 + k)))
     wait_for(lambda: recorder.counts["/camera/color/image_raw"] == 5, 10.0, "five images")

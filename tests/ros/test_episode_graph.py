@@ -22,7 +22,6 @@ from action_msgs.msg import GoalStatus
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import GetParameters
-from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from ros_helpers import Graph, call, make_tiny_checkpoint, wait_for, wait_future
 from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2
@@ -35,6 +34,7 @@ from gravmad_core.motion import panda
 from gravmad_interfaces.action import RunEpisode
 from gravmad_interfaces.msg import DetectedObject, SceneContext
 from gravmad_interfaces.srv import ResetTask
+from gravmad_nodes.action_client import ActionClient
 from gravmad_nodes.bringup import GRAPHS, node_command, sim_time_params
 from gravmad_nodes.conversions import joint_arrays
 from gravmad_nodes.episode_client import run_one_episode

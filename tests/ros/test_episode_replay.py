@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
-from rclpy.action import ActionClient, ActionServer
+from rclpy.action import ActionServer
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -38,6 +38,7 @@ from gravmad_core.motion import panda
 from gravmad_interfaces.action import ExecuteKeypose, RunEpisode
 from gravmad_interfaces.srv import CheckSuccess, Detect, MakeGravMap
 from gravmad_interfaces.srv import Plan as PlanSrv
+from gravmad_nodes.action_client import ActionClient
 from gravmad_nodes.conversions import (camera_info_msg, context_to_msg, matrix_to_pose, numpy_to_image,
                                        sub_goal_from_msg, sub_goal_to_msg)
 from gravmad_nodes.inputs import JOINT_NAMES

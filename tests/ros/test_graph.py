@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
-from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from ros_helpers import get_result, send_goal, wait_for, wait_future
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -20,6 +19,7 @@ from std_msgs.msg import String
 
 from gravmad_core.motion import panda
 from gravmad_interfaces.action import ExecuteKeypose
+from gravmad_nodes.action_client import ActionClient
 from gravmad_nodes.conversions import joint_arrays
 from sim_bridge.tasks.base import top_down
 

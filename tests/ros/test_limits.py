@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from ros_helpers import get_result, send_goal, wait_for
@@ -17,6 +16,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from gravmad_core.motion import panda
 from gravmad_interfaces.action import ExecuteKeypose
+from gravmad_nodes.action_client import ActionClient
 from gravmad_nodes.conversions import joint_arrays, seconds_to_duration
 from gravmad_nodes.executor_node import ExecutorNode
 from gravmad_nodes.status import LIMIT_REFUSALS_RE

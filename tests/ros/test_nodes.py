@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import call, wait_for
+from ros_helpers import call, send_goal, wait_for
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header, String
 
@@ -290,18 +290,33 @@ def test_a_ground_truth_with_a_nan_table_is_ignored(graph) -> None:
 
 
 def test_a_burst_of_goals_is_answered_every_one(graph) -> None:
-    from rclpy.action import ActionClient
+    """One goal runs, held waiting for a joint state that the test sends only after the burst:
+    each of the 39 goals sent meanwhile is refused as busy, none is lost, however slow the
+    machine (a goal that failed at once let a slow machine accept the next ones in turn)."""
+    from gravmad_nodes.action_client import ActionClient
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
 
     from gravmad_interfaces.action import ExecuteKeypose
     from gravmad_nodes.executor_node import ExecutorNode
+    from gravmad_nodes.inputs import JOINT_NAMES
     from gravmad_nodes.qos import ACTION_QOS_ARGS
 
-    graph.add(ExecutorNode(context=graph.context, parameter_overrides=[Parameter("input_timeout_s", value=0.5)]))
-    action = ActionClient(graph.node("burst"), ExecuteKeypose, "execute_keypose", **ACTION_QOS_ARGS)
+    graph.add(ExecutorNode(context=graph.context, parameter_overrides=[
+        Parameter("input_timeout_s", value=30.0), Parameter("scene_source", value="ground_truth")]))
+    client = graph.node("burst")
+    action = ActionClient(client, ExecuteKeypose, "execute_keypose", **ACTION_QOS_ARGS)
+    joints = client.create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
     assert action.wait_for_server(timeout_sec=20.0)
     goal = ExecuteKeypose.Goal()
-    goal.target.pose.position.x, goal.target.pose.position.z, goal.target.pose.orientation.x = 0.4, 0.3, 1.0
-    futures = [action.send_goal_async(goal) for _ in range(40)]
-    wait_for(lambda: all(f.done() for f in futures), 60.0, "an answer to each of 40 goals")
-    accepted = [f.result() for f in futures if f.result().accepted]
-    assert 1 <= len(accepted) < 40  # one at a time: the others are refused as busy, none is lost
+    goal.target.pose.position.x, goal.target.pose.position.z = 0.4, 0.3
+    goal.target.pose.orientation.x, goal.target.pose.orientation.w = 1.0, 0.0  # top-down
+    running = send_goal(action, goal, 20.0, "the first goal's answer")
+    assert running.accepted
+    futures = [action.send_goal_async(goal) for _ in range(39)]
+    wait_for(lambda: all(f.done() for f in futures), 25.0, "an answer to each of 39 goals")
+    assert not any(f.result().accepted for f in futures)  # one at a time: refused as busy
+    result = running.get_result_async()
+    state = JointState(name=list(JOINT_NAMES), position=[0.0] * len(JOINT_NAMES), velocity=[0.0] * len(JOINT_NAMES))
+    wait_for(lambda: result.done() or joints.publish(state), 20.0, "the first goal's end")
+    assert "no ground-truth obstacles" in result.result().result.message  # it went on once the arm was seen

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.time import Time
@@ -28,6 +27,7 @@ from sensor_msgs.msg import JointState
 from gravmad_core.motion import panda
 from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.srv import ResetTask
+from gravmad_nodes.action_client import ActionClient
 from gravmad_nodes.bringup import parse_args
 from gravmad_nodes.conversions import joint_arrays
 from gravmad_nodes.executor_node import ExecutorNode
