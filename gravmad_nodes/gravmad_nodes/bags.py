@@ -67,8 +67,12 @@ class BagWriter:
         fd, tmp = temp_file_beside(self.path)
         self._tmp = Path(tmp)
         self._file = os.fdopen(fd, "wb")
-        self._writer = McapWriter(self._file, compression=CompressionType.ZSTD)
-        self._writer.start(profile="ros2", library="gravmad_nodes.bags")
+        try:
+            self._writer = McapWriter(self._file, compression=CompressionType.ZSTD)
+            self._writer.start(profile="ros2", library="gravmad_nodes.bags")
+        except OSError:  # the header could not be written (a full disk): no temporary left behind
+            self.abort()
+            raise
         self._store = typestore_for(())
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}

@@ -10,7 +10,8 @@ and status) are left out, as `ros2 bag record -a` leaves them. Log times are the
 when the node shuts down.
 
 Recording never stops the graph: a bag that cannot be written (a read-only folder, a full disk)
-is reported once on ~/status, what was written is dropped, and the node keeps running.
+is reported once on ~/status, what was written is dropped, the node unsubscribes (it takes no more
+messages it cannot write) and keeps running.
 """
 
 from __future__ import annotations
@@ -117,6 +118,9 @@ class RecorderNode(Node):
                 self._writer.abort()
                 self._writer = None
                 self.failure = f"recording stopped, the bag is dropped: {e}"
+        for subscription in self._recorded.values():  # nothing more to write: no more messages to take
+            self.destroy_subscription(subscription)
+        self._recorded.clear()
         self._report(f"error: {self.failure}")
 
     @property

@@ -135,6 +135,18 @@ def test_damaged_bags_give_a_clear_error(tmp_path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["whole.mcap"]
 
 
+def test_a_bag_whose_header_cannot_be_written_leaves_no_temporary(tmp_path, monkeypatch) -> None:
+    from gravmad_nodes import bags
+
+    def full_disk(*args, **kwargs) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(bags.McapWriter, "start", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        BagWriter(tmp_path / "episode.mcap")
+    assert list(tmp_path.iterdir()) == []
+
+
 def _recorder(output: Path, log: Path, file_limit: int | None = None) -> subprocess.Popen:
     def limit() -> None:
         if file_limit is not None:  # a disk that fills up: writes past the limit fail (EFBIG)
@@ -170,6 +182,7 @@ def test_a_bag_that_cannot_be_written_is_reported_once_and_the_recorder_keeps_ru
         wait_for(lambda: proc.poll() is None and len(statuses) >= 1, 5.0, "the recorder alive")
         assert sum(s.startswith("error") for s in statuses) == 1, statuses
         assert proc.poll() is None
+        wait_for(lambda: images.get_subscription_count() == 0, 20.0, "the recorder to stop taking messages")
     finally:
         proc.send_signal(signal.SIGINT)
         code = proc.wait(timeout=30)
