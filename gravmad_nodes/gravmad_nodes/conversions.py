@@ -261,6 +261,8 @@ def sub_goal_from_msg(msg: gm.SubGoal) -> core.SubGoal:
 def gravmap_to_cloud(gravmap: np.ndarray, header: Header) -> PointCloud2:
     """A PointCloud2 with float32 fields x, y, z (base frame, m), cost, gripper of an (N, 5) GravMap."""
     data = np.ascontiguousarray(gravmap, dtype="<f4")
+    if data.ndim != 2 or data.shape[1] != len(COLUMNS):  # else the cloud's fields would not describe its data
+        raise ValueError(f"a GravMap is (N, {len(COLUMNS)}) {list(COLUMNS)}, got shape {data.shape}")
     fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1) for i, n in enumerate(COLUMNS)]
     return PointCloud2(header=header, height=1, width=len(data), fields=fields, is_bigendian=False,
                        point_step=4 * len(COLUMNS), row_step=4 * len(COLUMNS) * len(data), is_dense=True,

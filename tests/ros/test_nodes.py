@@ -46,6 +46,8 @@ def test_context_sub_goal_and_gravmap_round_trip() -> None:
             (goal.action, goal.object, goal.reference, goal.holding_after)
     gravmap = np.random.default_rng(0).random((1024, 5)).astype(np.float32)
     assert np.array_equal(cloud_to_gravmap(gravmap_to_cloud(gravmap, Header())), gravmap)
+    with pytest.raises(ValueError, match=r"a GravMap is \(N, 5\)"):
+        gravmap_to_cloud(gravmap[:, :4], Header())
     bad = context_to_msg(context, "", Header())
     bad.objects[0].position.x = math.nan
     with pytest.raises(ValueError, match="non-finite"):
