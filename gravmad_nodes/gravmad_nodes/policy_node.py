@@ -77,9 +77,9 @@ HOLD_GAP = 0.002
 OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
 STALE_MARGIN_NS = 1_000_000_000  # clocks of the publisher's and this machine may differ by this much
 SERVER_GONE_S = 2.0  # s without the action server in the graph: it is gone, not late
-# rclpy 7.1.6's ActionClient can drop a result response that arrives before its future is
-# registered (rclpy#1123): the result is asked for again after this long unanswered (the
-# server keeps it, so asking twice is harmless).
+# Fast DDS may drop a response just after discovery (rmw_fastrtps#704; action_client.py keeps the
+# ones rclpy#1123 dropped): the result is asked for again after this long unanswered (the server
+# keeps it, so asking twice is harmless).
 ASK_AGAIN_S = 3.0
 MAX_STEPS = 1000  # keyposes an episode may take at most (the tasks' limits are under 30): 1e12 ran for ever
 _RANGES = {"service_timeout_s": (1.0, 300.0), "execute_timeout_s": (1.0, 600.0), "input_timeout_s": INPUT_TIMEOUT_RANGE,

@@ -124,8 +124,7 @@ def make_tiny_checkpoint(folder) -> str:
 
 
 def get_result(handle, timeout: float, what: str):
-    """The result response of an accepted goal, asked again while unanswered: rclpy 7.1.6's
-    ActionClient can lose the response when the executor thread takes it before the request's
-    future is registered (rclpy#1123), and Fast DDS may drop it just after discovery. Asking
-    for a result again is harmless: the server keeps it."""
+    """The result response of an accepted goal, asked again while unanswered: Fast DDS may drop
+    it just after discovery (the rclpy#1123 loss is gravmad_nodes.action_client's to prevent).
+    Asking for a result again is harmless: the server keeps it."""
     return first_answer(handle.get_result_async, timeout, what)
