@@ -54,7 +54,10 @@ from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
 SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
 POLL_S = 0.005  # arrival and gripper polling period (wall s): a simulated arm on demand arrives in milliseconds
 FEEDBACK_S = 0.05  # at most one feedback message per this long (wall s) while the arm moves
-GRIPPER_SETTLE_S = 0.15  # the fingers must have stopped this long (node clock)
+# The fingers must have stopped this long (node clock): still in two joint states a control period
+# (0.05 s) apart, as in-process they must move less than 0.1 mm in one tick. It was 0.15 s: three
+# ticks of a world at rest, which the bridge on demand steps in real time (150 ms a gripper move).
+GRIPPER_SETTLE_S = 0.04
 GRIPPER_OPEN_WIDTH = 0.9 * panda.FINGER_MAX  # m per finger: wider counts as open
 GRIPPER_MOVED = 0.002  # m per finger: the fingers have left their start width (or are at the target)
 # (lowest excluded, highest included): a value outside, inf or NaN is refused. The time limits
