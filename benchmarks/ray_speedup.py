@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -58,6 +59,8 @@ def on_ray(args: argparse.Namespace, out: Path, cpus: int) -> tuple[float, list[
                             env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         while True:
+            if head.poll() is not None:
+                raise RuntimeError(f"`ray start --head` exited with {head.returncode}")
             try:
                 socket.create_connection(("127.0.0.1", port), timeout=1).close()
                 break
@@ -79,6 +82,10 @@ def main() -> None:
     parser.add_argument("--out", default=str(RESULTS / "ray_speedup"))
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
+        # Token authentication (the pinned Ray's default), with a token the heads and clients share.
+        token = Path(tmp) / "auth_token"
+        token.write_text(secrets.token_hex(32))
+        ENV.update(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN_PATH=str(token))
         local_s, local = evaluate(args, Path(tmp) / "local", ["--workers", "1"])
         runs = {cpus: on_ray(args, Path(tmp) / f"ray{cpus}", cpus) for cpus in (1, 2)}
     result = {"checkpoint": args.checkpoint, "episodes": len(local), "tasks": list(CORE_TASKS),
