@@ -76,17 +76,20 @@ class Results:
 
 def burst(probe: Probe, results: Results, args) -> dict:
     """--burst instructions within a second; every one must end with a result."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
     from gravmad_interfaces.srv import ResetTask
-    from gravmad_nodes.status import LATCHED
 
     reset_client = probe.node.create_client(ResetTask, "/sim_bridge/reset_task")
     reset_client.wait_for_service(timeout_sec=60)
     reset = reset_client.call_async(ResetTask.Request(task=args.task, variation=0, seed=0))
     if not wait_future(reset, 60) or not reset.result().success:
         raise RuntimeError("the task reset failed before the burst")
-    publisher = probe.node.create_publisher(String, "/task_instruction", LATCHED)
+    # As deep as the burst: a reliable writer that keeps only its last sample (LATCHED) drops those
+    # its reader has not acknowledged yet (1 of 50 on 2026-12-24), which would be the sender's loss.
+    publisher = probe.node.create_publisher(String, "/task_instruction", QoSProfile(
+        depth=args.burst, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     deadline = time.monotonic() + 30
     while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.1)

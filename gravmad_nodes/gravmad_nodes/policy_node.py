@@ -67,9 +67,9 @@ from .conversions import context_from_msg, context_to_msg, joint_arrays, sub_goa
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
 from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
-from .qos import ACTION_QOS_ARGS, INSTRUCTION_QOS
+from .qos import ACTION_QOS_ARGS, EPISODE_RESULT_QOS, INSTRUCTION_QOS
 from .service_call import CallFailed, call_service
-from .status import LATCHED, StatusReporter
+from .status import StatusReporter
 
 # Fingers at least this wide (m each) after a close command hold something: the joint-state
 # form of sim_bridge.foundation_glue.is_holding, which `gravmad-sim eval` asks the simulator.
@@ -155,7 +155,7 @@ class PolicyNode(Node):
         self._executor_client = ActionClient(self, ExecuteKeypose, "execute_keypose", callback_group=calls,
                                              **ACTION_QOS_ARGS)
         self._keypose_pub = self.create_publisher(PoseStamped, "~/keypose", 10)
-        self._result_pub = self.create_publisher(RunEpisode.Result, "~/episode_result", LATCHED)
+        self._result_pub = self.create_publisher(RunEpisode.Result, "~/episode_result", EPISODE_RESULT_QOS)
         self._server = ActionServer(self, RunEpisode, "run_episode", execute_callback=self.execute_goal,
                                     cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=calls,
                                     **ACTION_QOS_ARGS)

@@ -94,7 +94,9 @@ class Client:
         for topic, msg_type in (("/gravmap/gravmap", PointCloud2), ("/detector/context_markers", MarkerArray),
                                 ("/detector/som_image", Image)):
             self.node.create_subscription(msg_type, topic, lambda m, t=topic: self.seen.__setitem__(t, m), STATUS_QOS)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+        # Latched as every instruction sender, and as deep as the burst below: a reliable writer that
+        # keeps only its last sample drops the ones its reader has not acknowledged yet.
+        latched = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.instruction = self.node.create_publisher(String, "/task_instruction", latched)
         self.action = ActionClient(self.node, RunEpisode, "run_episode")
