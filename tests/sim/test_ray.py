@@ -66,7 +66,7 @@ def cluster(tmp_path_factory, ray_env):
     else:
         if head.poll() is None:
             os.killpg(head.pid, signal.SIGKILL)
-        pytest.fail(f"the Ray head did not open its port ({'exited' if head.returncode else 'in 60 s'}):\n"
+        pytest.fail(f"the Ray head did not open its port ({'it exited' if head.poll() is not None else 'in 60 s'}):\n"
                     f"{log.read_text()[-2000:]}")
     yield f"127.0.0.1:{port}"
     head.send_signal(signal.SIGINT)
