@@ -17,6 +17,7 @@ import argparse
 import json
 import multiprocessing as mp
 import os
+import random
 import threading
 import time
 from collections.abc import Callable
@@ -25,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from fuzz_graph import sim_graph_commands
 from gravmad_core.fileio import atomic_write_bytes
 from gravmad_core.model.inference import KeyposePredictor
 from inference_speed import observations, time_predictor
@@ -86,11 +88,11 @@ def beside_processes(count: int, duty: float) -> Callable[[Callable[[], list[flo
 
 def beside_graph(checkpoint: str, log: Path, settle_s: float) -> Callable[[Callable[[], list[float]]], list[float]]:
     def run(measure):
-        from gravmad_nodes.bringup import GRAPHS, Bringup, node_command, sim_time_params
+        from gravmad_nodes.bringup import Bringup
 
-        params = {"policy": [f"checkpoint:={checkpoint}"], "gravmap": [f"checkpoint:={checkpoint}"]}
-        commands = {n: node_command(n, None, [*sim_time_params(n, GRAPHS["sim"]), *params.get(n, [])])
-                    for n in GRAPHS["sim"]}
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
+        _, commands = sim_graph_commands(checkpoint)
         with open(log, "w") as out:
             graph = Bringup(commands, shutdown_timeout=20.0, out=out)
             graph.start()
@@ -122,7 +124,7 @@ def main() -> None:
         (f"a thread holding the GIL {args.burst_ms} ms at {args.burst_hz:g} Hz",
          beside_thread(args.burst_hz, args.burst_ms / 1000)),
         (f"{args.processes} processes busy {100 * args.duty:g}% each", beside_processes(args.processes, args.duty)),
-        ("beside the idle graph", beside_graph(args.checkpoint, ROOT / "runs" / "inference_contention.log",
+        ("beside the idle graph", beside_graph(str(ROOT / args.checkpoint), ROOT / "runs" / "inference_contention.log",
                                                args.graph_settle_s)),
         ("alone again", lambda measure: measure()),
     ]
@@ -140,7 +142,8 @@ def main() -> None:
     atomic_write_bytes(RESULTS / "inference_contention.json", json.dumps(report, indent=1).encode())
     lines = ["# Policy inference beside other work", "", f"`{command}`", "",
              f"Machine: {report['machine']}, {report['cpus']} CPUs; 2 torch threads. {args.observations} "
-             f"observations x {args.repeats} timed calls of KeyposePredictor.predict (the checkpoint's sampling steps).",
+             f"observations x {args.repeats} timed calls of KeyposePredictor.predict (the checkpoint's "
+             "sampling steps).",
              "", "| beside | median ms | mean ms | p95 ms |", "|---|---|---|---|"]
     lines += [f"| {r['condition']} | {r['median_ms']:.1f} | {r['mean_ms']:.1f} | {r['p95_ms']:.1f} |" for r in rows]
     atomic_write_bytes(RESULTS / "inference_contention.md", ("\n".join(lines) + "\n").encode())
