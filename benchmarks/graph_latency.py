@@ -78,6 +78,12 @@ def timed_calls(targets: dict[str, list[tuple[object, str]]], clock: dict[str, f
                 delattr(owner, name)
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of a process so far (all its threads), from /proc (Linux)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_steps: int | None) -> list[dict]:
     from gravmad_core.foundation.planner import OfflinePlanner
     from gravmad_core.gravmap import GravMapGenerator
@@ -89,6 +95,7 @@ def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_s
     predictor = KeyposePredictor.from_checkpoint(checkpoint, sampling_steps)
     world, runner = World(("front",)), ExpertRunner()
     rows = []
+    cpu0 = time.process_time()
     try:
         for task, variation, seed in job_list:
             clock: dict[str, float] = defaultdict(float)
@@ -105,7 +112,7 @@ def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_s
     finally:
         world.close()
         runner.close()
-    return rows
+    return rows, {"in-process": time.process_time() - cpu0}
 
 
 def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_steps: int | None,
@@ -144,6 +151,8 @@ def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], samplin
                     raise RuntimeError(f"the graph did not come up: no {name} (log: {log})")
             if not client.wait_for_server(timeout_sec=300):
                 raise RuntimeError(f"the graph did not come up: no run_episode (log: {log})")
+            cpu0 = {name: cpu_seconds(proc.pid) for name, proc in graph.procs.items()}
+            own0 = time.process_time()
             for task, variation, seed in job_list:
                 t0 = time.perf_counter()
                 future = client.send_goal_async(RunEpisode.Goal(task=task, variation=variation, seed=seed))
@@ -158,12 +167,14 @@ def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], samplin
                              "reason": r.message, "episode_s": r.duration_s, "client_s": time.perf_counter() - t0,
                              "stages": stages})
                 print(f"graph      {task} v{variation} s{seed}: {r.message} ({r.steps} steps, {r.duration_s:.1f} s)")
+            cpu = {name: cpu_seconds(proc.pid) - cpu0[name] for name, proc in graph.procs.items()}
+            cpu["client"] = time.process_time() - own0
         finally:
             client.destroy()
             node.destroy_node()
             rclpy.try_shutdown(context=context)
             graph.stop()
-    return rows
+    return rows, cpu
 
 
 def summary(rows: list[dict]) -> dict:
@@ -197,6 +208,11 @@ def write(result: dict, out: Path) -> None:
     lines += ["", f"Successes: {sum(x['success'] for x, _ in pairs)} in-process, {sum(y['success'] for _, y in pairs)} "
               f"through the graph, of {len(pairs)}; the same outcome in {same}.",
               "", f"Graph overhead on the total episode time: {result['graph_overhead']:+.1%} (target <= +20%).", "",
+              "CPU seconds over all the episodes, per process (user + system, all threads; wall: the episodes' "
+              "total):", "", "| process | CPU s |", "|---|---|",
+              *[f"| {name} | {seconds:.1f} |" for name, seconds in
+                (*result["in_process"]["cpu_s"].items(), *result["graph"]["cpu_s"].items())],
+              f"| wall, in-process | {a['episode_s_total']:.1f} |", f"| wall, graph | {b['episode_s_total']:.1f} |", "",
               "| task | variation | seed | in-process | graph |", "|---|---|---|---|---|"]
     for x, y in zip(result["in_process"]["episodes"], result["graph"]["episodes"]):
         lines.append(f"| {x['task']} | {x['variation']} | {x['seed']} | {x['reason']} ({x['episode_s']:.1f} s) | "
@@ -223,16 +239,16 @@ def main(argv: list[str] | None = None) -> None:
     checkpoint = str(ROOT / args.checkpoint)
     job_list = jobs(args.tasks.split(","), args.episodes)
     steps = args.sampling_steps or None
-    local = in_process(checkpoint, job_list, steps)
+    local, local_cpu = in_process(checkpoint, job_list, steps)
     (ROOT / "runs").mkdir(exist_ok=True)  # the nodes' log: git-ignored, the results file names it
-    graph = through_graph(checkpoint, job_list, steps, args.real_time_factor, args.scene_source,
+    graph, graph_cpu = through_graph(checkpoint, job_list, steps, args.real_time_factor, args.scene_source,
                           ROOT / "runs" / "graph_latency.log")
     result = {"checkpoint": args.checkpoint, "episodes": len(job_list), "real_time_factor": args.real_time_factor,
               "scene_source": args.scene_source,
               "machine": f"{cpu_model()}, {os.cpu_count()} CPUs, Python {platform.python_version()}",
               "argv": sys.argv[1:],
-              "in_process": {"summary": summary(local), "episodes": local},
-              "graph": {"summary": summary(graph), "episodes": graph}}
+              "in_process": {"summary": summary(local), "cpu_s": local_cpu, "episodes": local},
+              "graph": {"summary": summary(graph), "cpu_s": graph_cpu, "episodes": graph}}
     result["graph_overhead"] = result["graph"]["summary"]["episode_s_total"] / \
         result["in_process"]["summary"]["episode_s_total"] - 1.0
     write(result, Path(args.out))

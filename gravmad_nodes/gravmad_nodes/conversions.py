@@ -31,8 +31,9 @@ _IMAGE_DTYPES = {
 }
 
 
-def image_to_numpy(msg: Image) -> np.ndarray:
-    """(H, W) or (H, W, C) array of an Image, after checking encoding, step and data size."""
+def check_image(msg: Image) -> tuple[np.dtype, int]:
+    """The pixel dtype (with the message's byte order) and channels of an Image whose encoding,
+    size, step and data length are consistent; ValueError says what is not."""
     if msg.encoding not in _IMAGE_DTYPES:
         raise ValueError(f"unsupported image encoding {msg.encoding!r}; expected one of {sorted(_IMAGE_DTYPES)}")
     dtype, channels = _IMAGE_DTYPES[msg.encoding]
@@ -44,6 +45,13 @@ def image_to_numpy(msg: Image) -> np.ndarray:
         raise ValueError(f"image step {msg.step} < width {msg.width} x {channels} x {dt.itemsize} bytes")
     if len(msg.data) != msg.step * msg.height:
         raise ValueError(f"image data has {len(msg.data)} bytes, expected step {msg.step} x height {msg.height}")
+    return dt, channels
+
+
+def image_to_numpy(msg: Image) -> np.ndarray:
+    """(H, W) or (H, W, C) array of an Image, after check_image."""
+    dt, channels = check_image(msg)
+    row = msg.width * channels * dt.itemsize
     rows = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(msg.height, msg.step)[:, :row]
     image = rows.copy().view(dt).reshape(msg.height, msg.width, channels).astype(dt.newbyteorder("="))
     return image[..., 0] if channels == 1 else image
@@ -57,10 +65,16 @@ def numpy_to_image(array: np.ndarray, encoding: str, header: Header) -> Image:
                  step=array.strides[0], data=array.tobytes())
 
 
-def depth_to_metres(msg: Image) -> np.ndarray:
-    """(H, W) float32 metres of an aligned depth image (32FC1 metres or 16UC1 millimetres)."""
+def check_depth(msg: Image) -> None:
+    """ValueError unless an aligned depth image (32FC1 metres or 16UC1 millimetres) passes check_image."""
     if msg.encoding not in ("32FC1", "16UC1", "mono16"):
         raise ValueError(f"depth encoding {msg.encoding!r}; expected 32FC1 (m) or 16UC1 (mm)")
+    check_image(msg)
+
+
+def depth_to_metres(msg: Image) -> np.ndarray:
+    """(H, W) float32 metres of an aligned depth image (32FC1 metres or 16UC1 millimetres)."""
+    check_depth(msg)
     depth = image_to_numpy(msg)
     return depth.astype(np.float32) / 1000.0 if depth.dtype == np.uint16 else depth
 

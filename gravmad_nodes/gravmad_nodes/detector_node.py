@@ -99,7 +99,8 @@ class DetectorNode(Node):
         self._ground_truth.set((*received, stamp_to_ns(msg.header.stamp), objects, msg.table_height))
 
     def on_detect(self, request: Detect.Request, response: Detect.Response) -> Detect.Response:
-        asked = time.monotonic(), self.get_clock().now().nanoseconds
+        t = request.scene_stamp
+        asked = time.monotonic(), stamp_to_ns(t) if t.sec or t.nanosec else self.get_clock().now().nanoseconds
         try:
             response.context = self._detect(request.instruction, *asked)
             response.success = True
@@ -111,8 +112,8 @@ class DetectorNode(Node):
         return response
 
     def _detect(self, instruction: str, asked: float, asked_ns: int) -> SceneContext:
-        """The context from inputs received after ``asked`` (monotonic s) or stamped at or after the
-        node's clock then (``asked_ns``): the scene as it is now."""
+        """The context from inputs received after ``asked`` (monotonic s) or stamped at or after
+        ``asked_ns`` (the request's scene stamp, else the node's clock then): the scene as it is now."""
         timeout = self.get_parameter("input_timeout_s").value
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id=self.get_parameter("base_frame").value)
         joints = self._joints.latest()

@@ -43,7 +43,7 @@ from gravmad_core.motion.scene import RobotShape, SceneConfig, ground_truth_scen
 from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.msg import Keypose
 
-from .conversions import markers_to_obstacles, pose_to_arrays, seconds_to_duration, trajectory_to_msg
+from .conversions import markers_to_obstacles, pose_to_arrays, seconds_to_duration, stamp_to_ns, trajectory_to_msg
 from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
 from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
@@ -217,7 +217,8 @@ class ExecutorNode(Node):
             obstacles, touched = ground_truth_scene(known, self._planner.checker, q_now, width, region,
                                                     config=self._scene_config)
         else:
-            points = self._wait_cloud(accepted, accepted_ns)
+            scene_ns = stamp_to_ns(k.header.stamp)  # the frame the keypose was made from, or a later one
+            points = self._wait_cloud(accepted, scene_ns or accepted_ns)
             obstacles = scene_from_points(points, self._robot_shape.link_aabbs(q_now, width), region, self._scene_config)
 
         feedback.stage = "planning"
@@ -348,8 +349,8 @@ class ExecutorNode(Node):
         return sample.positions.copy(), sample.velocities.copy()
 
     def _wait_cloud(self, after: float, after_ns: int) -> np.ndarray:
-        """Points (H, W, 3), base frame, of the first depth frame received after the goal (or stamped
-        at or after it): the scene now. Back-projected here, not per frame: only goals need it."""
+        """Points (H, W, 3), base frame, of the first depth frame received after the goal or stamped
+        at or after ``after_ns``. Back-projected here, not per frame: only goals need it."""
         try:
             frame = self._camera.wait(after, self.get_parameter("input_timeout_s").value,
                                       stop=lambda: not self.context.ok(), stamp_ns=after_ns,

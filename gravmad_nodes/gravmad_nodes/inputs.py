@@ -2,7 +2,10 @@
 (colour, aligned depth, camera_info and pose matched by stamp) and the latest joint state.
 
 A malformed message is reported on the node's status topic (throttled) and ignored: consumers
-only ever see decoded, checked arrays. ``wait(after=...)`` gives the first input received after
+only ever see decoded, checked arrays. A camera frame's layout (encodings, sizes, K, pose) is
+checked on arrival, its pixels are decoded (and depth checked for finite values) only when a
+consumer asks for the frame: every node receives every frame, most use few of them (decoding
+each took a tenth of a core in each of four nodes of the simulated graph). ``wait(after=...)`` gives the first input received after
 a moment (a request's arrival): the scene as it is now, not as it was before the arm moved; or,
 given the node's clock at that moment, one stamped at or after it, which may have arrived
 already: in simulation the bridge stamps a tick's messages with the tick's time and publishes
@@ -28,7 +31,8 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 
 from gravmad_core.motion import panda
 
-from .conversions import camera_matrix, depth_to_metres, image_to_numpy, joint_arrays, pose_to_matrix, stamp_to_ns
+from .conversions import (camera_matrix, check_depth, check_image, depth_to_metres, image_to_numpy, joint_arrays,
+                          pose_to_matrix, stamp_to_ns)
 from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
 
 JOINT_NAMES = (*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES)
@@ -62,6 +66,24 @@ class CameraFrame:
     depth: np.ndarray
     K: np.ndarray
     T_base_cam: np.ndarray
+
+    @property
+    def stamp_ns(self) -> int:
+        return self.stamp[0] * 1_000_000_000 + self.stamp[1]
+
+
+@dataclass(eq=False)
+class _ArrivedFrame:
+    """A complete frame whose layout passed the checks; its pixels are decoded on first use."""
+
+    received: float
+    received_clock_ns: int
+    stamp: tuple[int, int]
+    parts: dict[str, object]
+    K: np.ndarray
+    T_base_cam: np.ndarray
+    frame: CameraFrame | None = None  # decoded
+    bad: bool = False  # its pixels failed the checks (reported)
 
     @property
     def stamp_ns(self) -> int:
@@ -124,7 +146,8 @@ class CameraInput:
         # stamped in the future would otherwise outrank every real frame and never complete.
         self._pending: dict[tuple[int, int], tuple[float, dict[str, object]]] = {}
         self._lock = threading.Lock()
-        self._decode_lock = threading.Lock()  # frames become the latest in the order they completed
+        self._order_lock = threading.Lock()  # frames become the latest in the order they completed
+        self._pixel_lock = threading.Lock()  # a frame's pixels are decoded once
         self._latest = Latest()
         topics = {"rgb": "color/image_raw", "depth": "aligned_depth_to_color/image_raw",
                   "info": "aligned_depth_to_color/camera_info", "pose": "pose"}
@@ -143,48 +166,77 @@ class CameraInput:
             if len(parts) < len(self._parts):
                 return
             self._pending.pop(stamp, None)  # it may just have been evicted
-        with self._decode_lock:
+        with self._order_lock:
             try:
-                frame = self._decode(stamp, parts, self._clock.now().nanoseconds)
+                arrived = self._check(stamp, parts, self._clock.now().nanoseconds)
             except ValueError as e:
                 self._report(f"error: ignored a camera frame on /{self.namespace}: {e}", throttle=True)
                 return
-            self._latest.set(frame)
+            self._latest.set(arrived)
 
     @staticmethod
-    def _decode(stamp: tuple[int, int], parts: dict[str, object], clock_ns: int) -> CameraFrame:
+    def _check(stamp: tuple[int, int], parts: dict[str, object], clock_ns: int) -> _ArrivedFrame:
+        """The frame's layout checked: encodings, sizes, colour aligned to depth, K and pose."""
+        depth = parts["depth"]
+        check_depth(depth)
+        if "rgb" in parts:
+            msg = parts["rgb"]
+            if msg.encoding not in ("rgb8", "bgr8"):
+                raise ValueError(f"colour encoding {msg.encoding!r}; expected rgb8 or bgr8")
+            check_image(msg)
+            if (msg.height, msg.width) != (depth.height, depth.width):
+                raise ValueError(f"colour {msg.width}x{msg.height} and depth {depth.width}x{depth.height} "
+                                 "differ: depth must be aligned to colour")
+        return _ArrivedFrame(time.monotonic(), clock_ns, stamp, parts, camera_matrix(parts["info"], (depth.height,
+                             depth.width)), pose_to_matrix(parts["pose"].pose))
+
+    def _decoded(self, arrived: _ArrivedFrame) -> CameraFrame | None:
+        """The frame with its pixels decoded (once); None, reported, when they fail the checks."""
+        with self._pixel_lock:
+            if arrived.frame is None and not arrived.bad:
+                try:
+                    arrived.frame = self._decode(arrived)
+                except ValueError as e:
+                    arrived.bad = True
+                    self._report(f"error: ignored a camera frame on /{self.namespace}: {e}", throttle=True)
+            return arrived.frame
+
+    @staticmethod
+    def _decode(arrived: _ArrivedFrame) -> CameraFrame:
+        parts = arrived.parts
         depth = depth_to_metres(parts["depth"])
         if not np.all(np.isfinite(depth)) or np.any(depth < 0):
             raise ValueError("depth has negative or non-finite values")
         rgb = None
         if "rgb" in parts:
             msg = parts["rgb"]
-            if msg.encoding not in ("rgb8", "bgr8"):
-                raise ValueError(f"colour encoding {msg.encoding!r}; expected rgb8 or bgr8")
             rgb = image_to_numpy(msg)
             rgb = rgb[..., ::-1].copy() if msg.encoding == "bgr8" else rgb
-            if rgb.shape[:2] != depth.shape:
-                raise ValueError(f"colour {rgb.shape[1]}x{rgb.shape[0]} and depth {depth.shape[1]}x{depth.shape[0]} "
-                                 "differ: depth must be aligned to colour")
-        return CameraFrame(time.monotonic(), clock_ns, stamp, rgb, depth, camera_matrix(parts["info"], depth.shape),
-                           pose_to_matrix(parts["pose"].pose))
+        return CameraFrame(arrived.received, arrived.received_clock_ns, arrived.stamp, rgb, depth, arrived.K,
+                           arrived.T_base_cam)
 
     def latest(self) -> CameraFrame | None:
-        return self._latest.get()
+        arrived = self._latest.get()
+        return None if arrived is None else self._decoded(arrived)
 
     def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None,
              stamp_ns: int | None = None, stall_timeout_s: float = STALL_TIMEOUT_S) -> CameraFrame:
         """The first frame received at or after ``after`` (monotonic s), or already one stamped at or
         after ``stamp_ns`` (is_fresh): the scene now, or the frame a caller has seen or a newer one.
         ``timeout`` counts the node's clock."""
-        try:
-            frame = self._latest.wait(lambda f: is_fresh(f.received, f.received_clock_ns, f.stamp_ns, after, stamp_ns),
-                                      WorldTimer(self._clock, stall_timeout_s), timeout, stop)
-        except WorldStalled as e:
-            raise InputTimeout(f"{e}, waiting for a camera frame on /{self.namespace}/...") from None
-        if frame is None:
-            raise InputTimeout(f"no complete camera frame on /{self.namespace}/... within {timeout} s")
-        return frame
+        timer = WorldTimer(self._clock, stall_timeout_s)
+        while True:  # a frame whose pixels fail the checks is passed over
+            try:
+                arrived = self._latest.wait(
+                    lambda f: not f.bad and is_fresh(f.received, f.received_clock_ns, f.stamp_ns, after, stamp_ns),
+                    timer, timeout, stop)
+            except WorldStalled as e:
+                raise InputTimeout(f"{e}, waiting for a camera frame on /{self.namespace}/...") from None
+            if arrived is None:
+                raise InputTimeout(f"no complete camera frame on /{self.namespace}/... within {timeout} s")
+            frame = self._decoded(arrived)
+            if frame is not None:
+                return frame
 
 
 class JointInput:

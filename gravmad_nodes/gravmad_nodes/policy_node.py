@@ -46,6 +46,7 @@ from rclpy.client import Client
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
+from rclpy.time import Time as RosTime
 from std_msgs.msg import Header, String
 
 from gravmad_core.episode import (EpisodeEnded, EpisodeOutcome, EpisodePorts, MotionResult, RobotState, run_episode,
@@ -63,7 +64,8 @@ from gravmad_interfaces.srv import CheckSuccess, Detect, MakeGravMap, ResetTask
 from gravmad_interfaces.srv import Plan as PlanSrv
 
 from .action_client import ActionClient
-from .conversions import context_from_msg, context_to_msg, joint_arrays, sub_goal_from_msg, sub_goal_to_msg
+from .conversions import (context_from_msg, context_to_msg, joint_arrays, stamp_to_ns, sub_goal_from_msg,
+                          sub_goal_to_msg)
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
 from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
@@ -294,6 +296,7 @@ class PolicyNode(Node):
             raise EpisodeEnded(f"refused: seed must be >= 0 and max_steps in 0..{MAX_STEPS}, got {episode.seed} and "
                                f"{episode.max_steps}")
         instruction, max_steps = episode.instruction, episode.max_steps or self.get_parameter("max_steps").value
+        scene: Time | None = None  # the reset's stamp: frames stamped from it on show the new scene
         if episode.task:
             if instruction:  # refused before anything moves
                 _checked(instruction)
@@ -304,22 +307,23 @@ class PolicyNode(Node):
             if not reset.success:
                 raise EpisodeEnded(f"reset refused: {reset.message}")
             instruction, max_steps = instruction or reset.instruction, episode.max_steps or reset.max_steps
+            scene = reset.stamp
         instruction = _checked(instruction)
         self._report(f"episode: {instruction!r}" + (f" on {episode.task} variation {episode.variation} seed "
                                                       f"{episode.seed}" if episode.task else ""))
-        graph = GraphPorts(self, episode)
+        graph = GraphPorts(self, episode, scene)
         check = self._check is not None and self._check.wait_for_service(timeout_sec=1.0)
         ports = EpisodePorts(perception=graph, context=graph, planner=graph, policy=self._predictor, motion=graph,
                              success=graph if check else None, gravmap=graph)
 
         def on_stage(stage: str, step: int, sub_goal: int, keypose: PredictedKeypose | None) -> None:
-            self._feedback(episode, stage, step, sub_goal, None if keypose is None else self._keypose(keypose))
+            self._feedback(episode, stage, step, sub_goal, None if keypose is None else graph.target(keypose))
 
         return run_episode(instruction, max_steps, self.get_parameter("seed").value + episode.seed, ports, on_stage)
 
-    def _keypose(self, predicted: PredictedKeypose) -> Keypose:
-        target = Keypose(header=Header(stamp=self.get_clock().now().to_msg(),
-                                       frame_id=self.get_parameter("base_frame").value),
+    def _keypose(self, predicted: PredictedKeypose, stamp: Time) -> Keypose:
+        """The keypose message, stamped with the camera frame it was predicted from."""
+        target = Keypose(header=Header(stamp=stamp, frame_id=self.get_parameter("base_frame").value),
                          gripper_open=1.0 if predicted.gripper_open > 0.5 else 0.0,
                          motion=Keypose.MOTION_LINEAR if predicted.motion == "linear" else Keypose.MOTION_PLAN,
                          ignore_collisions=predicted.ignore_collisions)
@@ -340,11 +344,13 @@ class PolicyNode(Node):
             episode.goal_handle.publish_feedback(RunEpisode.Feedback(
                 stage=stage, step=step, sub_goal_index=sub_goal, keypose=keypose or Keypose()))
 
-    def _fresh(self, source: CameraInput | JointInput, since: float, episode: Episode) -> CameraFrame | JointSample:
-        """The first input received after ``since``; EpisodeEnded on timeout or when the episode is stopped."""
+    def _fresh(self, source: CameraInput | JointInput, since: float, episode: Episode,
+               stamp_ns: int | None) -> CameraFrame | JointSample:
+        """The first input received after ``since`` or stamped at or after ``stamp_ns``; EpisodeEnded
+        on timeout or when the episode is stopped."""
         try:
             return source.wait(since, self.get_parameter("input_timeout_s").value,
-                               stop=lambda: episode.stop_reason is not None)
+                               stop=lambda: episode.stop_reason is not None, stamp_ns=stamp_ns)
         except InputTimeout as e:
             raise EpisodeEnded(episode.stop_reason or str(e)) from None
 
@@ -426,13 +432,17 @@ class GraphPorts:
     """The core episode loop's ports over the graph, for one episode: the camera and joint topics
     (perception), the detect, plan and make_gravmap services, the execute_keypose action (motion)
     and the success service. Inputs must arrive after the episode started or after the last
-    motion ended; a stop request (cancel, preemption, shutdown) ends every wait with its reason."""
+    motion ended, or be stamped at or after the scene's stamp: the reset's, then each motion's end
+    (the executor's final state); a frame the bridge sent before the policy asked then counts, and
+    nothing waits for the camera's next period. A stop request (cancel, preemption, shutdown) ends
+    every wait with its reason."""
 
     name = "planner node"  # as the Planner port
 
-    def __init__(self, node: PolicyNode, episode: Episode) -> None:
+    def __init__(self, node: PolicyNode, episode: Episode, scene: Time | None) -> None:
         self._node, self._episode = node, episode
         self._since = time.monotonic()  # inputs from before this moment show an older scene
+        self._scene_ns = None if scene is None else stamp_to_ns(scene)  # ... as do those stamped before this
         self._gripper_open: float | None = None  # commanded; read from the fingers at the start
         self._frame: CameraFrame | None = None
         self._context = SceneContextMsg()
@@ -440,8 +450,8 @@ class GraphPorts:
 
     def observe(self) -> tuple[CameraView, RobotState]:
         node = self._node
-        self._frame = frame = node._fresh(node._camera, self._since, self._episode)
-        joints = node._fresh(node._joints, self._since, self._episode)
+        self._frame = frame = node._fresh(node._camera, self._since, self._episode, self._scene_ns)
+        joints = node._fresh(node._joints, self._since, self._episode, self._scene_ns)
         if self._gripper_open is None:
             self._gripper_open = 1.0 if np.mean(joints.positions[panda.ARM_DOF:]) >= OPEN_WIDTH else 0.0
         position, orientation = node._kinematics.fk(joints.positions[:panda.ARM_DOF])
@@ -449,7 +459,10 @@ class GraphPorts:
                 RobotState(position, orientation, self._gripper_open))
 
     def detect(self, instruction: str) -> SceneContext:
-        answer = self._node._call(self._node._detect, Detect.Request(instruction=instruction), self._episode)
+        request = Detect.Request(instruction=instruction)
+        if self._scene_ns is not None:
+            request.scene_stamp = RosTime(nanoseconds=self._scene_ns).to_msg()
+        answer = self._node._call(self._node._detect, request, self._episode)
         if not answer.success:  # the detector node words it as the loop does: one prefix
             raise DetectionError(answer.message.removeprefix("detection failed: "))
         self._context = answer.context
@@ -475,9 +488,8 @@ class GraphPorts:
         policy builds its own from the same frame, so the call runs beside its inference (a round
         trip of 30 ms a keypose, more than the map). The answer is awaited before the arm moves
         (execute): a map the node refuses still ends the episode with nothing moved."""
-        stamp = self._frame.stamp
         request = MakeGravMap.Request(sub_goal=sub_goal_to_msg(goal), context=self._context,
-                                      scene_stamp=Time(sec=stamp[0], nanosec=stamp[1]))
+                                      scene_stamp=self._frame_stamp())
         node = self._node
         self._gravmap = node._background_calls.submit(node._call, node._gravmap, request, self._episode)
 
@@ -492,10 +504,19 @@ class GraphPorts:
             raise EpisodeEnded(answer.message)
         return time.perf_counter() - t0
 
+    def target(self, keypose: PredictedKeypose) -> Keypose:
+        """The keypose message, stamped with the frame it was predicted from."""
+        return self._node._keypose(keypose, self._frame_stamp())
+
+    def _frame_stamp(self) -> Time:
+        """The stamp of the frame last observed."""
+        sec, nanosec = self._frame.stamp
+        return Time(sec=sec, nanosec=nanosec)
+
     def execute(self, keypose: PredictedKeypose) -> MotionResult:
         node = self._node
         gravmap_s = self._gravmap_made()
-        target = node._keypose(keypose)
+        target = self.target(keypose)
         node._keypose_pub.publish(PoseStamped(header=target.header, pose=target.pose))
         executed = node._execute(target, self._episode)
         stage_s = {"gravmap_wait": gravmap_s, "motion_planning": executed.planning_time_s,
@@ -503,7 +524,7 @@ class GraphPorts:
         if not executed.success:
             return MotionResult(False, executed.message, stage_s=stage_s)
         self._gripper_open = target.gripper_open
-        self._since = time.monotonic()
+        self._since, self._scene_ns = time.monotonic(), stamp_to_ns(executed.final_state.header.stamp)
         q, _ = joint_arrays(executed.final_state, JOINT_NAMES)
         position, _ = node._kinematics.fk(q[:panda.ARM_DOF])
         holding = target.gripper_open < 0.5 and float(np.min(q[panda.ARM_DOF:])) >= HOLD_GAP

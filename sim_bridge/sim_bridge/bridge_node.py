@@ -9,7 +9,9 @@ steps back to back (a motion costs its physics, not its duration), at rest one t
 period of wall time, so that waits for the world and the nodes' computing time count as at 1x.
 On demand the cameras render while anything moves at their rate in wall time and at least once a
 simulated second, and REST_RENDER_DELAY_S after the world comes to rest; at rest that render goes
-out again every tick with the tick's stamp (nothing in view moved).
+out again at their rate in wall time with the tick's stamp (nothing in view moved). A node that
+names the scene it means by a stamp (a reset's, a motion's end) takes the frame at once; one that
+asks for "now" waits up to a camera period, as for a real camera.
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
@@ -19,7 +21,8 @@ Publishes, with one stamp per control tick shared by everything taken at that ti
 Executes trajectory_msgs/JointTrajectory on the arm and gripper controller topics like a
 ros2_control trajectory controller, and refuses, as a real Panda does, arm trajectories outside
 its joint or velocity limits (counted: every ~/status line ends with the count). Services
-~/reset_task and ~/check_success. Errors go to ~/status (latched) and the node keeps running.
+~/reset_task (a reset takes one tick: what shows the new scene is stamped at or after the
+response's stamp) and ~/check_success. Errors go to ~/status (latched) and the node keeps running.
 """
 
 from __future__ import annotations
@@ -74,8 +77,13 @@ REST_SPEED = 0.005
 SETTLE_TICKS = 10
 FAST_SLICE_S = 0.01
 FAST_POLL_S = 0.002
-# At rest nothing in view moves: the last render goes out again, rendered anew this often (wall s)
-# only against a creep slower than REST_SPEED. A render takes the bridge's one thread for 10 ms
+# At rest nothing in view moves: the last render goes out again with every tick's stamp for this
+# long (wall s) after the world came to rest, then at the camera rate (wall time; every tick, it cost
+# the idle graph 0.3 cores of decoding in four nodes). A node that asks for a frame stamped at or
+# after the end of a motion it has just seen (the policy, after the executor's result) may ask
+# for a tick after the rest render's: it waits a tick, not a camera period.
+RESEND_EVERY_TICK_S = 1.0
+# The render at rest is made anew this often (wall s) only against a creep slower than REST_SPEED. A render takes the bridge's one thread for 10 ms
 # or more, and a service call waits behind it (check_success's round trip, idle graph: 14 ms
 # median and 59 ms p90 when the bridge rendered at rest at the camera rate, 11 and 18 ms now).
 REST_RENDER_S = 2.0
@@ -83,9 +91,9 @@ REST_RENDER_S = 2.0
 # served first: the gripper command that follows an arrival waited behind a render it made useless
 # (the world moves again), and so did the success check after the last motion.
 REST_RENDER_DELAY_S = 0.005
-# While the world steps fast, a render at least this often in simulated time (s), beside the camera
-# rate in wall time: the nodes wait for a fresh frame in simulated time (input_timeout_s, 2 s by
-# default). At the camera rate in simulated time a motion rendered twice as long as it stepped.
+# While the world steps fast, a render this often in simulated time (s): the nodes wait for a fresh
+# frame in simulated time (input_timeout_s, 2 s by default). At the camera rate in simulated time a
+# motion rendered twice as long as it stepped.
 MOVING_FRAME_GAP_S = 1.0
 
 
@@ -225,6 +233,8 @@ class SimBridgeNode(Node):
         self._moving_ticks = 0  # on demand: ticks left to step fast (SETTLE_TICKS after the last motion)
         self._last_frame_wall = 0.0  # on demand: time.monotonic() of the last render
         self._last_frame_tick = 0  # on demand: the tick of the last render
+        self._last_sent_wall = 0.0  # on demand: time.monotonic() when frames last went out
+        self._rested_wall = 0.0  # on demand: time.monotonic() of the first render of the world at rest
         self._rest_frames: dict[str, CameraFrame] | None = None  # on demand: the last render at rest
 
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
@@ -295,20 +305,21 @@ class SimBridgeNode(Node):
     def on_demand_tick(self) -> None:
         """real_time_factor 0: ticks back to back while the world moves (up to FAST_SLICE_S of wall
         time a call, the fast timer calling again at once), else one per control period of wall
-        time; /clock and the joint state at the end of each call. While the world moves the cameras
-        render (a render costs several ticks' physics) at their rate in wall time and at least
-        every MOVING_FRAME_GAP_S of simulated time, at most once a call: a node waits for a fresh
-        frame in simulated time, and at their rate in wall time only, a world moving for long (an
-        object that slides on) ran seconds of simulated time without one (seen: "no complete
-        camera frame ... within 2.0 s" in the main job). When the world comes to rest they render
-        the scene as the motion left it (on_rest_render, or the next tick); at rest that render
-        goes out again every tick (nothing in view moved), so that a node waiting for a fresh
-        frame waits a tick, not a camera period, and is rendered anew every REST_RENDER_S."""
+        time; /clock and the joint state at the end of each call, and at once when the commanded
+        trajectory has ended (the executor waits for that state to see the arm arrive). While the world moves the cameras
+        render (a render costs several ticks' physics) every MOVING_FRAME_GAP_S of simulated time:
+        a node waits for a fresh frame in simulated time, and a world moving for long (an object
+        that slides on) must not run seconds of it without one (seen: "no complete camera frame
+        ... within 2.0 s" in the main job, when they rendered at their rate in wall time only).
+        Nothing in the graph uses a frame of a moving world, and those renders at the camera rate
+        took a quarter of the bridge's time. When the world comes to rest they render the scene as
+        the motion left it (on_rest_render, or the next tick); at rest that render goes out again at
+        their rate in wall time (nothing in view moved), rendered anew every REST_RENDER_S."""
         now = time.monotonic()
         was_moving = self._moving_ticks > 0
-        self._step_on_demand()
-        while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S and not self._frame_due():
-            self._step_on_demand()
+        arrived = self._step_on_demand()
+        while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S and not self._frame_due() and not arrived:
+            arrived = self._step_on_demand()
         at_rest, frames = self._moving_ticks == 0, None
         came_to_rest = at_rest and was_moving
         if came_to_rest:  # rendered by on_rest_render, after what came meanwhile
@@ -316,14 +327,18 @@ class SimBridgeNode(Node):
         elif at_rest:  # the scene as the motion left it; then again only against a creep
             rendered = self._rest_frames is None or now - self._last_frame_wall >= REST_RENDER_S
         else:
-            rendered = now - self._last_frame_wall >= 1.0 / self.get_parameter("camera_rate_hz").value or \
-                self._frame_due()
+            rendered = self._frame_due()
         if rendered:
             self._last_frame_wall, self._last_frame_tick = now, self._tick_count
             frames = self.world.render(list(self._camera_pubs))
-        elif at_rest:
+            if at_rest and self._rest_frames is None:
+                self._rested_wall = now
+            self._rest_frames = frames if at_rest else None
+        elif not at_rest:
+            self._rest_frames = None
+        elif now - self._rested_wall < RESEND_EVERY_TICK_S or \
+                now - self._last_sent_wall >= 1.0 / self.get_parameter("camera_rate_hz").value:
             frames = self._rest_frames
-        self._rest_frames = frames if at_rest else None
         self._publish(joints=True, frames=frames, rendered=rendered)
         if came_to_rest:
             self._rest_timer.reset()
@@ -345,6 +360,7 @@ class SimBridgeNode(Node):
         self._rest_timer.cancel()
         if self._moving_ticks == 0 and self._rest_frames is None:
             self._last_frame_wall, self._last_frame_tick = time.monotonic(), self._tick_count
+            self._rested_wall = self._last_frame_wall
             self._rest_frames = self.world.render(list(self._camera_pubs))
             self._publish(joints=False, frames=self._rest_frames)
 
@@ -366,11 +382,14 @@ class SimBridgeNode(Node):
             self._trajectory = None  # done: the motors keep the last target
         self._tick_count += 1
 
-    def _step_on_demand(self) -> None:
-        """One tick, and whether the world still moves (SETTLE_TICKS more after the last motion)."""
+    def _step_on_demand(self) -> bool:
+        """One tick, and whether the world still moves (SETTLE_TICKS more after the last motion);
+        whether the commanded trajectory ended in it."""
+        following = self._trajectory is not None
         self._step()
         moving = self._trajectory is not None or self._anything_moves()
         self._moving_ticks = SETTLE_TICKS if moving else max(0, self._moving_ticks - 1)
+        return following and self._trajectory is None
 
     def _anything_moves(self) -> bool:
         """A body or joint of the world (the robot's too) faster than REST_SPEED."""
@@ -389,6 +408,8 @@ class SimBridgeNode(Node):
         """/clock; the joint state; the frames with the ground truth, and the obstacles (latched)
         only with a new render: a frame sent again shows the same obstacles."""
         stamp = self._sim_time().to_msg()
+        if frames is not None:
+            self._last_sent_wall = time.monotonic()
         self._clock_pub.publish(ClockMsg(clock=stamp))
         header = Header(stamp=stamp, frame_id=self._base_frame)
         if joints:
@@ -443,6 +464,7 @@ class SimBridgeNode(Node):
             response.variation_count = task.variation_count
             response.max_steps = task.max_steps
             response.objects = self._ground_truth(Header()).objects
+        response.stamp = self._sim_time().to_msg()
         self._status(response.message)
         return response
 
@@ -462,14 +484,17 @@ class SimBridgeNode(Node):
         return Time(nanoseconds=self._tick_count * CONTROL_DT_NS)
 
     def _reset(self, task: str, variation: int, seed: int) -> Task | None:
-        """Rebuild the world (empty scene for task ''); the arm is home, the gripper open."""
+        """Rebuild the world (empty scene for task ''); the arm is home, the gripper open. The reset
+        takes a tick of the clock: everything stamped before it shows the old scene."""
         self._trajectory = self._rest_frames = None
         if task:
             self.task = make_task(task, self.world, int(variation), int(seed))
         else:
             self.task = None
             self.world.reset()
+        self._tick_count += 1
         header = Header(stamp=self._sim_time().to_msg(), frame_id=self._base_frame)
+        self._clock_pub.publish(ClockMsg(clock=header.stamp))
         self._publish_obstacles(header)
         self._ground_truth_pub.publish(self._ground_truth(header))
         return self.task

@@ -249,9 +249,11 @@ def test_bringup_records_an_episode_of_the_graph(tmp_path) -> None:
     for sent, kept in zip(seen["/gravmap/gravmap"], recorded["/gravmap/gravmap"]):
         np.testing.assert_array_equal(cloud_to_gravmap(kept), cloud_to_gravmap(sent))
     by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in recorded["/camera/aligned_depth_to_color/image_raw"]}
-    matched = [m for m in seen["/camera/aligned_depth_to_color/image_raw"]
-               if (m.header.stamp.sec, m.header.stamp.nanosec) in by_stamp]
-    assert len(matched) >= 0.5 * len(seen["/camera/aligned_depth_to_color/image_raw"]) > 0
+    # The frames the test saw while the recorder recorded (both subscriptions are best effort).
+    during = [m for m in seen["/camera/aligned_depth_to_color/image_raw"]
+              if min(by_stamp) <= (m.header.stamp.sec, m.header.stamp.nanosec) <= max(by_stamp)]
+    matched = [m for m in during if (m.header.stamp.sec, m.header.stamp.nanosec) in by_stamp]
+    assert len(matched) >= 0.5 * len(during) > 0, (len(matched), len(during))
     for m in matched:
         np.testing.assert_array_equal(depth_to_metres(by_stamp[(m.header.stamp.sec, m.header.stamp.nanosec)]),
                                       depth_to_metres(m))

@@ -8,12 +8,14 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.time import Time
 from ros_helpers import call, wait_for
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from gravmad_core.motion import panda
+from gravmad_interfaces.msg import SceneContext
 from gravmad_interfaces.srv import CheckSuccess, ResetTask
 from gravmad_nodes.conversions import depth_to_metres, image_to_numpy, joint_arrays, seconds_to_duration
 from sim_bridge.bridge_node import SimBridgeNode
@@ -108,8 +110,20 @@ def test_reset_and_success_services(bridge) -> None:
     assert not bad.success and "unknown task" in bad.message
     bad = call(reset, ResetTask.Request(task="open_drawer", variation=7), 20.0, "reset")
     assert not bad.success and "out of range" in bad.message
+    truths: list[SceneContext] = []
+    probe.create_subscription(SceneContext, "/sim_bridge/ground_truth", truths.append, LATCHED)
+    wait_for(lambda: truths, 10.0, "the ground truth of the drawer")
     ok = call(reset, ResetTask.Request(task="push_buttons", variation=20, seed=0), 20.0, "reset")
     assert ok.success and "button" in ok.instruction and ok.variation_count == 50 and ok.objects
+    # The reset took a tick: what is stamped before its stamp shows the old scene, what is stamped
+    # at or after it the new one.
+    scene_ns = Time.from_msg(ok.stamp).nanoseconds
+    wait_for(lambda: any(Time.from_msg(t.header.stamp).nanoseconds >= scene_ns for t in truths), 10.0,
+             "the ground truth of the new scene")
+    for truth in truths:
+        new = Time.from_msg(truth.header.stamp).nanoseconds >= scene_ns
+        assert new == truth.objects[0].name.startswith("button"), (new, [o.name for o in truth.objects])
+    assert any(Time.from_msg(t.header.stamp).nanoseconds < scene_ns for t in truths)
     done = call(check, CheckSuccess.Request(), 20.0, "check")
     assert done.task_loaded and done.task == "push_buttons" and not done.success
 

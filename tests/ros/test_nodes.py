@@ -117,6 +117,27 @@ def test_detector_without_ground_truth_says_why(graph) -> None:
     assert isinstance(answer.context, SceneContext)
 
 
+def test_the_detector_takes_the_scene_a_request_names_by_its_stamp(graph) -> None:
+    """A request with the reset's stamp is answered from the ground truth the reset sent; one with
+    a zero stamp waits for ground truth that arrives after it (here none: the bridge sends no more)."""
+    from gravmad_interfaces.srv import ResetTask
+
+    bridge = graph.add(SimBridgeNode(context=graph.context, parameter_overrides=[
+        Parameter("task", value="open_drawer"), Parameter("real_time_factor", value=0.0)]))
+    graph.add(DetectorNode(context=graph.context, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("input_timeout_s", value=0.5)]))
+    probe = graph.node("probe")
+    reset, detect = probe.create_client(ResetTask, "/sim_bridge/reset_task"), probe.create_client(Detect, "detect")
+    assert reset.wait_for_service(timeout_sec=20.0) and detect.wait_for_service(timeout_sec=20.0)
+    bridge.set_parameters([Parameter("publish_ground_truth", value=False)])  # only a reset sends it now
+    scene = call(reset, ResetTask.Request(task="push_buttons", variation=0, seed=0), 20.0, "the reset")
+    assert scene.success, scene.message
+    named = call(detect, Detect.Request(instruction=scene.instruction, scene_stamp=scene.stamp), 20.0, "the answer")
+    assert named.success and any(o.name.startswith("button") for o in named.context.objects), named.message
+    now = call(detect, Detect.Request(instruction=scene.instruction), 20.0, "the answer")
+    assert not now.success and "no ground truth" in now.message, now.message
+
+
 def test_more_detections_at_once_than_threads_do_not_starve_the_inputs(graph) -> None:
     """Each request waits for ground truth newer than itself. When the requests held every thread
     of the executor, the ground truth (and in simulation /clock) was never read, and every one
@@ -176,6 +197,48 @@ def test_parts_stamped_in_the_future_do_not_hide_the_real_frames(graph) -> None:
 
     wait_for(frame_arrived, 10.0, "a real frame after the future-stamped parts")
     assert camera.latest().stamp[0] < 2147483647 and camera.latest().depth.shape == (8, 8)
+
+
+def test_a_frame_whose_pixels_fail_is_reported_when_used_and_passed_over(graph) -> None:
+    """Pixels are decoded only for a consumer: a frame with NaN depth passes the layout checks on
+    arrival, is reported when a wait decodes it, and the wait takes the next good frame."""
+    import threading
+
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CameraInfo
+
+    from gravmad_nodes.conversions import numpy_to_image
+    from gravmad_nodes.inputs import CameraInput
+
+    reports: list[str] = []
+    camera = CameraInput(graph.node("reader"), "camera_nan", lambda text, **_: reports.append(text), rgb=False)
+    probe = graph.node("publisher")
+    pubs = [probe.create_publisher(t, f"/camera_nan/{name}", qos_profile_sensor_data) for t, name in
+            ((Image, "aligned_depth_to_color/image_raw"), (CameraInfo, "aligned_depth_to_color/camera_info"),
+             (PoseStamped, "pose"))]
+    wait_for(lambda: all(p.get_subscription_count() for p in pubs), 10.0, "the camera subscriptions")
+
+    def publish_frame(sec: int, depth: float) -> None:
+        header = Header(stamp=Time(sec=sec), frame_id="camera")
+        pose = PoseStamped(header=header)
+        pose.pose.orientation.w = 1.0
+        for pub, msg in zip(pubs, (numpy_to_image(np.full((8, 8), depth, np.float32), "32FC1", header),
+                                   CameraInfo(header=header, width=8, height=8, k=[10.0, 0, 4, 0, 10.0, 4, 0, 0, 1]),
+                                   pose)):
+            pub.publish(msg)
+
+    seconds = iter(range(100, 10_000))
+    wait_for(lambda: publish_frame(next(seconds), math.nan) or camera._latest.get() is not None, 10.0, "a NaN frame")
+    assert not reports  # its layout is right: nothing decoded, nothing said yet
+    got: list = []
+    waiter = threading.Thread(target=lambda: got.append(camera.wait(after=0.0, timeout=10.0)))
+    waiter.start()
+    wait_for(lambda: any("non-finite" in r for r in reports), 10.0, "the NaN frame's report")
+    wait_for(lambda: publish_frame(next(seconds), 0.5) or got, 10.0, "a good frame")
+    waiter.join()
+    assert float(got[0].depth.mean()) == 0.5
 
 
 def test_a_joint_state_stamped_since_the_request_is_fresh_one_from_the_future_is_not(graph) -> None:

@@ -33,7 +33,7 @@ from gravmad_nodes.conversions import joint_arrays
 from gravmad_nodes.executor_node import ExecutorNode
 from gravmad_nodes.inputs import InputTimeout, JointInput
 from gravmad_nodes.world_time import WorldStalled, WorldTimer
-from sim_bridge.bridge_node import MOVING_FRAME_GAP_S, SimBridgeNode
+from sim_bridge.bridge_node import MOVING_FRAME_GAP_S, RESEND_EVERY_TICK_S, SimBridgeNode
 from sim_bridge.tasks.base import top_down
 from sim_bridge.world.world import CONTROL_DT
 
@@ -176,6 +176,11 @@ def test_a_slow_simulation_is_waited_for(graph) -> None:
 
 def test_on_demand_the_world_steps_fast_while_the_arm_moves_and_in_real_time_at_rest(graph) -> None:
     bridge, action, _ = _arm(graph, 0.0)
+    frames: list[int] = []
+    graph.node("frames").create_subscription(PoseStamped, "/camera/pose",
+                                             lambda m: frames.append(Time.from_msg(m.header.stamp).nanoseconds),
+                                             qos_profile_sensor_data)
+    time.sleep(0.5)  # the subscription matched
     ticks = bridge._tick_count
     handle = wait_future(action.send_goal_async(_goal((0.45, -0.1, 0.3), gripper_open=0.0)), 10.0, "acceptance")
     result = get_result(handle, 90.0, "the result").result
@@ -184,19 +189,21 @@ def test_on_demand_the_world_steps_fast_while_the_arm_moves_and_in_real_time_at_
     # A control tick's physics costs about a millisecond against its 50 ms: the motion and the
     # gripper took less wall time than the world time they filled.
     assert result.execution_time_s < world_s, (result.execution_time_s, world_s)
-    wait_for(lambda: bridge._moving_ticks == 0, 10.0, "the world at rest")
-    frames: list[int] = []
-    graph.node("frames").create_subscription(PoseStamped, "/camera/pose",
-                                             lambda m: frames.append(Time.from_msg(m.header.stamp).nanoseconds),
-                                             qos_profile_sensor_data)
-    time.sleep(0.5)  # the subscription matched
-    ticks, t0, n = bridge._tick_count, time.monotonic(), len(frames)
-    time.sleep(1.0)
-    ticks, seen = bridge._tick_count - ticks, frames[n:]
-    assert ticks * CONTROL_DT <= time.monotonic() - t0 + CONTROL_DT, "faster than real time at rest"
-    # The camera renders every 2 s (camera_rate_hz 0.5): at most one render in the second. At rest
-    # its frame goes out again every tick, each with its tick's stamp.
-    assert len(seen) >= max(2, ticks // 2) and len(set(seen)) == len(seen), (len(seen), ticks)
+    wait_for(lambda: bridge._moving_ticks == 0 and bridge._rest_frames is not None, 10.0, "the world at rest")
+    # Right after the world came to rest its render goes out again with every tick's stamp; later
+    # at the camera rate (camera_rate_hz 0.5: once in two seconds).
+    seen_after = {"every tick": (0.0, RESEND_EVERY_TICK_S - 0.1), "camera rate": (RESEND_EVERY_TICK_S + 0.1, 2.2)}
+    for what, (start, end) in seen_after.items():
+        wait_for(lambda: time.monotonic() - bridge._rested_wall >= start, 10.0, what)
+        ticks, t0, n = bridge._tick_count, time.monotonic(), len(frames)
+        time.sleep(end - start)
+        ticks, seen = bridge._tick_count - ticks, frames[n:]
+        assert ticks * CONTROL_DT <= time.monotonic() - t0 + CONTROL_DT, "faster than real time at rest"
+        assert len(set(seen)) == len(seen), seen
+        if what == "every tick":
+            assert len(seen) >= max(2, ticks // 2), (what, len(seen), ticks)
+        else:
+            assert ticks >= 10 and len(seen) <= 2, (what, len(seen), ticks)
 
 
 def test_on_demand_a_moving_world_renders_at_least_once_a_simulated_second(graph) -> None:
