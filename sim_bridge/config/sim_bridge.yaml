@@ -11,7 +11,7 @@
     arm_command_topic: /panda_arm_controller/joint_trajectory
     gripper_command_topic: /panda_gripper_controller/joint_trajectory
     real_time_factor: 0.0     # 0: as fast as the graph consumes it (moving: back to back; at rest: real time); else simulated s per wall s
-    camera_rate_hz: 5.0       # <= 20 (the control rate), simulated time (on demand: the rate at rest in wall time; 1 Hz simulated while moving)
+    camera_rate_hz: 5.0       # <= 20 (the control rate), simulated time (on demand: at rest, wall time; 1 Hz simulated while moving)
     joint_state_rate_hz: 20.0 # <= 20
     depth_encoding: 16UC1     # 16UC1 millimetres (RealSense) or 32FC1 metres
     publish_obstacles: true   # ground truth on ~/obstacles (MarkerArray) at the camera rate

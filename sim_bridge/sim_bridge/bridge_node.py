@@ -70,22 +70,25 @@ MAX_TRAJECTORY_S = 300.0
 DEPTH_ENCODINGS = ("16UC1", "32FC1")
 MAX_REAL_TIME_FACTOR = 100.0
 # real_time_factor 0 (on demand): bodies and joints slower than this (m/s, rad/s) are at rest; the world keeps
-# stepping fast this many ticks after the last motion (fingers, released objects settle); one timer
+# stepping fast this many ticks after the last motion (a body that only turns at the top of a bounce
+# is slower for a tick; at rest the world still ticks, and a body that moves again wakes it; it was
+# 10 ticks, which the success check and the next frame waited for after every motion); one timer
 # call steps at most FAST_SLICE_S (wall s), so that commands and services are served in between,
 # and the fast timer calls again after FAST_POLL_S.
 REST_SPEED = 0.005
-SETTLE_TICKS = 10
+SETTLE_TICKS = 3
 FAST_SLICE_S = 0.01
 FAST_POLL_S = 0.002
 # At rest nothing in view moves: the last render goes out again with every tick's stamp for this
-# long (wall s) after the world came to rest, then at the camera rate (wall time; every tick, it cost
-# the idle graph 0.3 cores of decoding in four nodes). A node that asks for a frame stamped at or
-# after the end of a motion it has just seen (the policy, after the executor's result) may ask
-# for a tick after the rest render's: it waits a tick, not a camera period.
+# long (wall s) after the world came to rest, then at the camera rate (wall time: with every tick's
+# frame decoded in four nodes the idle graph used 0.54 cores, now 0.27). A node that asks for a
+# frame stamped at or after the end of a motion it has just seen (the policy, after the executor's
+# result) may ask for a tick after the rest render's: it waits a tick, not a camera period.
 RESEND_EVERY_TICK_S = 1.0
-# The render at rest is made anew this often (wall s) only against a creep slower than REST_SPEED. A render takes the bridge's one thread for 10 ms
-# or more, and a service call waits behind it (check_success's round trip, idle graph: 14 ms
-# median and 59 ms p90 when the bridge rendered at rest at the camera rate, 11 and 18 ms now).
+# The render at rest is made anew this often (wall s) only against a creep slower than REST_SPEED.
+# A render takes the bridge's one thread for 10 ms or more, and a service call waits behind it
+# (check_success's round trip, idle graph: 14 ms median and 59 ms p90 when the bridge rendered at
+# rest at the camera rate, 11 and 18 ms now).
 REST_RENDER_S = 2.0
 # The render of a world that came to rest waits this long (wall s), so that what came meanwhile is
 # served first: the gripper command that follows an arrival waited behind a render it made useless
@@ -306,24 +309,27 @@ class SimBridgeNode(Node):
         """real_time_factor 0: ticks back to back while the world moves (up to FAST_SLICE_S of wall
         time a call, the fast timer calling again at once), else one per control period of wall
         time; /clock and the joint state at the end of each call, and at once when the commanded
-        trajectory has ended (the executor waits for that state to see the arm arrive). While the world moves the cameras
-        render (a render costs several ticks' physics) every MOVING_FRAME_GAP_S of simulated time:
+        trajectory has ended (the executor waits for that state to see the arm arrive). While the
+        world moves the cameras render (a render costs several ticks' physics) every
+        MOVING_FRAME_GAP_S of simulated time:
         a node waits for a fresh frame in simulated time, and a world moving for long (an object
         that slides on) must not run seconds of it without one (seen: "no complete camera frame
         ... within 2.0 s" in the main job, when they rendered at their rate in wall time only).
         Nothing in the graph uses a frame of a moving world, and those renders at the camera rate
         took a quarter of the bridge's time. When the world comes to rest they render the scene as
-        the motion left it (on_rest_render, or the next tick); at rest that render goes out again at
-        their rate in wall time (nothing in view moved), rendered anew every REST_RENDER_S."""
+        the motion left it (on_rest_render, or the next tick); at rest that render goes out again with
+        every tick's stamp for RESEND_EVERY_TICK_S, then at their rate in wall time (nothing in view
+        moved), rendered anew every REST_RENDER_S."""
         now = time.monotonic()
         was_moving = self._moving_ticks > 0
         arrived = self._step_on_demand()
-        while self._moving_ticks > 0 and time.monotonic() - now < FAST_SLICE_S and not self._frame_due() and not arrived:
+        while self._moving_ticks > 0 and not arrived and time.monotonic() - now < FAST_SLICE_S \
+                and not self._frame_due():
             arrived = self._step_on_demand()
         at_rest, frames = self._moving_ticks == 0, None
         came_to_rest = at_rest and was_moving
-        if came_to_rest:  # rendered by on_rest_render, after what came meanwhile
-            rendered = False
+        if came_to_rest:  # rendered by on_rest_render, after what came meanwhile, unless due now
+            rendered = self._frame_due()
         elif at_rest:  # the scene as the motion left it; then again only against a creep
             rendered = self._rest_frames is None or now - self._last_frame_wall >= REST_RENDER_S
         else:

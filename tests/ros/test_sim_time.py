@@ -223,7 +223,8 @@ def test_on_demand_a_moving_world_renders_at_least_once_a_simulated_second(graph
     moving = sorted(t for t in set(stamps) if t >= ticks * CONTROL_DT * 1e9)
     gaps = np.diff(moving) / 1e9
     world_s = (bridge._tick_count - ticks) * CONTROL_DT
-    assert world_s > 2.0 and gaps.size and gaps.max() <= MOVING_FRAME_GAP_S + 1e-9, (world_s, gaps.max(initial=0.0))
+    assert world_s > 1.5 * MOVING_FRAME_GAP_S and gaps.size and gaps.max() <= MOVING_FRAME_GAP_S + 1e-9, \
+        (world_s, gaps.max(initial=0.0))
 
 
 def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> None:
