@@ -42,6 +42,11 @@ _KEEP_STAMPS = 4  # incomplete frames: the 4 whose first part arrived last are k
 FUTURE_STAMP_NS = 100_000_000
 
 
+def _stamp_ns(stamp: tuple[int, int]) -> int:
+    """A (sec, nanosec) header stamp in nanoseconds, as conversions.stamp_to_ns of the message."""
+    return stamp[0] * 1_000_000_000 + stamp[1]
+
+
 class InputTimeout(Exception):
     """No fresh input within the timeout, or the simulator stalled; the message names the topics."""
 
@@ -68,7 +73,7 @@ class CameraFrame:
 
     @property
     def stamp_ns(self) -> int:
-        return self.stamp[0] * 1_000_000_000 + self.stamp[1]
+        return _stamp_ns(self.stamp)
 
 
 @dataclass(eq=False)
@@ -86,7 +91,7 @@ class _ArrivedFrame:
 
     @property
     def stamp_ns(self) -> int:
-        return self.stamp[0] * 1_000_000_000 + self.stamp[1]
+        return _stamp_ns(self.stamp)
 
 
 @dataclass(frozen=True, eq=False)

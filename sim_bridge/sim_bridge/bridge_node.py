@@ -316,7 +316,7 @@ class SimBridgeNode(Node):
         that slides on) must not run seconds of it without one (seen: "no complete camera frame
         ... within 2.0 s" in the main job, when they rendered at their rate in wall time only).
         Nothing in the graph uses a frame of a moving world, and those renders at the camera rate
-        took a quarter of the bridge's time. When the world comes to rest they render the scene as
+        took a fifth of the bridge's time. When the world comes to rest they render the scene as
         the motion left it (on_rest_render, or the next tick); at rest that render goes out again with
         every tick's stamp for RESEND_EVERY_TICK_S, then at their rate in wall time (nothing in view
         moved), rendered anew every REST_RENDER_S."""

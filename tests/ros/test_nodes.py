@@ -119,19 +119,26 @@ def test_detector_without_ground_truth_says_why(graph) -> None:
 
 def test_the_detector_takes_the_scene_a_request_names_by_its_stamp(graph) -> None:
     """A request with the reset's stamp is answered from the ground truth the reset sent; one with
-    a zero stamp waits for ground truth that arrives after it (here none: the bridge sends no more)."""
+    a zero stamp, a tick later, waits for ground truth newer than the node's clock (here none: the
+    bridge sends no more)."""
     from gravmad_interfaces.srv import ResetTask
 
     bridge = graph.add(SimBridgeNode(context=graph.context, parameter_overrides=[
         Parameter("task", value="open_drawer"), Parameter("real_time_factor", value=0.0)]))
-    graph.add(DetectorNode(context=graph.context, parameter_overrides=[
+    detector = graph.add(DetectorNode(context=graph.context, parameter_overrides=[
         Parameter("use_sim_time", value=True), Parameter("input_timeout_s", value=0.5)]))
     probe = graph.node("probe")
     reset, detect = probe.create_client(ResetTask, "/sim_bridge/reset_task"), probe.create_client(Detect, "detect")
     assert reset.wait_for_service(timeout_sec=20.0) and detect.wait_for_service(timeout_sec=20.0)
+    # Matched first: a late match would deliver the latched history after the requests.
+    wait_for(lambda: detector._ground_truth.get() is not None, 20.0, "the ground truth at the detector")
     bridge.set_parameters([Parameter("publish_ground_truth", value=False)])  # only a reset sends it now
     scene = call(reset, ResetTask.Request(task="push_buttons", variation=0, seed=0), 20.0, "the reset")
     assert scene.success, scene.message
+    scene_ns = scene.stamp.sec * 1_000_000_000 + scene.stamp.nanosec
+    wait_for(lambda: detector._ground_truth.get()[2] >= scene_ns, 20.0, "the reset's ground truth at the detector")
+    # A zero stamp means the node's clock at the request: a tick later the reset's ground truth is old.
+    wait_for(lambda: detector.get_clock().now().nanoseconds > scene_ns, 10.0, "a tick after the reset")
     named = call(detect, Detect.Request(instruction=scene.instruction, scene_stamp=scene.stamp), 20.0, "the answer")
     assert named.success and any(o.name.startswith("button") for o in named.context.objects), named.message
     now = call(detect, Detect.Request(instruction=scene.instruction), 20.0, "the answer")
