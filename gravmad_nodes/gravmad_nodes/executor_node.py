@@ -117,7 +117,11 @@ class ExecutorNode(Node):
         self._status = StatusReporter(self, lambda: limit_refusals_text(self._limit_refusals))
         self._arm_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("arm_command_topic").value, 10)
         self._gripper_pub = self.create_publisher(JointTrajectoryMsg, self.get_parameter("gripper_command_topic").value, 10)
-        self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._status, rgb=False)
+        # The camera only while the scene comes from its point cloud: its frames cost the node's
+        # executor a callback each, beside the planning.
+        self._camera: CameraInput | None = None
+        self._subscribe_camera()
+        self.add_post_set_parameters_callback(lambda _: self._subscribe_camera())
         self._joints = JointInput(self, self._status)
         self.create_subscription(MarkerArray, self.get_parameter("obstacles_topic").value, self.on_obstacles, LATCHED,
                                  callback_group=MutuallyExclusiveCallbackGroup())
@@ -137,6 +141,11 @@ class ExecutorNode(Node):
         return check_ranges(params, _RANGES)
 
     # -- inputs -----------------------------------------------------------------------------
+    def _subscribe_camera(self) -> None:
+        """Subscribes to the camera once scene_source is pointcloud (kept if it changes again)."""
+        if self._camera is None and self.get_parameter("scene_source").value == "pointcloud":
+            self._camera = CameraInput(self, self.get_parameter("camera_namespace").value, self._status, rgb=False)
+
     def on_obstacles(self, msg: MarkerArray) -> None:
         try:
             obstacles = markers_to_obstacles(msg)

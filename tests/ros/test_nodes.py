@@ -206,6 +206,18 @@ def test_parts_stamped_in_the_future_do_not_hide_the_real_frames(graph) -> None:
     assert camera.latest().stamp[0] < 2147483647 and camera.latest().depth.shape == (8, 8)
 
 
+def test_the_executor_takes_the_camera_only_for_a_point_cloud_scene(graph) -> None:
+    from gravmad_nodes.executor_node import ExecutorNode
+
+    executor = graph.add(ExecutorNode(context=graph.context, parameter_overrides=[
+        Parameter("scene_source", value="none")]))
+    probe = graph.node("probe")
+    depth = "/camera/aligned_depth_to_color/image_raw"
+    assert executor._camera is None and probe.count_subscribers(depth) == 0
+    assert executor.set_parameters([Parameter("scene_source", value="pointcloud")])[0].successful
+    wait_for(lambda: probe.count_subscribers(depth) == 1, 10.0, "the executor's camera subscription")
+
+
 def test_a_frame_whose_pixels_fail_is_reported_when_used_and_passed_over(graph) -> None:
     """Pixels are decoded only for a consumer: a frame with NaN depth passes the layout checks on
     arrival, is reported when a wait decodes it, and the wait takes the next good frame."""
