@@ -69,7 +69,7 @@ class EpisodeClient:
             image = image_to_numpy(msg)
         except ValueError:
             return  # not ours to judge: the policy reports bad frames on its status
-        # A bridge on demand sends its frame at rest again every tick: one is enough.
+        # A bridge on demand sends its frame at rest again (every tick at first): one is enough.
         if self._last is not None and np.array_equal(image, self._last):
             return
         self._last = image

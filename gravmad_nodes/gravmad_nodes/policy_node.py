@@ -442,7 +442,7 @@ class GraphPorts:
     def __init__(self, node: PolicyNode, episode: Episode, scene: Time | None) -> None:
         self._node, self._episode = node, episode
         self._since = time.monotonic()  # inputs from before this moment show an older scene
-        self._scene_ns = None if scene is None else stamp_to_ns(scene)  # ... as do those stamped before this
+        self._scene_ns = _stamp_or_none(scene)  # ... as do those stamped before this
         self._gripper_open: float | None = None  # commanded; read from the fingers at the start
         self._frame: CameraFrame | None = None
         self._context = SceneContextMsg()
@@ -524,7 +524,7 @@ class GraphPorts:
         if not executed.success:
             return MotionResult(False, executed.message, stage_s=stage_s)
         self._gripper_open = target.gripper_open
-        self._since, self._scene_ns = time.monotonic(), stamp_to_ns(executed.final_state.header.stamp)
+        self._since, self._scene_ns = time.monotonic(), _stamp_or_none(executed.final_state.header.stamp)
         q, _ = joint_arrays(executed.final_state, JOINT_NAMES)
         position, _ = node._kinematics.fk(q[:panda.ARM_DOF])
         holding = target.gripper_open < 0.5 and float(np.min(q[panda.ARM_DOF:])) >= HOLD_GAP
@@ -533,6 +533,12 @@ class GraphPorts:
 
     def succeeded(self) -> bool:
         return self._node._succeeded(self._episode)
+
+
+def _stamp_or_none(stamp: Time | None) -> int | None:
+    """A scene's stamp in ns; None for none or a zero stamp (a reset or executor that does not say):
+    then only inputs that arrive after the moment count."""
+    return (stamp_to_ns(stamp) or None) if stamp is not None else None
 
 
 def _checked(instruction: str) -> str:

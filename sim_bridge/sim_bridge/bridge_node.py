@@ -7,11 +7,11 @@ waits on the world count simulated time: a loaded machine slows the simulation, 
 With real_time_factor 0 the world runs as fast as the graph consumes it: while anything moves it
 steps back to back (a motion costs its physics, not its duration), at rest one tick per control
 period of wall time, so that waits for the world and the nodes' computing time count as at 1x.
-On demand the cameras render while anything moves at their rate in wall time and at least once a
-simulated second, and REST_RENDER_DELAY_S after the world comes to rest; at rest that render goes
-out again at their rate in wall time with the tick's stamp (nothing in view moved). A node that
-names the scene it means by a stamp (a reset's, a motion's end) takes the frame at once; one that
-asks for "now" waits up to a camera period, as for a real camera.
+On demand the cameras render while anything moves once a simulated second, and
+REST_RENDER_DELAY_S after the world comes to rest; that render goes out again with every tick's
+stamp for RESEND_EVERY_TICK_S, then at their rate in wall time (nothing in view moved). A node
+that names the scene it means by a stamp (a reset's, a motion's end) takes the frame at once; one
+that asks for "now" waits up to a camera period, as for a real camera.
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
