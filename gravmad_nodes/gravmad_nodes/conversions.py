@@ -65,17 +65,21 @@ def numpy_to_image(array: np.ndarray, encoding: str, header: Header) -> Image:
                  step=array.strides[0], data=array.tobytes())
 
 
-def check_depth(msg: Image) -> None:
-    """ValueError unless an aligned depth image (32FC1 metres or 16UC1 millimetres) passes check_image."""
+def _check_depth_encoding(msg: Image) -> None:
     if msg.encoding not in ("32FC1", "16UC1", "mono16"):
         raise ValueError(f"depth encoding {msg.encoding!r}; expected 32FC1 (m) or 16UC1 (mm)")
+
+
+def check_depth(msg: Image) -> None:
+    """ValueError unless an aligned depth image (32FC1 metres or 16UC1 millimetres) passes check_image."""
+    _check_depth_encoding(msg)
     check_image(msg)
 
 
 def depth_to_metres(msg: Image) -> np.ndarray:
     """(H, W) float32 metres of an aligned depth image (32FC1 metres or 16UC1 millimetres)."""
-    check_depth(msg)
-    depth = image_to_numpy(msg)
+    _check_depth_encoding(msg)
+    depth = image_to_numpy(msg)  # checks the layout
     return depth.astype(np.float32) / 1000.0 if depth.dtype == np.uint16 else depth
 
 
@@ -145,6 +149,12 @@ def stamp_to_ns(stamp: Time) -> int:
     """A header stamp in nanoseconds; any sec and nanosec (rclpy's Time.from_msg refuses a negative
     sec, which a hostile message may carry, with an exception in the subscriber's callback)."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def scene_stamp_ns(stamp: Time | None) -> int | None:
+    """The nanoseconds of a stamp that names a scene; None for none or a zero stamp (not set: the
+    scene is whatever arrives after the request)."""
+    return (stamp_to_ns(stamp) or None) if stamp is not None else None
 
 
 def seconds_to_duration(t: float) -> Duration:

@@ -31,7 +31,8 @@ from gravmad_core.motion import panda
 from gravmad_interfaces.msg import SceneContext
 from gravmad_interfaces.srv import Detect
 
-from .conversions import context_markers, context_to_msg, ground_truth_from_msg, numpy_to_image, stamp_to_ns
+from .conversions import (context_markers, context_to_msg, ground_truth_from_msg, numpy_to_image, scene_stamp_ns,
+                          stamp_to_ns)
 from .inputs import CameraFrame, CameraInput, InputTimeout, JointInput, Latest, is_fresh
 from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
@@ -99,8 +100,7 @@ class DetectorNode(Node):
         self._ground_truth.set((*received, stamp_to_ns(msg.header.stamp), objects, msg.table_height))
 
     def on_detect(self, request: Detect.Request, response: Detect.Response) -> Detect.Response:
-        t = request.scene_stamp
-        asked = time.monotonic(), stamp_to_ns(t) if t.sec or t.nanosec else self.get_clock().now().nanoseconds
+        asked = time.monotonic(), scene_stamp_ns(request.scene_stamp) or self.get_clock().now().nanoseconds
         try:
             response.context = self._detect(request.instruction, *asked)
             response.success = True

@@ -43,7 +43,7 @@ from gravmad_core.motion.scene import RobotShape, SceneConfig, ground_truth_scen
 from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.msg import Keypose
 
-from .conversions import markers_to_obstacles, pose_to_arrays, seconds_to_duration, stamp_to_ns, trajectory_to_msg
+from .conversions import markers_to_obstacles, pose_to_arrays, scene_stamp_ns, seconds_to_duration, trajectory_to_msg
 from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
 from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
@@ -226,8 +226,8 @@ class ExecutorNode(Node):
             obstacles, touched = ground_truth_scene(known, self._planner.checker, q_now, width, region,
                                                     config=self._scene_config)
         else:
-            scene_ns = stamp_to_ns(k.header.stamp)  # the frame the keypose was made from, or a later one
-            points = self._wait_cloud(accepted, scene_ns or accepted_ns)
+            # the frame the keypose was made from, or a later one
+            points = self._wait_cloud(accepted, scene_stamp_ns(k.header.stamp) or accepted_ns)
             obstacles = scene_from_points(points, self._robot_shape.link_aabbs(q_now, width), region, self._scene_config)
 
         feedback.stage = "planning"

@@ -28,7 +28,7 @@ from gravmad_core.gravmap import GravMapConfig, GravMapError, GravMapGenerator
 from gravmad_core.model.checkpoint import CheckpointError, read_checkpoint_meta
 from gravmad_interfaces.srv import MakeGravMap
 
-from .conversions import gravmap_to_cloud, stamp_to_ns, sub_goal_from_msg
+from .conversions import gravmap_to_cloud, scene_stamp_ns, sub_goal_from_msg
 from .inputs import CameraInput, InputTimeout
 from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
@@ -83,9 +83,8 @@ class GravMapNode(Node):
         asked = time.monotonic()
         try:
             goal = sub_goal_from_msg(request.sub_goal)
-            t = request.scene_stamp
             frame = self._camera.wait(after=asked, timeout=self.get_parameter("input_timeout_s").value,
-                                      stamp_ns=stamp_to_ns(t) if t.sec or t.nanosec else None)
+                                      stamp_ns=scene_stamp_ns(request.scene_stamp))
             scene = self._generator.prepare(depth_to_points(frame.depth, frame.K, frame.T_base_cam).reshape(-1, 3))
             gravmap = self._generator.generate(scene, goal.position, goal.gripper_at, goal.gripper_before)
         except (GravMapError, InputTimeout, ValueError) as e:

@@ -46,7 +46,6 @@ from rclpy.client import Client
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
-from rclpy.time import Time as RosTime
 from std_msgs.msg import Header, String
 
 from gravmad_core.episode import (EpisodeEnded, EpisodeOutcome, EpisodePorts, MotionResult, RobotState, run_episode,
@@ -64,7 +63,7 @@ from gravmad_interfaces.srv import CheckSuccess, Detect, MakeGravMap, ResetTask
 from gravmad_interfaces.srv import Plan as PlanSrv
 
 from .action_client import ActionClient
-from .conversions import (context_from_msg, context_to_msg, joint_arrays, stamp_to_ns, sub_goal_from_msg,
+from .conversions import (context_from_msg, context_to_msg, joint_arrays, scene_stamp_ns, sub_goal_from_msg,
                           sub_goal_to_msg)
 from .inputs import JOINT_NAMES, CameraFrame, CameraInput, InputTimeout, JointInput, JointSample
 from .node_main import BoundedMultiThreadedExecutor, run_node
@@ -442,7 +441,7 @@ class GraphPorts:
     def __init__(self, node: PolicyNode, episode: Episode, scene: Time | None) -> None:
         self._node, self._episode = node, episode
         self._since = time.monotonic()  # inputs from before this moment show an older scene
-        self._scene_ns = _stamp_or_none(scene)  # ... as do those stamped before this
+        self._scene = scene  # ... as do those stamped before this one
         self._gripper_open: float | None = None  # commanded; read from the fingers at the start
         self._frame: CameraFrame | None = None
         self._context = SceneContextMsg()
@@ -450,8 +449,9 @@ class GraphPorts:
 
     def observe(self) -> tuple[CameraView, RobotState]:
         node = self._node
-        self._frame = frame = node._fresh(node._camera, self._since, self._episode, self._scene_ns)
-        joints = node._fresh(node._joints, self._since, self._episode, self._scene_ns)
+        scene_ns = scene_stamp_ns(self._scene)
+        self._frame = frame = node._fresh(node._camera, self._since, self._episode, scene_ns)
+        joints = node._fresh(node._joints, self._since, self._episode, scene_ns)
         if self._gripper_open is None:
             self._gripper_open = 1.0 if np.mean(joints.positions[panda.ARM_DOF:]) >= OPEN_WIDTH else 0.0
         position, orientation = node._kinematics.fk(joints.positions[:panda.ARM_DOF])
@@ -460,8 +460,8 @@ class GraphPorts:
 
     def detect(self, instruction: str) -> SceneContext:
         request = Detect.Request(instruction=instruction)
-        if self._scene_ns is not None:
-            request.scene_stamp = RosTime(nanoseconds=self._scene_ns).to_msg()
+        if self._scene is not None:
+            request.scene_stamp = self._scene
         answer = self._node._call(self._node._detect, request, self._episode)
         if not answer.success:  # the detector node words it as the loop does: one prefix
             raise DetectionError(answer.message.removeprefix("detection failed: "))
@@ -524,7 +524,7 @@ class GraphPorts:
         if not executed.success:
             return MotionResult(False, executed.message, stage_s=stage_s)
         self._gripper_open = target.gripper_open
-        self._since, self._scene_ns = time.monotonic(), _stamp_or_none(executed.final_state.header.stamp)
+        self._since, self._scene = time.monotonic(), executed.final_state.header.stamp
         q, _ = joint_arrays(executed.final_state, JOINT_NAMES)
         position, _ = node._kinematics.fk(q[:panda.ARM_DOF])
         holding = target.gripper_open < 0.5 and float(np.min(q[panda.ARM_DOF:])) >= HOLD_GAP
@@ -533,12 +533,6 @@ class GraphPorts:
 
     def succeeded(self) -> bool:
         return self._node._succeeded(self._episode)
-
-
-def _stamp_or_none(stamp: Time | None) -> int | None:
-    """A scene's stamp in ns; None for none or a zero stamp (a reset or executor that does not say):
-    then only inputs that arrive after the moment count."""
-    return (stamp_to_ns(stamp) or None) if stamp is not None else None
 
 
 def _checked(instruction: str) -> str:
