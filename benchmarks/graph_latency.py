@@ -10,12 +10,14 @@ node) driven by run_episode goals. Both run the core's episode loop (gravmad_cor
 seeds the policy with the episode's seed, so both sample from the same generator state.
 Episode seeds follow `gravmad-sim eval`: 10_000 + i, variation i mod the task's count.
 
-Stages: detect, plan, observe (each step's camera frame and joint state: in-process the render, in
-the graph the wait for a fresh frame), policy (inference; it builds its own GravMap, as in training), gravmap
-(in-process: the GravMap inside the policy stage; graph: the GravMap node's call, made in
+Stages: reset (the task's scene made), detect, plan, observe (each step's camera frame and joint
+state: in-process the render, in the graph the wait for a fresh frame), gravmap (in-process: the
+GravMap the policy builds inside its stage, as in training; graph: the GravMap node's call, made in
 addition to publish the map, while the policy infers: the wait for its answer before the arm
-moves), execute (in-process: the motion port's planning and motion;
-graph: the executor's planning + execution), check. Writes benchmarks/results/graph_latency.{json,md}
+moves), policy (inference), motion_planning and motion (in-process: the core planner's call and the
+rest of the motion port's call, physics and the gripper; graph: the executor's planning and
+execution times), check, and other: the rest of the episode's time (in the graph the round trips
+of the actions and services around the stages). Writes benchmarks/results/graph_latency.{json,md}
 and the nodes' log to runs/graph_latency.log.
 """
 
@@ -42,7 +44,7 @@ from sim_bridge.tasks import CORE_TASKS
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
-STAGES = ("detect", "plan", "observe", "gravmap", "policy", "execute", "check")
+STAGES = ("reset", "detect", "plan", "observe", "gravmap", "policy", "motion_planning", "motion", "check", "other")
 
 
 def jobs(tasks: list[str], episodes: int) -> list[tuple[str, int, int]]:
@@ -88,6 +90,7 @@ def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_s
     from gravmad_core.foundation.planner import OfflinePlanner
     from gravmad_core.gravmap import GravMapGenerator
     from gravmad_core.model.inference import KeyposePredictor
+    from gravmad_core.motion.keypose import KeyposePlanner
     from sim_bridge import evaluation
     from sim_bridge.expert import ExpertRunner
     from sim_bridge.world.world import World
@@ -99,13 +102,18 @@ def in_process(checkpoint: str, job_list: list[tuple[str, int, int]], sampling_s
     try:
         for task, variation, seed in job_list:
             clock: dict[str, float] = defaultdict(float)
-            targets = {"detect": [(evaluation.SimPorts, "detect")], "plan": [(OfflinePlanner, "plan")],
+            targets = {"reset": [(evaluation, "make_task")],
+                       "detect": [(evaluation.SimPorts, "detect")], "plan": [(OfflinePlanner, "plan")],
                        "observe": [(evaluation.SimPorts, "observe")],
                        "gravmap": [(GravMapGenerator, "prepare"), (GravMapGenerator, "generate")],
-                       "execute": [(evaluation.SimPorts, "execute")], "check": [(evaluation.SimPorts, "succeeded")]}
+                       "motion_planning": [(KeyposePlanner, "plan"), (KeyposePlanner, "follow_path")],
+                       "motion": [(evaluation.SimPorts, "execute")], "check": [(evaluation.SimPorts, "succeeded")]}
             with timed_calls(targets, clock):
                 r = evaluation.run_episode(predictor, world, runner, task, variation, seed)
             clock["policy"] = sum(r.keypose_ms) / 1000.0
+            clock["motion"] -= clock["motion_planning"]  # the port's call holds the planner's
+            # The GravMap is built inside the policy's stage here: not counted twice.
+            clock["other"] = r.episode_s - sum(v for k, v in clock.items() if k != "gravmap")
             rows.append({"task": task, "variation": variation, "seed": seed, "success": r.success, "steps": r.steps,
                          "reason": r.reason, "episode_s": r.episode_s, "stages": dict(clock)})
             print(f"in-process {task} v{variation} s{seed}: {r.reason} ({r.steps} steps, {r.episode_s:.1f} s)")
@@ -160,12 +168,15 @@ def through_graph(checkpoint: str, job_list: list[tuple[str, int, int]], samplin
                 result_future = future.result().get_result_async()
                 executor.spin_until_future_complete(result_future, timeout_sec=1800)
                 r = result_future.result().result
-                stages = {t.stage: t.seconds for t in r.timings}
-                stages["execute"] = stages.pop("motion_planning", 0.0) + stages.pop("execution", 0.0)
-                stages["gravmap"] = stages.get("gravmap", 0.0) + stages.pop("gravmap_wait", 0.0)  # overlaps inference
+                stages = defaultdict(float)
+                for t in r.timings:
+                    stages[t.stage] += t.seconds
+                stages["motion"] = stages.pop("execution", 0.0)
+                stages["gravmap"] += stages.pop("gravmap_wait", 0.0)
+                stages["other"] = r.duration_s - sum(stages.values())
                 rows.append({"task": task, "variation": variation, "seed": seed, "success": r.success, "steps": r.steps,
                              "reason": r.message, "episode_s": r.duration_s, "client_s": time.perf_counter() - t0,
-                             "stages": stages})
+                             "stages": dict(stages)})
                 print(f"graph      {task} v{variation} s{seed}: {r.message} ({r.steps} steps, {r.duration_s:.1f} s)")
             cpu = {name: cpu_seconds(proc.pid) - cpu0[name] for name, proc in graph.procs.items()}
             cpu["client"] = time.process_time() - own0
@@ -229,9 +240,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--real-time-factor", type=float, default=0.0,
                         help="the sim bridge's speed: in-process physics is not paced by the wall clock, the "
                              "bridge's is (1.0 = as a real arm moves; 0 = as fast as the graph consumes it)")
-    parser.add_argument("--scene-source", default="none", choices=("none", "pointcloud", "ground_truth"),
-                        help="the executor's obstacles; none (the table only) is what the in-process loop plans "
-                             "with: the policy's keyposes grasp and push objects")
+    parser.add_argument("--scene-source", default="ground_truth", choices=("none", "pointcloud", "ground_truth"),
+                        help="the executor's obstacles; ground_truth is what the in-process loop plans with")
     parser.add_argument("--out", default=str(RESULTS / "graph_latency"))
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

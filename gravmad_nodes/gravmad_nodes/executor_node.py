@@ -27,6 +27,7 @@ from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.time import Time
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
@@ -44,7 +45,7 @@ from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.msg import Keypose
 
 from .conversions import markers_to_obstacles, pose_to_arrays, scene_stamp_ns, seconds_to_duration, trajectory_to_msg
-from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput
+from .inputs import JOINT_NAMES, CameraInput, InputTimeout, JointInput, JointSample
 from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import ACTION_QOS_ARGS
@@ -285,8 +286,14 @@ class ExecutorNode(Node):
             self._move_gripper(want_open)
         result.execution_time_s = time.monotonic() - t0
 
-        q, v = self._latest_joints()
-        result.final_state = JointState(header=Header(stamp=self.get_clock().now().to_msg()), name=list(JOINT_NAMES),
+        # Stamped as measured, not with the clock now (a tick later or more): the policy takes a frame
+        # stamped at or after it, which the render of the world at rest (stamped once the motion
+        # settled) then is. A stamp outside [0, now] (another clock, a forged one) gives way to now.
+        sample = self._latest_sample()
+        q, v = sample.positions, sample.velocities
+        now_ns = self.get_clock().now().nanoseconds
+        stamp = Time(nanoseconds=sample.stamp_ns if 0 <= sample.stamp_ns <= now_ns else now_ns)
+        result.final_state = JointState(header=Header(stamp=stamp.to_msg()), name=list(JOINT_NAMES),
                                         position=q.tolist(), velocity=v.tolist())
         pos, quat = self._planner.checker.fk(q[:panda.ARM_DOF])
         result.position_error = float(np.linalg.norm(pos - target.position))
@@ -348,6 +355,11 @@ class ExecutorNode(Node):
         return sample.positions.copy(), sample.velocities.copy()
 
     def _latest_joints(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities of the latest joint state (copies), as ``_latest_sample``."""
+        sample = self._latest_sample()
+        return sample.positions.copy(), sample.velocities.copy()
+
+    def _latest_sample(self) -> JointSample:
         """The latest joint state; GoalFailed when the stream stopped while the clock went on (the arm
         is unobserved). A clock that stopped too is the stall guard's to report."""
         sample = self._joints.latest()
@@ -355,7 +367,7 @@ class ExecutorNode(Node):
                 self.get_parameter("input_timeout_s").value * 1e9:
             self._hold()
             raise GoalFailed("joint states stopped arriving on /joint_states")
-        return sample.positions.copy(), sample.velocities.copy()
+        return sample
 
     def _wait_cloud(self, after: float, after_ns: int) -> np.ndarray:
         """Points (H, W, 3), base frame, of the first depth frame received after the goal or stamped

@@ -74,10 +74,12 @@ MAX_REAL_TIME_FACTOR = 100.0
 # is slower for a tick; at rest the world still ticks, and a body that moves again wakes it; it was
 # 10 ticks, which the success check and the next frame waited for after every motion); one timer
 # call steps at most FAST_SLICE_S (wall s), so that commands and services are served in between,
-# and the fast timer calls again after FAST_POLL_S.
+# and the fast timer calls again after FAST_POLL_S. Each call ends with /clock and the joint state,
+# which wake every node: 10 ms slices were slower than 50 ms (24 episodes, twice), and nothing is
+# asked of the bridge while the arm follows a trajectory.
 REST_SPEED = 0.005
 SETTLE_TICKS = 3
-FAST_SLICE_S = 0.01
+FAST_SLICE_S = 0.05
 FAST_POLL_S = 0.002
 # At rest nothing in view moves: the last render goes out again with every tick's stamp for this
 # long (wall s) after the world came to rest, then at the camera rate (wall time: with every tick's
@@ -235,7 +237,7 @@ class SimBridgeNode(Node):
         self._tick_count = 0  # ticks since the node started: the simulated clock
         self._moving_ticks = 0  # on demand: ticks left to step fast (SETTLE_TICKS after the last motion)
         self._last_frame_wall = 0.0  # on demand: time.monotonic() of the last render
-        self._last_frame_tick = 0  # on demand: the tick of the last render
+        self._shown_tick = 0  # on demand: the last tick the last render shows (at rest, until the world moves)
         self._last_sent_wall = 0.0  # on demand: time.monotonic() when frames last went out
         self._rested_wall = 0.0  # on demand: time.monotonic() of the first render of the world at rest
         self._rest_frames: dict[str, CameraFrame] | None = None  # on demand: the last render at rest
@@ -311,7 +313,7 @@ class SimBridgeNode(Node):
         time; /clock and the joint state at the end of each call, and at once when the commanded
         trajectory has ended (the executor waits for that state to see the arm arrive). While the
         world moves the cameras render (a render costs several ticks' physics) every
-        MOVING_FRAME_GAP_S of simulated time:
+        MOVING_FRAME_GAP_S of simulated time, counted from when it began to move:
         a node waits for a fresh frame in simulated time, and a world moving for long (an object
         that slides on) must not run seconds of it without one (seen: "no complete camera frame
         ... within 2.0 s" in the main job, when they rendered at their rate in wall time only).
@@ -335,7 +337,7 @@ class SimBridgeNode(Node):
         else:
             rendered = self._frame_due()
         if rendered:
-            self._last_frame_wall, self._last_frame_tick = now, self._tick_count
+            self._last_frame_wall, self._shown_tick = now, self._tick_count
             frames = self.world.render(list(self._camera_pubs))
             if at_rest and self._rest_frames is None:
                 self._rested_wall = now
@@ -365,18 +367,26 @@ class SimBridgeNode(Node):
         it still rests and no tick rendered it since; stamped with the last tick."""
         self._rest_timer.cancel()
         if self._moving_ticks == 0 and self._rest_frames is None:
-            self._last_frame_wall, self._last_frame_tick = time.monotonic(), self._tick_count
+            self._last_frame_wall, self._shown_tick = time.monotonic(), self._tick_count
             self._rested_wall = self._last_frame_wall
             self._rest_frames = self.world.render(list(self._camera_pubs))
             self._publish(joints=False, frames=self._rest_frames)
 
     def _frame_due(self) -> bool:
-        """MOVING_FRAME_GAP_S of simulated time since the last render."""
-        return (self._tick_count - self._last_frame_tick) * CONTROL_DT >= MOVING_FRAME_GAP_S
+        """MOVING_FRAME_GAP_S of simulated time since the last tick the last render shows."""
+        return (self._tick_count - self._shown_tick) * CONTROL_DT >= MOVING_FRAME_GAP_S
+
+    def _shown_until_now(self) -> None:
+        """The world at rest is about to move: the render of it at rest shows it until now (a render
+        due as the motion began showed nothing new, once per motion: 25 ms of the bridge's thread
+        each time, which the motion waited for)."""
+        if self._moving_ticks == 0 and self._rest_frames is not None:
+            self._shown_tick = self._tick_count
 
     def _wake(self) -> None:
         """A command: on demand, step fast from now on (the world is about to move)."""
         if self._fast_timer is not None:
+            self._shown_until_now()
             self._moving_ticks = SETTLE_TICKS
             self._fast_timer.reset()
 
@@ -392,6 +402,7 @@ class SimBridgeNode(Node):
         """One tick, and whether the world still moves (SETTLE_TICKS more after the last motion);
         whether the commanded trajectory ended in it."""
         following = self._trajectory is not None
+        self._shown_until_now()  # a world at rest that moves of itself
         self._step()
         moving = self._trajectory is not None or self._anything_moves()
         self._moving_ticks = SETTLE_TICKS if moving else max(0, self._moving_ticks - 1)

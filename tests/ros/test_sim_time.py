@@ -23,6 +23,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from ros_helpers import call, get_result, wait_for, wait_future
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory as JointTrajectoryMsg
 
 from gravmad_core.motion import panda
 from gravmad_interfaces.action import ExecuteKeypose
@@ -33,7 +34,7 @@ from gravmad_nodes.conversions import joint_arrays
 from gravmad_nodes.executor_node import ExecutorNode
 from gravmad_nodes.inputs import InputTimeout, JointInput
 from gravmad_nodes.world_time import WorldStalled, WorldTimer
-from sim_bridge.bridge_node import MOVING_FRAME_GAP_S, RESEND_EVERY_TICK_S, SimBridgeNode
+from sim_bridge.bridge_node import CONTROL_DT_NS, MOVING_FRAME_GAP_S, RESEND_EVERY_TICK_S, SimBridgeNode
 from sim_bridge.tasks.base import top_down
 from sim_bridge.world.world import CONTROL_DT
 
@@ -206,25 +207,73 @@ def test_on_demand_the_world_steps_fast_while_the_arm_moves_and_in_real_time_at_
             assert ticks >= 10 and len(seen) <= 2, (what, len(seen), ticks)
 
 
-def test_on_demand_a_moving_world_renders_at_least_once_a_simulated_second(graph) -> None:
+def test_on_demand_a_moving_world_renders_once_a_simulated_second_from_when_it_began_to_move(graph) -> None:
     """Nodes wait for a fresh frame in simulated time: while the world steps fast, frames must come
     often enough in it (at the rate in wall time only, seconds of simulated time passed without
-    one, and the policy's frame wait ran out)."""
+    one, and the policy's frame wait ran out). The render at rest shows the world until it moves:
+    none is made as a motion begins, however long the world rested before."""
     bridge, action, _ = _arm(graph, 0.0)
     bridge.set_parameters([Parameter("camera_rate_hz", value=5.0)])
     stamps: list[int] = []
     graph.node("frames").create_subscription(PoseStamped, "/camera/pose",
                                              lambda m: stamps.append(Time.from_msg(m.header.stamp).nanoseconds),
                                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
-    time.sleep(0.5)  # the subscription matched
-    ticks = bridge._tick_count
+    wait_for(lambda: bridge._moving_ticks == 0 and bridge._rest_frames is not None, 10.0, "the world at rest")
+    time.sleep(MOVING_FRAME_GAP_S + 0.5)  # at rest for longer than the gap (real time at rest)
+    renders: list[tuple[int, bool]] = []  # (tick, the world moving)
+    wakes: list[int] = []
+    render, wake = bridge.world.render, bridge._wake
+    bridge.world.render = lambda *a: (renders.append((bridge._tick_count, bridge._moving_ticks > 0)), render(*a))[1]
+    bridge._wake = lambda: (wakes.append(bridge._tick_count), wake())[1]
     handle = wait_future(action.send_goal_async(_goal((0.45, 0.2, 0.25), gripper_open=0.0)), 10.0, "acceptance")
     assert get_result(handle, 90.0, "the result").result.success
-    moving = sorted(t for t in set(stamps) if t >= ticks * CONTROL_DT * 1e9)
-    gaps = np.diff(moving) / 1e9
-    world_s = (bridge._tick_count - ticks) * CONTROL_DT
-    assert world_s > 1.5 * MOVING_FRAME_GAP_S and gaps.size and gaps.max() <= MOVING_FRAME_GAP_S + 1e-9, \
-        (world_s, gaps.max(initial=0.0))
+    wait_for(lambda: bridge._moving_ticks == 0 and bridge._rest_frames is not None, 10.0, "the world at rest")
+    moving = [tick for tick, is_moving in renders if is_moving]
+    rested = next(tick for tick, is_moving in renders if not is_moving and tick > max(moving, default=0))
+    assert moving, (renders, wakes)  # the motion lasts longer than the gap
+    gaps = np.diff([wakes[0], *moving, rested]) * CONTROL_DT  # from when the world began to move to its rest
+    assert gaps[0] >= MOVING_FRAME_GAP_S - 1e-9 and gaps.max() <= MOVING_FRAME_GAP_S + 1e-9, (gaps, renders, wakes)
+    wait_for(lambda: {t * CONTROL_DT_NS for t in moving} <= set(stamps), 10.0, "the renders on the topic")
+
+
+def test_the_final_state_is_stamped_as_measured_not_with_the_clock_at_the_end(graph) -> None:
+    """A world of the test's own: /clock, and the arm at the trajectory's end in a joint state stamped
+    before the clock the executor reads when it answers (a sensor's measurement arrives after its
+    time). The final state carries the measurement's stamp: the render of the world at rest, stamped
+    at the tick the world came to rest, is then a frame at or after it."""
+    executor = graph.add(ExecutorNode(context=graph.context, parameter_overrides=[
+        SIM_TIME, Parameter("scene_source", value="none")]))
+    world = graph.node("world")
+    clock_pub = world.create_publisher(ClockMsg, "/clock", 10)
+    joint_pub = world.create_publisher(JointState, "/joint_states", 10)
+    commands: list[JointTrajectoryMsg] = []
+    world.create_subscription(JointTrajectoryMsg, "/panda_arm_controller/joint_trajectory", commands.append, 10)
+    action = ActionClient(world, ExecuteKeypose, "execute_keypose")
+    names = [*panda.ARM_JOINT_NAMES, *panda.FINGER_JOINT_NAMES]
+
+    def publish(q_arm, stamp_ns: int) -> None:
+        msg = JointState(name=names, position=[*map(float, q_arm), panda.FINGER_MAX, panda.FINGER_MAX],
+                         velocity=[0.0] * len(names))
+        msg.header.stamp = Time(nanoseconds=stamp_ns).to_msg()
+        joint_pub.publish(msg)
+
+    def clock_to(ns: int) -> None:
+        clock_pub.publish(ClockMsg(clock=Time(nanoseconds=ns).to_msg()))
+        wait_for(lambda: executor.get_clock().now().nanoseconds >= ns, 10.0, "the executor's clock")
+
+    now = 1_000_000_000
+    clock_to(now)
+    publish(panda.HOME_Q, now)
+    wait_for(action.server_is_ready, 10.0, "the executor")
+    handle = wait_future(action.send_goal_async(_goal((0.45, -0.1, 0.3), gripper_open=1.0)), 10.0, "acceptance")
+    wait_for(lambda: commands, 10.0, "the arm command")
+    end = commands[-1].points[-1]
+    arrived = now + round((end.time_from_start.sec + end.time_from_start.nanosec * 1e-9 + CONTROL_DT) * 1e9)
+    clock_to(arrived + 10 * CONTROL_DT_NS)  # the clock runs ahead of the last measurement
+    publish(end.positions, arrived)
+    result = get_result(handle, 30.0, "the result").result
+    assert result.success, result.message
+    assert Time.from_msg(result.final_state.header.stamp).nanoseconds == arrived
 
 
 def test_a_stalled_simulator_ends_the_goal_as_such_and_the_arm_holds(graph) -> None:
