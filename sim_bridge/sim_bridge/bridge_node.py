@@ -7,11 +7,11 @@ waits on the world count simulated time: a loaded machine slows the simulation, 
 With real_time_factor 0 the world runs as fast as the graph consumes it: while anything moves it
 steps back to back (a motion costs its physics, not its duration), at rest one tick per control
 period of wall time, so that waits for the world and the nodes' computing time count as at 1x.
-On demand the cameras render while anything moves once a simulated second, and
-REST_RENDER_DELAY_S after the world comes to rest; that render goes out again with every tick's
-stamp for RESEND_EVERY_TICK_S, then at their rate in wall time (nothing in view moved). A node
-that names the scene it means by a stamp (a reset's, a motion's end) takes the frame at once; one
-that asks for "now" waits up to a camera period, as for a real camera.
+On demand the cameras render while anything moves once a simulated second, and at the first
+tick at rest, REST_RENDER_DELAY_S after the world came to rest; that render goes out again with
+every tick's stamp for RESEND_EVERY_TICK_S, then at their rate in wall time (nothing in view
+moved). A node that names the scene it means by a stamp (a reset's, a motion's end) takes the
+frame at once; one that asks for "now" waits up to a camera period, as for a real camera.
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
@@ -74,12 +74,12 @@ MAX_REAL_TIME_FACTOR = 100.0
 # is slower for a tick; at rest the world still ticks, and a body that moves again wakes it; it was
 # 10 ticks, which the success check and the next frame waited for after every motion); one timer
 # call steps at most FAST_SLICE_S (wall s), so that commands and services are served in between,
-# and the fast timer calls again after FAST_POLL_S. Each call ends with /clock and the joint state,
-# which wake every node: 10 ms slices were slower than 50 ms (24 episodes, twice), and nothing is
-# asked of the bridge while the arm follows a trajectory.
+# and the fast timer calls again after FAST_POLL_S. A command lands between calls, up to a slice
+# late: 50 ms slices were faster (24 episodes, twice), but 4 of 13 episodes of meat_off_grill that
+# succeed in-process failed through the graph (13 of 13 with 10 ms).
 REST_SPEED = 0.005
 SETTLE_TICKS = 3
-FAST_SLICE_S = 0.05
+FAST_SLICE_S = 0.01
 FAST_POLL_S = 0.002
 # At rest nothing in view moves: the last render goes out again with every tick's stamp for this
 # long (wall s) after the world came to rest, then at the camera rate (wall time: with every tick's
@@ -92,9 +92,9 @@ RESEND_EVERY_TICK_S = 1.0
 # (check_success's round trip, idle graph: 14 ms median and 59 ms p90 when the bridge rendered at
 # rest at the camera rate, 11 and 18 ms now).
 REST_RENDER_S = 2.0
-# The render of a world that came to rest waits this long (wall s), so that what came meanwhile is
-# served first: the gripper command that follows an arrival waited behind a render it made useless
-# (the world moves again), and so did the success check after the last motion.
+# The first tick of a world that came to rest, and its render, wait this long (wall s), so that what
+# came meanwhile is served first: the gripper command that follows an arrival waited behind a render
+# it made useless (the world moves again), and so did the success check after the last motion.
 REST_RENDER_DELAY_S = 0.005
 # While the world steps fast, a render this often in simulated time (s): the nodes wait for a fresh
 # frame in simulated time (input_timeout_s, 2 s by default). At the camera rate in simulated time a
@@ -276,7 +276,7 @@ class SimBridgeNode(Node):
             self.create_timer(CONTROL_DT, self.on_demand_tick, clock=steady)
             self._fast_timer = self.create_timer(FAST_POLL_S, self.on_fast_tick, clock=steady)
             self._fast_timer.cancel()
-            self._rest_timer = self.create_timer(REST_RENDER_DELAY_S, self.on_rest_render, clock=steady)
+            self._rest_timer = self.create_timer(REST_RENDER_DELAY_S, self.on_first_rest_tick, clock=steady)
             self._rest_timer.cancel()
         else:
             self.create_timer(CONTROL_DT / rtf, self.on_tick, clock=steady)
@@ -319,7 +319,7 @@ class SimBridgeNode(Node):
         ... within 2.0 s" in the main job, when they rendered at their rate in wall time only).
         Nothing in the graph uses a frame of a moving world, and those renders at the camera rate
         took a fifth of the bridge's time. When the world comes to rest they render the scene as
-        the motion left it (on_rest_render, or the next tick); at rest that render goes out again with
+        the motion left it (on_first_rest_tick, or the next tick); at rest that render goes out again with
         every tick's stamp for RESEND_EVERY_TICK_S, then at their rate in wall time (nothing in view
         moved), rendered anew every REST_RENDER_S."""
         now = time.monotonic()
@@ -330,7 +330,7 @@ class SimBridgeNode(Node):
             arrived = self._step_on_demand()
         at_rest, frames = self._moving_ticks == 0, None
         came_to_rest = at_rest and was_moving
-        if came_to_rest:  # rendered by on_rest_render, after what came meanwhile, unless due now
+        if came_to_rest:  # rendered by on_first_rest_tick, after what came meanwhile, unless due now
             rendered = self._frame_due()
         elif at_rest:  # the scene as the motion left it; then again only against a creep
             rendered = self._rest_frames is None or now - self._last_frame_wall >= REST_RENDER_S
@@ -342,11 +342,9 @@ class SimBridgeNode(Node):
             if at_rest and self._rest_frames is None:
                 self._rested_wall = now
             self._rest_frames = frames if at_rest else None
-        elif not at_rest:
-            self._rest_frames = None
-        elif now - self._rested_wall < RESEND_EVERY_TICK_S or \
-                now - self._last_sent_wall >= 1.0 / self.get_parameter("camera_rate_hz").value:
-            frames = self._rest_frames
+        elif at_rest and (now - self._rested_wall < RESEND_EVERY_TICK_S or
+                          now - self._last_sent_wall >= 1.0 / self.get_parameter("camera_rate_hz").value):
+            frames = self._rest_frames  # None while the render of the world at rest is still to come
         self._publish(joints=True, frames=frames, rendered=rendered)
         if came_to_rest:
             self._rest_timer.reset()
@@ -362,15 +360,15 @@ class SimBridgeNode(Node):
         else:
             self.on_demand_tick()
 
-    def on_rest_render(self) -> None:
-        """real_time_factor 0: the render of the world REST_RENDER_DELAY_S after it came to rest, if
-        it still rests and no tick rendered it since; stamped with the last tick."""
+    def on_first_rest_tick(self) -> None:
+        """real_time_factor 0: the first tick at rest, rendered (the scene as the motion left it),
+        REST_RENDER_DELAY_S after the world came to rest rather than a control period later, unless
+        a command woke the world or a tick rendered it since. A node that waits for two still
+        states (the executor, after the gripper moved) gets the second 5 ms after the first, not
+        50 ms, and the render is stamped with it."""
         self._rest_timer.cancel()
         if self._moving_ticks == 0 and self._rest_frames is None:
-            self._last_frame_wall, self._shown_tick = time.monotonic(), self._tick_count
-            self._rested_wall = self._last_frame_wall
-            self._rest_frames = self.world.render(list(self._camera_pubs))
-            self._publish(joints=False, frames=self._rest_frames)
+            self.on_demand_tick()
 
     def _frame_due(self) -> bool:
         """MOVING_FRAME_GAP_S of simulated time since the last tick the last render shows."""
@@ -405,6 +403,8 @@ class SimBridgeNode(Node):
         self._shown_until_now()  # a world at rest that moves of itself
         self._step()
         moving = self._trajectory is not None or self._anything_moves()
+        if moving:  # the render at rest no longer shows the world (a motion within one call did keep
+            self._rest_frames = None  # it, and it went out again, stamped after the motion)
         self._moving_ticks = SETTLE_TICKS if moving else max(0, self._moving_ticks - 1)
         return following and self._trajectory is None
 

@@ -236,6 +236,26 @@ def test_on_demand_a_moving_world_renders_once_a_simulated_second_from_when_it_b
     wait_for(lambda: {t * CONTROL_DT_NS for t in moving} <= set(stamps), 10.0, "the renders on the topic")
 
 
+def test_on_demand_the_first_tick_at_rest_comes_with_the_render(graph) -> None:
+    """The world that came to rest takes its first tick at rest with the render (soon, not a control
+    period later): the executor, waiting for the fingers to stay still over two states, has the
+    second one at once, and the render is stamped at or after it. A render follows every motion,
+    also one that began and ended within one call of the bridge (the gripper's: the render from
+    before it was kept and sent again, stamped after it)."""
+    bridge, action, _ = _arm(graph, 0.0)
+    rests: list[int] = []  # the ticks the world came to rest at
+    renders: list[int] = []
+    reset, render = bridge._rest_timer.reset, bridge.world.render
+    bridge._rest_timer.reset = lambda: (rests.append(bridge._tick_count), reset())[1]
+    bridge.world.render = lambda *a: (renders.append(bridge._tick_count), render(*a))[1]
+    handle = wait_future(action.send_goal_async(_goal((0.45, -0.1, 0.3), gripper_open=0.0)), 10.0, "acceptance")
+    result = get_result(handle, 90.0, "the result").result
+    assert result.success, result.message
+    wait_for(lambda: bridge._moving_ticks == 0 and bridge._rest_frames is not None, 10.0, "the world at rest")
+    assert rests and renders[-1] == rests[-1] + 1, (rests, renders)
+    assert Time.from_msg(result.final_state.header.stamp).nanoseconds <= renders[-1] * CONTROL_DT_NS
+
+
 def test_the_final_state_is_stamped_as_measured_not_with_the_clock_at_the_end(graph) -> None:
     """A world of the test's own: /clock, and the arm at the trajectory's end in a joint state stamped
     before the clock the executor reads when it answers (a sensor's measurement arrives after its
