@@ -53,7 +53,7 @@ from .status import LATCHED, StatusReporter, limit_refusals_text
 from .world_time import STALL_TIMEOUT_S, WorldStalled, WorldTimer
 
 SCENE_SOURCES = ("pointcloud", "ground_truth", "none")
-POLL_S = 0.005  # arrival and gripper polling period (wall s): a simulated arm on demand arrives in milliseconds
+POLL_S = 0.005  # arrival and gripper polls: at the next joint state, at the latest this long after (wall s)
 FEEDBACK_S = 0.05  # at most one feedback message per this long (wall s) while the arm moves
 # The fingers must have stopped this long (node clock): still in two joint states a control period
 # (0.05 s) apart, as in-process they must move less than 0.1 mm in one tick. It was 0.15 s: three
@@ -262,8 +262,8 @@ class ExecutorNode(Node):
             if goal_handle.is_cancel_requested:
                 self._hold()
                 raise GoalFailed("canceled: the arm stopped where it was")
-            q, _ = self._latest_joints()
-            error = float(np.max(np.abs(q[:panda.ARM_DOF] - q_end)))
+            sample = self._latest_sample()
+            error = float(np.max(np.abs(sample.positions[:panda.ARM_DOF] - q_end)))
             elapsed = self._elapsed(timer, "while the arm moved")
             if time.monotonic() - last_feedback >= FEEDBACK_S:
                 feedback.progress = float(min(1.0, elapsed / max(trajectory.duration, 1e-6)))
@@ -276,10 +276,10 @@ class ExecutorNode(Node):
                 self._hold()
                 raise GoalFailed(f"the arm did not arrive within {trajectory.duration + timeout:.1f} s "
                                  f"(joint error {error:.3f} rad > {tolerance} rad)")
-            time.sleep(POLL_S)
+            self._joints.wait_newer(sample, POLL_S)
 
         want_open = target.gripper_open >= 0.5
-        q, _ = self._latest_joints()
+        q = self._latest_sample().positions
         if want_open != bool(np.mean(q[panda.ARM_DOF:]) >= GRIPPER_OPEN_WIDTH):
             feedback.stage = "gripper"
             goal_handle.publish_feedback(feedback)
@@ -303,16 +303,17 @@ class ExecutorNode(Node):
 
     def _move_gripper(self, open_: bool) -> None:
         width = panda.FINGER_MAX if open_ else 0.0
-        q, _ = self._latest_joints()
-        start_width = float(np.mean(q[panda.ARM_DOF:]))
+        sample = self._latest_sample()
+        start_width = float(np.mean(sample.positions[panda.ARM_DOF:]))
         self._gripper_pub.publish(JointTrajectoryMsg(
             joint_names=list(panda.FINGER_JOINT_NAMES),
             points=[JointTrajectoryPoint(positions=[width, width], time_from_start=seconds_to_duration(0.5))]))
         timer = self._timer()
         still_since = None
         while self._elapsed(timer, "while the gripper moved") < self.get_parameter("gripper_timeout_s").value:
-            time.sleep(POLL_S)
-            q, v = self._latest_joints()
+            self._joints.wait_newer(sample, POLL_S)
+            sample = self._latest_sample()
+            q, v = sample.positions, sample.velocities
             now = self._elapsed(timer, "while the gripper moved")
             # Fingers that have not left their start yet are not settled: the command may not
             # have reached the arm (seen under load: a close reported done with the gripper open).
@@ -352,11 +353,6 @@ class ExecutorNode(Node):
                                        stall_timeout_s=self.get_parameter("stall_timeout_s").value, stamp_ns=after_ns)
         except InputTimeout as e:
             raise GoalFailed(str(e)) from None
-        return sample.positions.copy(), sample.velocities.copy()
-
-    def _latest_joints(self) -> tuple[np.ndarray, np.ndarray]:
-        """Positions and velocities of the latest joint state (copies), as ``_latest_sample``."""
-        sample = self._latest_sample()
         return sample.positions.copy(), sample.velocities.copy()
 
     def _latest_sample(self) -> JointSample:

@@ -121,6 +121,12 @@ class Latest:
         with self._cond:
             return self._value
 
+    def wait_newer(self, than: object, wall_timeout: float) -> None:
+        """Returns once the value is not ``than`` (a newer one was set), or after ``wall_timeout``
+        wall seconds."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._value is not than, wall_timeout)
+
     def wait(self, fresh: Callable[[object], bool], timer: WorldTimer, timeout: float,
              stop: Callable[[], bool] | None):
         """The latest value once ``fresh(value)``; None after ``timeout`` s on ``timer`` or on stop;
@@ -264,6 +270,12 @@ class JointInput:
 
     def latest(self) -> JointSample | None:
         return self._latest.get()
+
+    def wait_newer(self, than: JointSample | None, wall_timeout: float) -> None:
+        """Returns once a joint state newer than ``than`` is in, or after ``wall_timeout`` wall s: a
+        poll that wakes when the state changes (a sleep between polls made the executor see the
+        arm arrive, and command the gripper, up to a poll period late)."""
+        self._latest.wait_newer(than, wall_timeout)
 
     def wait(self, after: float, timeout: float, stop: Callable[[], bool] | None = None,
              stall_timeout_s: float = STALL_TIMEOUT_S, stamp_ns: int | None = None) -> JointSample:

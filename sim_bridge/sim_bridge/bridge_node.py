@@ -27,6 +27,7 @@ response's stamp) and ~/check_success. Errors go to ~/status (latched) and the n
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -48,6 +49,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from gravmad_core.motion import panda
 from gravmad_core.motion.collision import Obstacle
+from gravmad_core.motion.keypose import GOAL_TOLERANCE_RAD
 from gravmad_core.motion.trajectory import JointTrajectory
 from gravmad_interfaces.msg import DetectedObject, SceneContext
 from gravmad_interfaces.srv import CheckSuccess, ResetTask
@@ -96,6 +98,12 @@ REST_RENDER_S = 2.0
 # came meanwhile is served first: the gripper command that follows an arrival waited behind a render
 # it made useless (the world moves again), and so did the success check after the last motion.
 REST_RENDER_DELAY_S = 0.005
+# On demand an arm short of its commanded end (a hand pressed on a shut drawer) steps fast, not in
+# real time, for this long after the trajectory's end (simulated s): the executor waits for its
+# arrival for arrival_timeout_s (3 s by default) of simulated time, which at rest took as long on
+# the wall clock, each time a keypose was out of reach. After it, once reached, or at a hold, the
+# world is at rest again.
+SHORT_OF_TARGET_S = 5.0
 # While the world steps fast, a render this often in simulated time (s): the nodes wait for a fresh
 # frame in simulated time (input_timeout_s, 2 s by default). At the camera rate in simulated time a
 # motion rendered twice as long as it stepped.
@@ -234,6 +242,7 @@ class SimBridgeNode(Node):
         self.task: Task | None = None
         self._trajectory: JointTrajectory | None = None
         self._trajectory_start = 0.0
+        self._arm_target: tuple[np.ndarray, int] | None = None  # on demand: (the commanded end, the last tick to reach it)
         self._tick_count = 0  # ticks since the node started: the simulated clock
         self._moving_ticks = 0  # on demand: ticks left to step fast (SETTLE_TICKS after the last motion)
         self._last_frame_wall = 0.0  # on demand: time.monotonic() of the last render
@@ -402,11 +411,23 @@ class SimBridgeNode(Node):
         following = self._trajectory is not None
         self._shown_until_now()  # a world at rest that moves of itself
         self._step()
-        moving = self._trajectory is not None or self._anything_moves()
+        moving = self._trajectory is not None or self._short_of_target() or self._anything_moves()
         if moving:  # the render at rest no longer shows the world (a motion within one call did keep
             self._rest_frames = None  # it, and it went out again, stamped after the motion)
         self._moving_ticks = SETTLE_TICKS if moving else max(0, self._moving_ticks - 1)
         return following and self._trajectory is None
+
+    def _short_of_target(self) -> bool:
+        """The arm not yet within GOAL_TOLERANCE_RAD of its commanded end, for SHORT_OF_TARGET_S
+        after the trajectory's end."""
+        if self._arm_target is None:
+            return False
+        q_end, last_tick = self._arm_target
+        q = self.world.robot.state().joint_positions
+        if self._tick_count > last_tick or float(np.max(np.abs(q - q_end))) <= GOAL_TOLERANCE_RAD:
+            self._arm_target = None
+            return False
+        return True
 
     def _anything_moves(self) -> bool:
         """A body or joint of the world (the robot's too) faster than REST_SPEED."""
@@ -452,10 +473,12 @@ class SimBridgeNode(Node):
             return
         if trajectory is None:
             self.world.robot.command_arm(q_now)
-            self._trajectory = None
+            self._trajectory = self._arm_target = None
             self._status("arm: empty trajectory, holding the current position")
             return
         self._trajectory, self._trajectory_start = trajectory, self.world.time
+        self._arm_target = (trajectory.positions[-1],
+                            self._tick_count + math.ceil((trajectory.duration + SHORT_OF_TARGET_S) / CONTROL_DT))
         self._wake()
 
     def on_gripper_command(self, msg: JointTrajectoryMsg) -> None:
@@ -503,7 +526,7 @@ class SimBridgeNode(Node):
     def _reset(self, task: str, variation: int, seed: int) -> Task | None:
         """Rebuild the world (empty scene for task ''); the arm is home, the gripper open. The reset
         takes a tick of the clock: everything stamped before it shows the old scene."""
-        self._trajectory = self._rest_frames = None
+        self._trajectory = self._rest_frames = self._arm_target = None
         if task:
             self.task = make_task(task, self.world, int(variation), int(seed))
         else:

@@ -34,7 +34,8 @@ from gravmad_nodes.conversions import joint_arrays
 from gravmad_nodes.executor_node import ExecutorNode
 from gravmad_nodes.inputs import InputTimeout, JointInput
 from gravmad_nodes.world_time import WorldStalled, WorldTimer
-from sim_bridge.bridge_node import CONTROL_DT_NS, MOVING_FRAME_GAP_S, RESEND_EVERY_TICK_S, SimBridgeNode
+from sim_bridge.bridge_node import (CONTROL_DT_NS, MOVING_FRAME_GAP_S, RESEND_EVERY_TICK_S, SHORT_OF_TARGET_S,
+                                   SimBridgeNode)
 from sim_bridge.tasks.base import top_down
 from sim_bridge.world.world import CONTROL_DT
 
@@ -234,6 +235,29 @@ def test_on_demand_a_moving_world_renders_once_a_simulated_second_from_when_it_b
     gaps = np.diff([wakes[0], *moving, rested]) * CONTROL_DT  # from when the world began to move to its rest
     assert gaps[0] >= MOVING_FRAME_GAP_S - 1e-9 and gaps.max() <= MOVING_FRAME_GAP_S + 1e-9, (gaps, renders, wakes)
     wait_for(lambda: {t * CONTROL_DT_NS for t in moving} <= set(stamps), 10.0, "the renders on the topic")
+
+
+def test_on_demand_an_arm_short_of_its_commanded_end_steps_fast(graph) -> None:
+    """An arm that stopped short of its trajectory's end (a hand pressed on a shut drawer) keeps the
+    world stepping fast for SHORT_OF_TARGET_S, not in real time: the executor's arrival wait, in
+    simulated time, then runs out in less wall time than it counts; then the world rests again."""
+    bridge, _, _ = _arm(graph, 0.0)
+    wait_for(lambda: bridge._moving_ticks == 0, 10.0, "the world at rest")
+    started: list[tuple[int, float]] = []  # (tick, wall s)
+
+    def short_of_target() -> None:  # on the bridge's thread: the arm holds still, 0.2 rad short
+        timer.cancel()
+        q = bridge.world.robot.state().joint_positions
+        bridge._arm_target = (q + 0.2, bridge._tick_count + round(SHORT_OF_TARGET_S / CONTROL_DT))
+        bridge._wake()
+        started.append((bridge._tick_count, time.monotonic()))
+
+    timer = bridge.create_timer(0.01, short_of_target)
+    wait_for(lambda: started, 10.0, "the arm short of its target")
+    wait_for(lambda: bridge._moving_ticks == 0, 30.0, "the world at rest again")
+    world_s, wall_s = (bridge._tick_count - started[0][0]) * CONTROL_DT, time.monotonic() - started[0][1]
+    assert world_s >= SHORT_OF_TARGET_S - CONTROL_DT and wall_s < world_s / 2, (world_s, wall_s)
+    assert bridge._arm_target is None
 
 
 def test_on_demand_the_first_tick_at_rest_comes_with_the_render(graph) -> None:
