@@ -39,6 +39,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.action import ActionServer, CancelResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -225,14 +226,19 @@ class PolicyNode(Node):
                         episode.done.set()
                     return
                 self._current = episode = self._queue.popleft()
-            episode.result = self._run(episode)
+            episode.result = r = self._run(episode)
             with self._cond:
                 self._current = None
-            self._result_pub.publish(episode.result)
-            r = episode.result
-            self._report(("done: " if r.success else "error: episode failed: ") + f"{r.message} ({r.steps} steps, "
-                         f"{r.duration_s:.1f} s; " + ", ".join(f"{t.stage} {t.seconds:.2f} s" for t in r.timings) + ")")
-            episode.done.set()
+            stages = ", ".join(f"{t.stage} {t.seconds:.2f} s" for t in r.timings)
+            try:
+                self._result_pub.publish(r)
+                self._report(("done: " if r.success else "error: episode failed: ")
+                             + f"{r.message} ({r.steps} steps, {r.duration_s:.1f} s; {stages})")
+            except RCLError:  # Ctrl-C shut the context down under the episode: nothing to publish to (seen in CI)
+                if self.context.ok():
+                    raise
+            finally:
+                episode.done.set()
 
     # -- one episode ------------------------------------------------------------------------
     def _run(self, episode: Episode) -> RunEpisode.Result:
