@@ -242,7 +242,7 @@ class SimBridgeNode(Node):
         self.task: Task | None = None
         self._trajectory: JointTrajectory | None = None
         self._trajectory_start = 0.0
-        self._arm_target: tuple[np.ndarray, int] | None = None  # on demand: (the commanded end, the last tick to reach it)
+        self._arm_target: tuple[np.ndarray, int] | None = None  # on demand: (commanded end, last tick to reach it)
         self._tick_count = 0  # ticks since the node started: the simulated clock
         self._moving_ticks = 0  # on demand: ticks left to step fast (SETTLE_TICKS after the last motion)
         self._last_frame_wall = 0.0  # on demand: time.monotonic() of the last render

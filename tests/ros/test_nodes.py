@@ -292,6 +292,35 @@ def test_a_joint_state_stamped_since_the_request_is_fresh_one_from_the_future_is
         joints.wait(time.monotonic(), 0.5, stamp_ns=reader.get_clock().now().nanoseconds)
 
 
+def test_a_wait_for_a_newer_joint_state_wakes_when_it_arrives(graph) -> None:
+    import threading
+    import time
+
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    from gravmad_nodes.inputs import JOINT_NAMES, JointInput
+
+    joints = JointInput(graph.node("reader"), lambda *a, **k: None)
+    pub = graph.node("publisher").create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
+    wait_for(pub.get_subscription_count, 10.0, "the joint state subscription")
+
+    def publish(position: float) -> None:
+        pub.publish(JointState(name=list(JOINT_NAMES), position=[position] * len(JOINT_NAMES),
+                               velocity=[0.0] * len(JOINT_NAMES)))
+
+    publish(0.1)
+    wait_for(lambda: joints.latest() is not None, 10.0, "the joint state")
+    seen = joints.latest()
+    t0 = time.monotonic()
+    threading.Timer(0.2, publish, (0.2,)).start()
+    joints.wait_newer(seen, 30.0)  # the executor's poll: woken by the state, not by its timeout
+    assert time.monotonic() - t0 < 15.0 and joints.latest().positions[0] == 0.2
+    seen, t0 = joints.latest(), time.monotonic()
+    joints.wait_newer(seen, 0.2)  # nothing newer: back after the timeout
+    assert time.monotonic() - t0 >= 0.15 and joints.latest() is seen
+
+
 @pytest.mark.parametrize("name, value", [("arrival_timeout_s", math.inf), ("planning_time_s", 1e308),
                                          ("input_timeout_s", math.nan), ("gripper_timeout_s", 0.0),
                                          # the fuzzer's: accepted, they left the executor unable to move
