@@ -4,10 +4,10 @@
 A malformed message is reported on the node's status topic (throttled) and ignored: consumers only
 ever see decoded, checked arrays. A camera frame's layout (encodings, sizes, K, pose) is checked on
 arrival, its pixels are decoded (and depth checked for finite values) only when a consumer asks for
-the frame: every node receives every frame, and most use few of them. ``wait(after=...)`` gives the first input
-received after a moment (a request's arrival): the scene as it is now, not as it was before the arm
-moved; or, given the node's clock at that moment, one stamped at or after it, which may have
-arrived already: in simulation the bridge stamps a tick's messages with the tick's time and
+the frame: every node receives every frame, and most use few of them. ``wait(after=...)`` gives the
+first input received after a moment (a request's arrival): the scene as it is now, not as it was
+before the arm moved; or, given the node's clock at that moment, one stamped at or after it, which
+may have arrived already: in simulation the bridge stamps a tick's messages with the tick's time and
 publishes /clock first, so the tick's joint state or frame shows the world as it is (a wait for the
 next tick cost 25 ms on average at rest, where the bridge ticks at 20 Hz). Arrival order is the
 monotonic clock's; a wait's timeout counts the node's clock (simulated time in simulation,

@@ -328,9 +328,9 @@ class SimBridgeNode(Node):
         ... within 2.0 s" in the main job, when they rendered at their rate in wall time only).
         Nothing in the graph uses a frame of a moving world, and those renders at the camera rate
         took a fifth of the bridge's time. When the world comes to rest they render the scene as
-        the motion left it (on_first_rest_tick, or the next tick); at rest that render goes out again with
-        every tick's stamp for RESEND_EVERY_TICK_S, then at their rate in wall time (nothing in view
-        moved), rendered anew every REST_RENDER_S."""
+        the motion left it (on_first_rest_tick, or the next tick); at rest that render goes out
+        again with every tick's stamp for RESEND_EVERY_TICK_S, then at their rate in wall time
+        (nothing in view moved), rendered anew every REST_RENDER_S."""
         now = time.monotonic()
         was_moving = self._moving_ticks > 0
         arrived = self._step_on_demand()
@@ -419,7 +419,8 @@ class SimBridgeNode(Node):
 
     def _short_of_target(self) -> bool:
         """The arm not yet within GOAL_TOLERANCE_RAD of its commanded end, for SHORT_OF_TARGET_S
-        after the trajectory's end."""
+        after the trajectory's end. Once reached or past that, the target is dropped (so that the
+        arm's state is read no more)."""
         if self._arm_target is None:
             return False
         q_end, last_tick = self._arm_target
