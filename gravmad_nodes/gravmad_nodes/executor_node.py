@@ -279,17 +279,17 @@ class ExecutorNode(Node):
             self._joints.wait_newer(sample, POLL_S)
 
         want_open = target.gripper_open >= 0.5
-        q = self._latest_sample().positions
-        if want_open != bool(np.mean(q[panda.ARM_DOF:]) >= GRIPPER_OPEN_WIDTH):
+        if want_open != bool(np.mean(sample.positions[panda.ARM_DOF:]) >= GRIPPER_OPEN_WIDTH):
             feedback.stage = "gripper"
             goal_handle.publish_feedback(feedback)
-            self._move_gripper(want_open)
+            sample = self._move_gripper(want_open)
         result.execution_time_s = time.monotonic() - t0
 
-        # Stamped as measured, not with the clock now (a tick later or more): the policy takes a frame
-        # stamped at or after it, which the render of the world at rest (stamped once the motion
-        # settled) then is. A stamp outside [0, now] (another clock, a forged one) gives way to now.
-        sample = self._latest_sample()
+        # The state that showed the motion done (arrived, the fingers settled), stamped as measured:
+        # the policy takes a frame stamped at or after it, which the render of the world at rest
+        # (stamped once the motion settled) then is; the latest state here could be later than that
+        # render (a loaded executor) and the policy would wait for the next frame. A stamp outside
+        # [0, now] (another clock, a forged one) gives way to now.
         q, v = sample.positions, sample.velocities
         now_ns = self.get_clock().now().nanoseconds
         stamp = Time(nanoseconds=sample.stamp_ns if 0 <= sample.stamp_ns <= now_ns else now_ns)
@@ -301,7 +301,8 @@ class ExecutorNode(Node):
         result.message = (f"reached in {result.execution_time_s:.2f} s (planning {result.planning_time_s:.2f} s, "
                           f"{len(obstacles)} obstacles); error {1000 * result.position_error:.1f} mm")
 
-    def _move_gripper(self, open_: bool) -> None:
+    def _move_gripper(self, open_: bool) -> JointSample:
+        """Commands the fingers open or closed; the joint state that showed them settled."""
         width = panda.FINGER_MAX if open_ else 0.0
         sample = self._latest_sample()
         start_width = float(np.mean(sample.positions[panda.ARM_DOF:]))
@@ -322,7 +323,7 @@ class ExecutorNode(Node):
             moving = np.max(np.abs(v[panda.ARM_DOF:])) > 0.005
             still_since = None if moving or not started else (now if still_since is None else still_since)
             if now > GRIPPER_SETTLE_S and still_since is not None and now - still_since >= GRIPPER_SETTLE_S:
-                return
+                return sample
         raise GoalFailed(f"the gripper did not settle within {self.get_parameter('gripper_timeout_s').value} s")
 
     # -- helpers ----------------------------------------------------------------------------
