@@ -5,12 +5,13 @@ The bridge is the simulation's clock: every control tick it publishes the simula
 goes back) and stamps its messages with it. The other nodes run with use_sim_time, so their
 waits on the world count simulated time: a loaded machine slows the simulation, not the rules.
 With real_time_factor 0 the world runs as fast as the graph consumes it: while anything moves it
-steps back to back (a motion costs its physics, not its duration), at rest one tick per control
-period of wall time, so that waits for the world and the nodes' computing time count as at 1x.
-On demand the cameras render while anything moves once a simulated second, and at the first
-tick at rest, REST_RENDER_DELAY_S after the world came to rest; that render goes out again with
-every tick's stamp for RESEND_EVERY_TICK_S, then at their rate in wall time (nothing in view
-moved). A node that names the scene it means by a stamp (a reset's, a motion's end) takes the
+steps back to back (a motion costs its physics, not its duration), and at rest it sleeps, as the
+in-process loop's world does between motions: the clock still ticks once per control period of
+wall time, so that waits for the world and the nodes' computing time count as at 1x, but nothing
+is simulated until a command or a reset wakes it. On demand the cameras render while anything
+moves once a simulated second, and at the first tick at rest, REST_RENDER_DELAY_S after the world
+came to rest; that render goes out again with every tick's stamp for RESEND_EVERY_TICK_S, then at
+their rate in wall time (nothing in view moved). A node that names the scene it means by a stamp (a reset's, a motion's end) takes the
 frame at once; one that asks for "now" waits up to a camera period, as for a real camera.
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
@@ -73,8 +74,8 @@ DEPTH_ENCODINGS = ("16UC1", "32FC1")
 MAX_REAL_TIME_FACTOR = 100.0
 # real_time_factor 0 (on demand): bodies and joints slower than this (m/s, rad/s) are at rest; the world keeps
 # stepping fast this many ticks after the last motion (a body that only turns at the top of a bounce
-# is slower for a tick; at rest the world still ticks, and a body that moves again wakes it; it was
-# 10 ticks, which the success check and the next frame waited for after every motion); one timer
+# is slower for a tick; it was 10 ticks, which the success check and the next frame waited for after
+# every motion), then sleeps until a command or a reset; one timer
 # call steps at most FAST_SLICE_S (wall s), so that commands and services are served in between,
 # and the fast timer calls again after FAST_POLL_S. A command lands between calls, up to a slice
 # late: 50 ms slices were faster (24 episodes, twice), but 4 of 13 episodes of meat_off_grill that
@@ -83,17 +84,19 @@ REST_SPEED = 0.005
 SETTLE_TICKS = 3
 FAST_SLICE_S = 0.01
 FAST_POLL_S = 0.002
+# While the world steps fast, /clock and the joint state go out at most this often (wall s), and at
+# once when the commanded trajectory ends, when the world comes to rest and with a render: every
+# node of the graph takes each /clock (0.6 to 1 ms of CPU a message in rclpy), and published after
+# every slice they woke the seven nodes 80 times a second while the arm moved, on two cores beside
+# the episode's own work. Nothing reads the world in between: the executor waits for the end of the
+# trajectory and then for the fingers to settle, which the world at rest shows.
+FAST_PUBLISH_S = 0.03
 # At rest nothing in view moves: the last render goes out again with every tick's stamp for this
 # long (wall s) after the world came to rest, then at the camera rate (wall time: with every tick's
 # frame decoded in four nodes the idle graph used 0.54 cores, now 0.27). A node that asks for a
 # frame stamped at or after the end of a motion it has just seen (the policy, after the executor's
 # result) may ask for a tick after the rest render's: it waits a tick, not a camera period.
 RESEND_EVERY_TICK_S = 1.0
-# The render at rest is made anew this often (wall s) only against a creep slower than REST_SPEED.
-# A render takes the bridge's one thread for 10 ms or more, and a service call waits behind it
-# (check_success's round trip, idle graph: 14 ms median and 59 ms p90 when the bridge rendered at
-# rest at the camera rate, 11 and 18 ms now).
-REST_RENDER_S = 2.0
 # The first tick of a world that came to rest, and its render, wait this long (wall s), so that what
 # came meanwhile is served first: the gripper command that follows an arrival waited behind a render
 # it made useless (the world moves again), and so did the success check after the last motion.
@@ -244,10 +247,11 @@ class SimBridgeNode(Node):
         self._trajectory_start = 0.0
         self._arm_target: tuple[np.ndarray, int] | None = None  # on demand: (commanded end, last tick to reach it)
         self._tick_count = 0  # ticks since the node started: the simulated clock
-        self._moving_ticks = 0  # on demand: ticks left to step fast (SETTLE_TICKS after the last motion)
-        self._last_frame_wall = 0.0  # on demand: time.monotonic() of the last render
-        self._shown_tick = 0  # on demand: the last tick the last render shows (at rest, until the world moves)
+        self._moving_ticks = 0  # on demand: ticks left to step fast (SETTLE_TICKS after the last motion); 0: asleep
+        self._shown_tick = 0  # on demand: the moving world's render gap counts from this tick: the last render's,
+        # or the last at rest before a command woke the world (the render at rest showed it until then), or a reset's
         self._last_sent_wall = 0.0  # on demand: time.monotonic() when frames last went out
+        self._last_clock_wall = 0.0  # on demand: time.monotonic() when /clock last went out
         self._rested_wall = 0.0  # on demand: time.monotonic() of the first render of the world at rest
         self._rest_frames: dict[str, CameraFrame] | None = None  # on demand: the last render at rest
 
@@ -274,9 +278,6 @@ class SimBridgeNode(Node):
         self.create_service(ResetTask, "~/reset_task", self.on_reset_task, qos_profile=SERVICE_QOS)
         self.create_service(CheckSuccess, "~/check_success", self.on_check_success, qos_profile=SERVICE_QOS)
 
-        task = self.get_parameter("task").value
-        if task:
-            self._reset(task, self.get_parameter("variation").value, self.get_parameter("seed").value)
         # Paced by the steady clock, never by the node's own: with use_sim_time the node's clock
         # would wait for the /clock that this timer publishes.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -289,6 +290,9 @@ class SimBridgeNode(Node):
             self._rest_timer.cancel()
         else:
             self.create_timer(CONTROL_DT / rtf, self.on_tick, clock=steady)
+        task = self.get_parameter("task").value
+        if task:
+            self._reset(task, self.get_parameter("variation").value, self.get_parameter("seed").value)
         pace = "as fast as the graph consumes it" if rtf == 0 else f"{rtf}x real time"
         self._status(f"ready: task {task or '(empty scene)'}, cameras {cameras}, {pace}")
 
@@ -318,9 +322,10 @@ class SimBridgeNode(Node):
 
     def on_demand_tick(self) -> None:
         """real_time_factor 0: ticks back to back while the world moves (up to FAST_SLICE_S of wall
-        time a call, the fast timer calling again at once), else one per control period of wall
-        time; /clock and the joint state at the end of each call, and at once when the commanded
-        trajectory has ended (the executor waits for that state to see the arm arrive). While the
+        time a call, the fast timer calling again at once), else, asleep, one tick of the clock per
+        control period of wall time; /clock and the joint state at the end of each call at rest, at
+        most every FAST_PUBLISH_S while it moves, and at once when the commanded trajectory has
+        ended (the executor waits for that state to see the arm arrive). While the
         world moves the cameras render (a render costs several ticks' physics) every
         MOVING_FRAME_GAP_S of simulated time, counted from when it began to move:
         a node waits for a fresh frame in simulated time, and a world moving for long (an object
@@ -330,7 +335,7 @@ class SimBridgeNode(Node):
         took a fifth of the bridge's time. When the world comes to rest they render the scene as
         the motion left it (on_first_rest_tick, or the next tick); at rest that render goes out
         again with every tick's stamp for RESEND_EVERY_TICK_S, then at their rate in wall time
-        (nothing in view moved), rendered anew every REST_RENDER_S."""
+        (nothing in view moved)."""
         now = time.monotonic()
         was_moving = self._moving_ticks > 0
         arrived = self._step_on_demand()
@@ -341,12 +346,12 @@ class SimBridgeNode(Node):
         came_to_rest = at_rest and was_moving
         if came_to_rest:  # rendered by on_first_rest_tick, after what came meanwhile, unless due now
             rendered = self._frame_due()
-        elif at_rest:  # the scene as the motion left it; then again only against a creep
-            rendered = self._rest_frames is None or now - self._last_frame_wall >= REST_RENDER_S
+        elif at_rest:  # the scene as the motion left it, once: asleep, nothing changes
+            rendered = self._rest_frames is None
         else:
             rendered = self._frame_due()
         if rendered:
-            self._last_frame_wall, self._shown_tick = now, self._tick_count
+            self._shown_tick = self._tick_count
             frames = self.world.render(list(self._camera_pubs))
             if at_rest and self._rest_frames is None:
                 self._rested_wall = now
@@ -354,11 +359,11 @@ class SimBridgeNode(Node):
         elif at_rest and (now - self._rested_wall < RESEND_EVERY_TICK_S or
                           now - self._last_sent_wall >= 1.0 / self.get_parameter("camera_rate_hz").value):
             frames = self._rest_frames  # None while the render of the world at rest is still to come
-        self._publish(joints=True, frames=frames, rendered=rendered)
+        if at_rest or arrived or frames is not None or now - self._last_clock_wall >= FAST_PUBLISH_S:
+            self._last_clock_wall = now
+            self._publish(joints=True, frames=frames, rendered=rendered)
         if came_to_rest:
             self._rest_timer.reset()
-        elif not at_rest and self._fast_timer.is_canceled():  # it moves of itself (a fall, a reset's objects settling)
-            self._fast_timer.reset()
 
     def on_fast_tick(self) -> None:
         """The fast timer: on_demand_tick while the world moves; at rest it cancels itself. A timer is
@@ -406,10 +411,12 @@ class SimBridgeNode(Node):
         self._tick_count += 1
 
     def _step_on_demand(self) -> bool:
-        """One tick, and whether the world still moves (SETTLE_TICKS more after the last motion);
-        whether the commanded trajectory ended in it."""
+        """One tick: asleep (at rest), of the clock only; else of the world, and whether it still
+        moves (SETTLE_TICKS more after the last motion). Whether the commanded trajectory ended in it."""
+        if self._moving_ticks == 0:
+            self._tick_count += 1
+            return False
         following = self._trajectory is not None
-        self._shown_until_now()  # a world at rest that moves of itself
         self._step()
         moving = self._trajectory is not None or self._short_of_target() or self._anything_moves()
         if moving:  # the render at rest no longer shows the world (a motion within one call did keep
@@ -534,6 +541,8 @@ class SimBridgeNode(Node):
             self.task = None
             self.world.reset()
         self._tick_count += 1
+        self._shown_tick = self._tick_count
+        self._wake()  # the new scene's objects may settle: it steps fast, then renders at rest
         header = Header(stamp=self._sim_time().to_msg(), frame_id=self._base_frame)
         self._clock_pub.publish(ClockMsg(clock=header.stamp))
         self._publish_obstacles(header)

@@ -30,12 +30,14 @@ from gravmad_interfaces.action import ExecuteKeypose
 from gravmad_interfaces.srv import ResetTask
 from gravmad_nodes.action_client import ActionClient
 from gravmad_nodes.bringup import parse_args
-from gravmad_nodes.conversions import joint_arrays
 from gravmad_nodes.executor_node import ExecutorNode
 from gravmad_nodes.inputs import InputTimeout, JointInput
 from gravmad_nodes.world_time import WorldStalled, WorldTimer
-from sim_bridge.bridge_node import (CONTROL_DT_NS, MOVING_FRAME_GAP_S, RESEND_EVERY_TICK_S, SHORT_OF_TARGET_S,
-                                   SimBridgeNode)
+from gravmad_core.motion.trajectory import JointTrajectory
+from gravmad_nodes.conversions import joint_arrays, trajectory_to_msg
+from sim_bridge import bridge_node
+from sim_bridge.bridge_node import (CONTROL_DT_NS, FAST_PUBLISH_S, MOVING_FRAME_GAP_S, RESEND_EVERY_TICK_S,
+                                   SHORT_OF_TARGET_S, SimBridgeNode)
 from sim_bridge.tasks.base import top_down
 from sim_bridge.world.world import CONTROL_DT
 
@@ -235,6 +237,56 @@ def test_on_demand_a_moving_world_renders_once_a_simulated_second_from_when_it_b
     gaps = np.diff([wakes[0], *moving, rested]) * CONTROL_DT  # from when the world began to move to its rest
     assert gaps[0] >= MOVING_FRAME_GAP_S - 1e-9 and gaps.max() <= MOVING_FRAME_GAP_S + 1e-9, (gaps, renders, wakes)
     wait_for(lambda: {t * CONTROL_DT_NS for t in moving} <= set(stamps), 10.0, "the renders on the topic")
+
+
+def test_on_demand_the_world_sleeps_at_rest_and_publishes_sparsely_while_it_moves(graph, monkeypatch) -> None:
+    """The bridge driven call by call (not spun), on a wall clock of the test's that 3 ms pass on at
+    every reading: while the arm moves, /clock and the joint state go out at most every
+    FAST_PUBLISH_S but with a render, and at once in the call the trajectory ends in; at rest the
+    clock ticks on and nothing is simulated; a reset wakes the world."""
+    wall = [0.0]
+
+    def monotonic() -> float:
+        wall[0] += 0.003
+        return wall[0]
+
+    monkeypatch.setattr(bridge_node, "time", SimpleNamespace(monotonic=monotonic))
+    bridge = SimBridgeNode(context=graph.context, parameter_overrides=[
+        Parameter("real_time_factor", value=0.0), Parameter("publish_obstacles", value=False),
+        Parameter("publish_ground_truth", value=False)])
+    published: list[tuple[float, int, bool]] = []  # (wall s, tick, with frames) of each /clock and joint state
+    publish = bridge._publish
+    bridge._publish = lambda joints, frames, rendered=True: (
+        published.append((wall[0], bridge._tick_count, frames is not None)), publish(joints, frames, rendered))[1]
+    try:
+        for _ in range(20):  # the empty scene settles from its reset, then sleeps
+            bridge.on_demand_tick()
+        assert bridge._moving_ticks == 0
+        q = bridge.world.robot.state().joint_positions
+        trajectory = JointTrajectory(np.array([0.0, 3.0]), np.vstack([q, q + 0.3]), np.zeros((2, panda.ARM_DOF)))
+        bridge.on_arm_command(trajectory_to_msg(trajectory, panda.ARM_JOINT_NAMES))
+        start, n = bridge._tick_count, len(published)
+        end = None
+        while bridge._moving_ticks > 0:
+            following = bridge._trajectory is not None
+            bridge.on_demand_tick()
+            if following and bridge._trajectory is None:
+                end = bridge._tick_count  # the tick the trajectory ended in
+        during = published[n:]
+        sparse = [(t, t0) for (t, tick, frames), (t0, _, _) in zip(during[1:], during) if tick < end and not frames]
+        assert (end - start) * CONTROL_DT >= 3.0 and len(sparse) >= 3, (during, end)
+        assert min(t - t0 for t, t0 in sparse) >= FAST_PUBLISH_S, during
+        assert end in [tick for _, tick, _ in during], (during, end)
+        world_time, ticks = bridge.world.time, bridge._tick_count
+        for _ in range(5):
+            bridge.on_demand_tick()
+        assert bridge._tick_count == ticks + 5 and bridge.world.time == world_time  # the clock runs, the world sleeps
+        bridge._reset("", 0, 0)
+        assert bridge._moving_ticks > 0
+        bridge.on_demand_tick()
+        assert bridge.world.time > 0.0
+    finally:
+        bridge.destroy_node()
 
 
 def test_on_demand_an_arm_short_of_its_commanded_end_steps_fast(graph) -> None:
