@@ -285,11 +285,12 @@ class ExecutorNode(Node):
             sample = self._move_gripper(want_open)
         result.execution_time_s = time.monotonic() - t0
 
-        # The state that showed the motion done (arrived, the fingers settled), stamped as measured:
-        # the policy takes a frame stamped at or after it, which the render of the world at rest
-        # (stamped once the motion settled) then is; the latest state here could be later than that
-        # render (a loaded executor) and the policy would wait for the next frame. A stamp outside
-        # [0, now] (another clock, a forged one) gives way to now.
+        # The state that showed the motion done (the arm arrived; the first of the fingers settled),
+        # stamped as measured: the policy takes a frame stamped at or after it, which the render of
+        # the world at rest (stamped once everything has stood still for a few ticks) then is. The
+        # latest state here, or the one that confirmed the fingers still, could be later than that
+        # render (a loaded executor; the tick after it) and the policy would wait for another frame.
+        # A stamp outside [0, now] (another clock, a forged one) gives way to now.
         q, v = sample.positions, sample.velocities
         now_ns = self.get_clock().now().nanoseconds
         stamp = Time(nanoseconds=sample.stamp_ns if 0 <= sample.stamp_ns <= now_ns else now_ns)
@@ -302,7 +303,7 @@ class ExecutorNode(Node):
                           f"{len(obstacles)} obstacles); error {1000 * result.position_error:.1f} mm")
 
     def _move_gripper(self, open_: bool) -> JointSample:
-        """Commands the fingers open or closed; the joint state that showed them settled."""
+        """Commands the fingers open or closed; the first joint state of the fingers settled."""
         width = panda.FINGER_MAX if open_ else 0.0
         sample = self._latest_sample()
         start_width = float(np.mean(sample.positions[panda.ARM_DOF:]))
@@ -310,7 +311,7 @@ class ExecutorNode(Node):
             joint_names=list(panda.FINGER_JOINT_NAMES),
             points=[JointTrajectoryPoint(positions=[width, width], time_from_start=seconds_to_duration(0.5))]))
         timer = self._timer()
-        still_since = None
+        still_since, still = None, None  # since when (node clock) the fingers are still, and that state
         while self._elapsed(timer, "while the gripper moved") < self.get_parameter("gripper_timeout_s").value:
             self._joints.wait_newer(sample, POLL_S)
             sample = self._latest_sample()
@@ -321,9 +322,12 @@ class ExecutorNode(Node):
             now_width = float(np.mean(q[panda.ARM_DOF:]))
             started = abs(now_width - start_width) > GRIPPER_MOVED or abs(now_width - width) < GRIPPER_MOVED
             moving = np.max(np.abs(v[panda.ARM_DOF:])) > 0.005
-            still_since = None if moving or not started else (now if still_since is None else still_since)
+            if moving or not started:
+                still_since = still = None
+            elif still_since is None:
+                still_since, still = now, sample
             if now > GRIPPER_SETTLE_S and still_since is not None and now - still_since >= GRIPPER_SETTLE_S:
-                return sample
+                return still
         raise GoalFailed(f"the gripper did not settle within {self.get_parameter('gripper_timeout_s').value} s")
 
     # -- helpers ----------------------------------------------------------------------------

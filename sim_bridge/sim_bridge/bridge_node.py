@@ -10,9 +10,10 @@ in-process loop's world does between motions: the clock still ticks once per con
 wall time, so that waits for the world and the nodes' computing time count as at 1x, but nothing
 is simulated until a command or a reset wakes it. On demand the cameras render while anything
 moves once a simulated second, and at the first tick at rest, REST_RENDER_DELAY_S after the world
-came to rest; that render goes out again with every tick's stamp for RESEND_EVERY_TICK_S, then at
-their rate in wall time (nothing in view moved). A node that names the scene it means by a stamp (a reset's, a motion's end) takes the
-frame at once; one that asks for "now" waits up to a camera period, as for a real camera.
+came to rest; that render goes out again at their rate in wall time, with the tick's stamp
+(nothing in view moved). A node that names the scene it means by a stamp (a reset's, a motion's
+end: the executor's final state, at or before the render at rest) takes the frame at once; one
+that asks for "now" waits up to a camera period, as for a real camera.
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
@@ -91,12 +92,14 @@ FAST_POLL_S = 0.002
 # the episode's own work. Nothing reads the world in between: the executor waits for the end of the
 # trajectory and then for the fingers to settle, which the world at rest shows.
 FAST_PUBLISH_S = 0.03
-# At rest nothing in view moves: the last render goes out again with every tick's stamp for this
-# long (wall s) after the world came to rest, then at the camera rate (wall time: with every tick's
-# frame decoded in four nodes the idle graph used 0.54 cores, now 0.27). A node that asks for a
-# frame stamped at or after the end of a motion it has just seen (the policy, after the executor's
-# result) may ask for a tick after the rest render's: it waits a tick, not a camera period.
-RESEND_EVERY_TICK_S = 1.0
+# Asleep at rest, they go out at most this often (wall s; every other tick), and with the first tick
+# at rest (the render's) and with every frame: nothing moves, and the waits at rest are satisfied by
+# stamp (the executor's at a goal: the latest state, stamped with the clock the node has; the
+# policy's: the render at rest). A tick's /clock woke every node, 7 messages a tick, beside the
+# policy's inference and the motion planning, which run while the world is at rest. Every other
+# tick: 24 episodes took 8% less time, and each node 8 to 25% less CPU, than at every tick (twice
+# each, alternated); every fourth tick was no faster again.
+REST_PUBLISH_S = 0.09
 # The first tick of a world that came to rest, and its render, wait this long (wall s), so that what
 # came meanwhile is served first: the gripper command that follows an arrival waited behind a render
 # it made useless (the world moves again), and so did the success check after the last motion.
@@ -252,7 +255,6 @@ class SimBridgeNode(Node):
         # or the last at rest before a command woke the world (the render at rest showed it until then), or a reset's
         self._last_sent_wall = 0.0  # on demand: time.monotonic() when frames last went out
         self._last_clock_wall = 0.0  # on demand: time.monotonic() when /clock last went out
-        self._rested_wall = 0.0  # on demand: time.monotonic() of the first render of the world at rest
         self._rest_frames: dict[str, CameraFrame] | None = None  # on demand: the last render at rest
 
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
@@ -323,9 +325,10 @@ class SimBridgeNode(Node):
     def on_demand_tick(self) -> None:
         """real_time_factor 0: ticks back to back while the world moves (up to FAST_SLICE_S of wall
         time a call, the fast timer calling again at once), else, asleep, one tick of the clock per
-        control period of wall time; /clock and the joint state at the end of each call at rest, at
-        most every FAST_PUBLISH_S while it moves, and at once when the commanded trajectory has
-        ended (the executor waits for that state to see the arm arrive). While the
+        control period of wall time; /clock and the joint state at most every FAST_PUBLISH_S while it
+        moves, every REST_PUBLISH_S at rest, and at once when the commanded trajectory has ended
+        (the executor waits for that state to see the arm arrive), when the world came to rest and
+        with every frame. While the
         world moves the cameras render (a render costs several ticks' physics) every
         MOVING_FRAME_GAP_S of simulated time, counted from when it began to move:
         a node waits for a fresh frame in simulated time, and a world moving for long (an object
@@ -334,8 +337,10 @@ class SimBridgeNode(Node):
         Nothing in the graph uses a frame of a moving world, and those renders at the camera rate
         took a fifth of the bridge's time. When the world comes to rest they render the scene as
         the motion left it (on_first_rest_tick, or the next tick); at rest that render goes out
-        again with every tick's stamp for RESEND_EVERY_TICK_S, then at their rate in wall time
-        (nothing in view moved)."""
+        again at their rate in wall time (nothing in view moved). It used to go out with every
+        tick's stamp for a second, for a policy that asked for a frame stamped a tick after it:
+        the executor reported the latest joint state, not the one that showed the motion done; and
+        every node that takes the camera decoded each."""
         now = time.monotonic()
         was_moving = self._moving_ticks > 0
         arrived = self._step_on_demand()
@@ -353,13 +358,11 @@ class SimBridgeNode(Node):
         if rendered:
             self._shown_tick = self._tick_count
             frames = self.world.render(list(self._camera_pubs))
-            if at_rest and self._rest_frames is None:
-                self._rested_wall = now
             self._rest_frames = frames if at_rest else None
-        elif at_rest and (now - self._rested_wall < RESEND_EVERY_TICK_S or
-                          now - self._last_sent_wall >= 1.0 / self.get_parameter("camera_rate_hz").value):
+        elif at_rest and now - self._last_sent_wall >= 1.0 / self.get_parameter("camera_rate_hz").value:
             frames = self._rest_frames  # None while the render of the world at rest is still to come
-        if at_rest or arrived or frames is not None or now - self._last_clock_wall >= FAST_PUBLISH_S:
+        if came_to_rest or arrived or frames is not None \
+                or now - self._last_clock_wall >= (REST_PUBLISH_S if at_rest else FAST_PUBLISH_S):
             self._last_clock_wall = now
             self._publish(joints=True, frames=frames, rendered=rendered)
         if came_to_rest:

@@ -36,8 +36,7 @@ from gravmad_nodes.world_time import WorldStalled, WorldTimer
 from gravmad_core.motion.trajectory import JointTrajectory
 from gravmad_nodes.conversions import joint_arrays, trajectory_to_msg
 from sim_bridge import bridge_node
-from sim_bridge.bridge_node import (CONTROL_DT_NS, FAST_PUBLISH_S, MOVING_FRAME_GAP_S, RESEND_EVERY_TICK_S,
-                                   SHORT_OF_TARGET_S, SimBridgeNode)
+from sim_bridge.bridge_node import CONTROL_DT_NS, FAST_PUBLISH_S, MOVING_FRAME_GAP_S, SHORT_OF_TARGET_S, SimBridgeNode
 from sim_bridge.tasks.base import top_down
 from sim_bridge.world.world import CONTROL_DT
 
@@ -194,20 +193,13 @@ def test_on_demand_the_world_steps_fast_while_the_arm_moves_and_in_real_time_at_
     # gripper took less wall time than the world time they filled.
     assert result.execution_time_s < world_s, (result.execution_time_s, world_s)
     wait_for(lambda: bridge._moving_ticks == 0 and bridge._rest_frames is not None, 10.0, "the world at rest")
-    # Right after the world came to rest its render goes out again with every tick's stamp; later
-    # at the camera rate (camera_rate_hz 0.5: once in two seconds).
-    seen_after = {"every tick": (0.0, RESEND_EVERY_TICK_S - 0.1), "camera rate": (RESEND_EVERY_TICK_S + 0.1, 2.2)}
-    for what, (start, end) in seen_after.items():
-        wait_for(lambda: time.monotonic() - bridge._rested_wall >= start, 10.0, what)
-        ticks, t0, n = bridge._tick_count, time.monotonic(), len(frames)
-        time.sleep(end - start)
-        ticks, seen = bridge._tick_count - ticks, frames[n:]
-        assert ticks * CONTROL_DT <= time.monotonic() - t0 + CONTROL_DT, "faster than real time at rest"
-        assert len(set(seen)) == len(seen), seen
-        if what == "every tick":
-            assert len(seen) >= max(2, ticks // 2), (what, len(seen), ticks)
-        else:
-            assert ticks >= 10 and len(seen) <= 2, (what, len(seen), ticks)
+    # At rest the render goes out again at the camera rate (camera_rate_hz 0.5: once in two seconds).
+    ticks, t0, n = bridge._tick_count, time.monotonic(), len(frames)
+    time.sleep(2.1)
+    ticks, seen = bridge._tick_count - ticks, frames[n:]
+    assert ticks * CONTROL_DT <= time.monotonic() - t0 + CONTROL_DT, "faster than real time at rest"
+    assert len(set(seen)) == len(seen), seen
+    assert ticks >= 10 and len(seen) <= 2, (len(seen), ticks)
 
 
 def test_on_demand_a_moving_world_renders_once_a_simulated_second_from_when_it_began_to_move(graph) -> None:
