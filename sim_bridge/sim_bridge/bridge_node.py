@@ -9,7 +9,7 @@ steps back to back (a motion costs its physics, not its duration), and at rest i
 in-process loop's world does between motions: the clock still ticks once per control period of
 wall time, so that waits for the world and the nodes' computing time count as at 1x, but nothing
 is simulated until a command or a reset wakes it. On demand the cameras render while anything
-moves once a simulated second, and at the first tick at rest, REST_RENDER_DELAY_S after the world
+moves every MOVING_FRAME_GAP_S of simulated time, and at the first tick at rest, REST_RENDER_DELAY_S after the world
 came to rest; that render goes out again at their rate in wall time, with the tick's stamp
 (nothing in view moved). A node that names the scene it means by a stamp (a reset's, a motion's
 end: the executor's final state, at or before the render at rest) takes the frame at once; one
@@ -112,8 +112,10 @@ REST_RENDER_DELAY_S = 0.005
 SHORT_OF_TARGET_S = 5.0
 # While the world steps fast, a render this often in simulated time (s): the nodes wait for a fresh
 # frame in simulated time (input_timeout_s, 2 s by default). At the camera rate in simulated time a
-# motion rendered twice as long as it stepped.
-MOVING_FRAME_GAP_S = 1.0
+# motion rendered twice as long as it stepped; once a simulated second, two keyposes in three
+# rendered during their motion (an arm's motion and the gripper's last about a second), 20 ms each
+# that the motion waited for.
+MOVING_FRAME_GAP_S = 1.5
 
 
 class TrajectoryRejected(ValueError):
@@ -318,9 +320,9 @@ class SimBridgeNode(Node):
     def on_tick(self) -> None:
         """One control tick at the real-time factor: everything published at its rate in simulated time."""
         self._step()
-        cameras = self._tick_count % self._every("camera_rate_hz") == 0
-        self._publish(joints=self._tick_count % self._every("joint_state_rate_hz") == 0,
-                      frames=self.world.render(list(self._camera_pubs)) if cameras else None)
+        header = self._publish_state(joints=self._tick_count % self._every("joint_state_rate_hz") == 0)
+        if self._tick_count % self._every("camera_rate_hz") == 0:
+            self._publish_frames(header, self.world.render(list(self._camera_pubs)), rendered=True)
 
     def on_demand_tick(self) -> None:
         """real_time_factor 0: ticks back to back while the world moves (up to FAST_SLICE_S of wall
@@ -347,7 +349,7 @@ class SimBridgeNode(Node):
         while self._moving_ticks > 0 and not arrived and time.monotonic() - now < FAST_SLICE_S \
                 and not self._frame_due():
             arrived = self._step_on_demand()
-        at_rest, frames = self._moving_ticks == 0, None
+        at_rest = self._moving_ticks == 0
         came_to_rest = at_rest and was_moving
         if came_to_rest:  # rendered by on_first_rest_tick, after what came meanwhile, unless due now
             rendered = self._frame_due()
@@ -355,16 +357,21 @@ class SimBridgeNode(Node):
             rendered = self._rest_frames is None
         else:
             rendered = self._frame_due()
-        if rendered:
-            self._shown_tick = self._tick_count
-            frames = self.world.render(list(self._camera_pubs))
-            self._rest_frames = frames if at_rest else None
-        elif at_rest and now - self._last_sent_wall >= 1.0 / self.get_parameter("camera_rate_hz").value:
-            frames = self._rest_frames  # None while the render of the world at rest is still to come
-        if came_to_rest or arrived or frames is not None \
+        resend = at_rest and not rendered and self._rest_frames is not None \
+            and now - self._last_sent_wall >= 1.0 / self.get_parameter("camera_rate_hz").value
+        if came_to_rest or arrived or rendered or resend \
                 or now - self._last_clock_wall >= (REST_PUBLISH_S if at_rest else FAST_PUBLISH_S):
             self._last_clock_wall = now
-            self._publish(joints=True, frames=frames, rendered=rendered)
+            # The state before the render (20 ms or more), the frames after it with the same stamp:
+            # the executor, waiting for the fingers to settle, went on only after the render.
+            header = self._publish_state()
+            if rendered:
+                self._shown_tick = self._tick_count
+                frames = self.world.render(list(self._camera_pubs))
+                self._rest_frames = frames if at_rest else None
+                self._publish_frames(header, frames, rendered=True)
+            elif resend:
+                self._publish_frames(header, self._rest_frames, rendered=False)
         if came_to_rest:
             self._rest_timer.reset()
 
@@ -453,22 +460,24 @@ class SimBridgeNode(Node):
                 return True
         return False
 
-    def _publish(self, joints: bool, frames: dict[str, CameraFrame] | None, rendered: bool = True) -> None:
-        """/clock; the joint state; the frames with the ground truth, and the obstacles (latched)
-        only with a new render: a frame sent again shows the same obstacles."""
+    def _publish_state(self, joints: bool = True) -> Header:
+        """/clock and the joint state of the last tick; the header of what else is taken at it."""
         stamp = self._sim_time().to_msg()
-        if frames is not None:
-            self._last_sent_wall = time.monotonic()
         self._clock_pub.publish(ClockMsg(clock=stamp))
         header = Header(stamp=stamp, frame_id=self._base_frame)
         if joints:
             self._publish_joint_state(header)
-        if frames is not None:
-            self._publish_cameras(header, frames)
-            if rendered and self.get_parameter("publish_obstacles").value:
-                self._publish_obstacles(header)
-            if self.get_parameter("publish_ground_truth").value:
-                self._ground_truth_pub.publish(self._ground_truth(header))
+        return header
+
+    def _publish_frames(self, header: Header, frames: dict[str, CameraFrame], rendered: bool) -> None:
+        """The frames with the ground truth, and the obstacles (latched) only with a new render: a
+        frame sent again shows the same obstacles."""
+        self._last_sent_wall = time.monotonic()
+        self._publish_cameras(header, frames)
+        if rendered and self.get_parameter("publish_obstacles").value:
+            self._publish_obstacles(header)
+        if self.get_parameter("publish_ground_truth").value:
+            self._ground_truth_pub.publish(self._ground_truth(header))
 
     def on_arm_command(self, msg: JointTrajectoryMsg) -> None:
         q_now = self.world.robot.state().joint_positions

@@ -36,7 +36,7 @@ from gravmad_nodes.world_time import WorldStalled, WorldTimer
 from gravmad_core.motion.trajectory import JointTrajectory
 from gravmad_nodes.conversions import joint_arrays, trajectory_to_msg
 from sim_bridge import bridge_node
-from sim_bridge.bridge_node import CONTROL_DT_NS, FAST_PUBLISH_S, MOVING_FRAME_GAP_S, SHORT_OF_TARGET_S, SimBridgeNode
+from sim_bridge.bridge_node import CONTROL_DT_NS, FAST_PUBLISH_S, SHORT_OF_TARGET_S, SimBridgeNode
 from sim_bridge.tasks.base import top_down
 from sim_bridge.world.world import CONTROL_DT
 
@@ -202,11 +202,15 @@ def test_on_demand_the_world_steps_fast_while_the_arm_moves_and_in_real_time_at_
     assert ticks >= 10 and len(seen) <= 2, (len(seen), ticks)
 
 
-def test_on_demand_a_moving_world_renders_once_a_simulated_second_from_when_it_began_to_move(graph) -> None:
+def test_on_demand_a_moving_world_renders_at_a_gap_of_simulated_time_from_when_it_began_to_move(graph,
+                                                                                               monkeypatch) -> None:
     """Nodes wait for a fresh frame in simulated time: while the world steps fast, frames must come
     often enough in it (at the rate in wall time only, seconds of simulated time passed without
     one, and the policy's frame wait ran out). The render at rest shows the world until it moves:
-    none is made as a motion begins, however long the world rested before."""
+    none is made as a motion begins, however long the world rested before. A gap of 0.5 s, shorter
+    than the motion (MOVING_FRAME_GAP_S is about as long as a keypose's)."""
+    gap_s = 0.5
+    monkeypatch.setattr(bridge_node, "MOVING_FRAME_GAP_S", gap_s)
     bridge, action, _ = _arm(graph, 0.0)
     bridge.set_parameters([Parameter("camera_rate_hz", value=5.0)])
     stamps: list[int] = []
@@ -214,7 +218,7 @@ def test_on_demand_a_moving_world_renders_once_a_simulated_second_from_when_it_b
                                              lambda m: stamps.append(Time.from_msg(m.header.stamp).nanoseconds),
                                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
     wait_for(lambda: bridge._moving_ticks == 0 and bridge._rest_frames is not None, 10.0, "the world at rest")
-    time.sleep(MOVING_FRAME_GAP_S + 0.5)  # at rest for longer than the gap (real time at rest)
+    time.sleep(gap_s + 0.5)  # at rest for longer than the gap (real time at rest)
     renders: list[tuple[int, bool]] = []  # (tick, the world moving)
     wakes: list[int] = []
     render, wake = bridge.world.render, bridge._wake
@@ -227,7 +231,7 @@ def test_on_demand_a_moving_world_renders_once_a_simulated_second_from_when_it_b
     rested = next(tick for tick, is_moving in renders if not is_moving and tick > max(moving, default=0))
     assert moving, (renders, wakes)  # the motion lasts longer than the gap
     gaps = np.diff([wakes[0], *moving, rested]) * CONTROL_DT  # from when the world began to move to its rest
-    assert gaps[0] >= MOVING_FRAME_GAP_S - 1e-9 and gaps.max() <= MOVING_FRAME_GAP_S + 1e-9, (gaps, renders, wakes)
+    assert gaps[0] >= gap_s - 1e-9 and gaps.max() <= gap_s + 1e-9, (gaps, renders, wakes)
     wait_for(lambda: {t * CONTROL_DT_NS for t in moving} <= set(stamps), 10.0, "the renders on the topic")
 
 
@@ -246,10 +250,12 @@ def test_on_demand_the_world_sleeps_at_rest_and_publishes_sparsely_while_it_move
     bridge = SimBridgeNode(context=graph.context, parameter_overrides=[
         Parameter("real_time_factor", value=0.0), Parameter("publish_obstacles", value=False),
         Parameter("publish_ground_truth", value=False)])
-    published: list[tuple[float, int, bool]] = []  # (wall s, tick, with frames) of each /clock and joint state
-    publish = bridge._publish
-    bridge._publish = lambda joints, frames, rendered=True: (
-        published.append((wall[0], bridge._tick_count, frames is not None)), publish(joints, frames, rendered))[1]
+    published: list[tuple[float, int]] = []  # (wall s, tick) of each /clock and joint state
+    with_frames: set[int] = set()  # the ticks frames went out at
+    publish_state, publish_frames = bridge._publish_state, bridge._publish_frames
+    bridge._publish_state = lambda joints=True: (published.append((wall[0], bridge._tick_count)),
+                                                 publish_state(joints))[1]
+    bridge._publish_frames = lambda *a, **k: (with_frames.add(bridge._tick_count), publish_frames(*a, **k))[1]
     try:
         for _ in range(20):  # the empty scene settles from its reset, then sleeps
             bridge.on_demand_tick()
@@ -265,10 +271,10 @@ def test_on_demand_the_world_sleeps_at_rest_and_publishes_sparsely_while_it_move
             if following and bridge._trajectory is None:
                 end = bridge._tick_count  # the tick the trajectory ended in
         during = published[n:]
-        sparse = [(t, t0) for (t, tick, frames), (t0, _, _) in zip(during[1:], during) if tick < end and not frames]
+        sparse = [(t, t0) for (t, tick), (t0, _) in zip(during[1:], during) if tick < end and tick not in with_frames]
         assert (end - start) * CONTROL_DT >= 3.0 and len(sparse) >= 3, (during, end)
-        assert min(t - t0 for t, t0 in sparse) >= FAST_PUBLISH_S, during
-        assert end in [tick for _, tick, _ in during], (during, end)
+        assert min(t - t0 for t, t0 in sparse) >= FAST_PUBLISH_S, (during, with_frames)
+        assert end in [tick for _, tick in during], (during, end)
         world_time, ticks = bridge.world.time, bridge._tick_count
         for _ in range(5):
             bridge.on_demand_tick()
