@@ -9,9 +9,9 @@ first input received after a moment (a request's arrival): the scene as it is no
 before the arm moved; or, given the node's clock at that moment, one stamped at or after it, which
 may have arrived already: in simulation the bridge stamps a tick's messages with the tick's time and
 publishes /clock first, so the tick's joint state or frame shows the world as it is (a wait for the
-next tick cost 25 ms on average at rest, where the bridge ticks at 20 Hz). Arrival order is the
-monotonic clock's; a wait's timeout counts the node's clock (simulated time in simulation,
-gravmad_nodes.world_time), with the wall-clock guard against a stalled simulator.
+next one would cost 50 ms on average at rest, where the bridge publishes every other 50 ms tick).
+Arrival order is the monotonic clock's; a wait's timeout counts the node's clock (simulated time in
+simulation, gravmad_nodes.world_time), with the wall-clock guard against a stalled simulator.
 """
 
 from __future__ import annotations
