@@ -1,19 +1,20 @@
 """The sim bridge node: the PyBullet world on the topics a RealSense camera and a Franka use.
 
-The bridge is the simulation's clock: every control tick it publishes the simulated time on
+The bridge is the simulation's clock: it counts control ticks, publishes the simulated time on
 /clock (rosgraph_msgs/Clock: ticks x CONTROL_DT since the node started, never reset, so it never
-goes back) and stamps its messages with it. The other nodes run with use_sim_time, so their
-waits on the world count simulated time: a loaded machine slows the simulation, not the rules.
-With real_time_factor 0 the world runs as fast as the graph consumes it: while anything moves it
-steps back to back (a motion costs its physics, not its duration), and at rest it sleeps, as the
-in-process loop's world does between motions: the clock still ticks once per control period of
-wall time, so that waits for the world and the nodes' computing time count as at 1x, but nothing
-is simulated until a command or a reset wakes it. On demand the cameras render while anything
-moves every MOVING_FRAME_GAP_S of simulated time, and at the first tick at rest, REST_RENDER_DELAY_S after the world
-came to rest; that render goes out again at their rate in wall time, with the tick's stamp
-(nothing in view moved). A node that names the scene it means by a stamp (a reset's, a motion's
-end: the executor's final state, at or before the render at rest) takes the frame at once; one
-that asks for "now" waits up to a camera period, as for a real camera.
+goes back; at every tick at a real_time_factor above 0, less often on demand) and stamps its
+messages with it. The other nodes run with use_sim_time, so their waits on the world count
+simulated time: a loaded machine slows the simulation, not the rules. With real_time_factor 0 the
+world runs as fast as the graph consumes it: while anything moves it steps back to back (a motion
+costs its physics, not its duration), and at rest it sleeps, as the in-process loop's world does
+between motions: the clock still ticks once per control period of wall time, so that waits for
+the world and the nodes' computing time count as at 1x, but nothing is simulated until a command
+or a reset wakes it. On demand the cameras render while anything moves every MOVING_FRAME_GAP_S
+of simulated time, and at the first tick at rest, REST_RENDER_DELAY_S after the world came to
+rest; that render goes out again at their rate in wall time, with the tick's stamp (nothing in
+view moved). A node that names the scene it means by a stamp (a reset's, a motion's end: the
+executor's final state, at or before the render at rest) takes the frame at once; one that asks
+for "now" waits up to a camera period, as for a real camera.
 
 Publishes, with one stamp per control tick shared by everything taken at that tick:
   <ns>/color/image_raw (rgb8), <ns>/aligned_depth_to_color/image_raw (16UC1 mm or 32FC1 m),
