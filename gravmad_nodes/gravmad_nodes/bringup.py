@@ -3,7 +3,8 @@
 One process per node, each started as `python -m <module> --ros-args --params-file <yaml>`
 (with the sim bridge, every other node also gets use_sim_time:=true), its output prefixed with
 the node's name; Ctrl-C (or SIGTERM) is forwarded as SIGINT to every
-node, which then has `--shutdown-timeout` seconds before SIGTERM and SIGKILL. Exits 0 when
+node, which then has `--shutdown-timeout` seconds before SIGTERM and SIGKILL; a node whose
+bringup is gone without that (killed) stops by itself. Exits 0 when
 every node exited cleanly. The launch files in launch/ start the same graph on a ROS install.
 
 With --task (and/or --instruction) it runs one episode through the graph and stops it:
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import signal
 import subprocess
 import sys
@@ -23,6 +25,8 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+from .node_main import PARENT_PID_ENV
 
 
 @dataclass(frozen=True)
@@ -122,8 +126,10 @@ class Bringup:
 
     def start(self) -> None:
         for name, cmd in self.commands.items():
-            # A session of its own: a terminal's Ctrl-C reaches only us, and we stop nodes in order.
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+            # A session of its own: a terminal's Ctrl-C reaches only us, and we stop nodes in order;
+            # our pid, so that a node stops once we are gone without having stopped it.
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True,
+                                    env={**os.environ, PARENT_PID_ENV: str(os.getpid())})
             self.procs[name] = proc
             threading.Thread(target=self._pump, args=(name, proc.stdout), daemon=True).start()
             self.say(f"[bringup] started {name} (pid {proc.pid})")

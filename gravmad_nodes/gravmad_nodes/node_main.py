@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import faulthandler
+import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 
 import rclpy
@@ -17,6 +19,8 @@ from rclpy.node import Node
 SPIN_POLL_S = 0.1  # s: how often the spin looks whether the context was shut down
 CLEANUP_LIMIT_S = 10.0  # s: a clean-up still running after this is abandoned, with every thread's stack
 CALLBACK_GRACE_S = 5.0  # s: running callbacks get this long to end before their node is destroyed
+PARENT_PID_ENV = "GRAVMAD_PARENT_PID"  # gravmad-bringup's pid, set for the nodes it starts
+PARENT_POLL_S = 0.5  # s: how often such a node looks whether its parent is still there
 
 
 class BoundedMultiThreadedExecutor(MultiThreadedExecutor):
@@ -81,6 +85,26 @@ def stop_executor(executor: Executor, timeout_sec: float = CALLBACK_GRACE_S) -> 
     return executor._work_tracker.wait(timeout_sec)  # the wait shutdown means to do
 
 
+def stop_with_parent() -> None:
+    """A node started by gravmad-bringup (PARENT_PID_ENV names its pid) stops as on Ctrl-C once
+    that process is gone. Each node runs in a session of its own, so a parent that died without
+    stopping them (SIGKILL, or SIGTERM to a benchmark that holds a graph: rclpy's handler chains
+    SIGTERM to the default action) left the whole graph running (seen: five nodes for 25
+    minutes). Polled, not PR_SET_PDEATHSIG, which fires when the starting *thread* ends. The
+    variable is dropped, so a process the node starts does not watch a parent it does not have."""
+    value = os.environ.pop(PARENT_PID_ENV, "")
+    if not value.isdigit():
+        return
+    parent = int(value)
+
+    def watch() -> None:
+        while os.getppid() == parent:  # re-parented (to init or a subreaper) once the parent is gone
+            time.sleep(PARENT_POLL_S)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=watch, name="stop_with_parent", daemon=True).start()
+
+
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
              executor: Callable[[], Executor] | None = None) -> None:
     """Init rclpy, build the node, spin it until Ctrl-C or shutdown, then clean up.
@@ -115,6 +139,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None,
 
     signal.signal(signal.SIGINT, on_sigint)  # before init, which chains rclpy's handler to it
     rclpy.init(args=args)
+    stop_with_parent()
     node = None
     spinner = None
     try:

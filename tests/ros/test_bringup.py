@@ -14,6 +14,7 @@ import pytest
 
 from gravmad_nodes import bringup as B
 from gravmad_nodes import episode_client
+from ros_helpers import process_alive
 
 # A stand-in node: prints, records its pid, and ends on SIGINT as the nodes do (also where it was
 # started with SIGINT ignored, as a shell's background job is).
@@ -23,13 +24,6 @@ NODE = ("import os, signal, sys, time\n"
         "while True:\n"
         "    print('spinning', flush=True)\n"
         "    time.sleep(0.05)\n")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split(") ", 1)[1][0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 def _pids(path: Path, count: int) -> list[int]:
@@ -60,7 +54,7 @@ def test_a_reader_that_is_gone_does_not_keep_bringup_from_stopping_its_nodes(tmp
         signal.signal(signal.SIGPIPE, old)
         with contextlib.suppress(BrokenPipeError):
             out.close()
-    assert not any(_alive(p) for p in pids)
+    assert not any(process_alive(p) for p in pids)
 
 
 def test_an_error_in_the_episode_client_still_stops_every_node(tmp_path, monkeypatch) -> None:
@@ -77,4 +71,4 @@ def test_an_error_in_the_episode_client_still_stops_every_node(tmp_path, monkeyp
     with pytest.raises(RuntimeError, match="episode client failed"):
         B.main(["--graph", "sim", "--task", "open_drawer", "--shutdown-timeout", "10"])
     pids = _pids(pid_file, nodes)
-    assert not any(_alive(p) for p in pids)
+    assert not any(process_alive(p) for p in pids)

@@ -6,7 +6,7 @@ pool's workers blocked for ever, and the node ignored SIGINT and SIGTERM until i
 its cause can: a callback running when Ctrl-C comes runs to its end, and the process exits (with
 a MultiThreadedExecutor the old runner hung at exit here every time). And the executor is stopped
 with its running callbacks waited for before the node is destroyed (rclpy's shutdown does not
-wait)."""
+wait). A node that gravmad-bringup started stops cleanly once that process is gone."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ import pytest
 from std_msgs.msg import String
 
 from gravmad_nodes.node_main import stop_executor
+from ros_helpers import process_alive
 
 SCRIPT = textwrap.dedent("""
     import os, signal, sys, time
@@ -203,3 +204,51 @@ def test_a_busy_bounded_executor_takes_no_more_callbacks_than_it_has_threads(thr
     rclpy.try_shutdown(context=context)
     assert len(runs) >= 10 * threads, len(runs)  # it ran them: up to 50 a thread in the second
     assert most[0] <= threads, most[0]
+
+
+ORPHAN = textwrap.dedent("""
+    import os, sys
+    import rclpy
+    from gravmad_nodes.node_main import run_node
+
+    def make():
+        open(sys.argv[1], "a").write(f"{os.getpid()}\\n")
+        return rclpy.create_node("orphan_probe")
+
+    run_node(make, [])
+    open(sys.argv[1], "a").write("clean exit\\n")
+""")
+
+PARENT = textwrap.dedent("""
+    import sys, time
+    from gravmad_nodes.bringup import Bringup
+
+    Bringup({"probe": [sys.executable, "-c", sys.argv[1], sys.argv[2]]}, shutdown_timeout=10.0).start()
+    time.sleep(600)
+""")
+
+
+def test_a_node_whose_bringup_was_killed_stops_by_itself(tmp_path) -> None:
+    log = tmp_path / "node.log"
+    parent = subprocess.Popen([sys.executable, "-c", PARENT, ORPHAN, str(log)], env=os.environ,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60.0
+        while not (log.exists() and log.read_text().strip()):
+            assert time.monotonic() < deadline and parent.poll() is None, "the node did not start"
+            time.sleep(0.05)
+        pid = int(log.read_text().split()[0])
+        time.sleep(0.5)  # spinning
+        parent.kill()  # SIGKILL: bringup stops nothing
+        parent.wait()
+        deadline = time.monotonic() + 30.0
+        while process_alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        alive = process_alive(pid)
+        if alive:
+            os.kill(pid, 9)
+        assert not alive, "the node kept running 30 s after its bringup was killed"
+        assert log.read_text().split()[1:] == ["clean", "exit"], log.read_text()
+    finally:
+        if parent.poll() is None:
+            parent.kill()
