@@ -5,4 +5,3 @@
     camera_namespace: camera          # aligned depth, camera_info and pose under /<ns>/...
     base_frame: panda_link0
     input_timeout_s: 2.0              # s (node clock) waiting for a depth frame newer than the request
-    torch_threads: 0                  # torch intra-op threads; 0 = torch's default less one (a core left to the graph)

@@ -3,7 +3,6 @@
   ros__parameters:
     checkpoint: models/gravmad_base12  # the GravMAD policy (safetensors + config.json)
     sampling_steps: 0                 # diffusion sampling steps; 0 = the checkpoint's fast setting
-    torch_threads: 0                  # torch intra-op threads; 0 = torch's default less one (a core left to the graph)
     seed: 0                           # policy sampling seed; an episode uses seed + its own seed
     max_steps: 25                     # keypose limit of an instruction without a task (a goal's task brings its own)
     camera_namespace: camera          # the front camera: /<ns>/color/image_raw, aligned depth, camera_info, pose

@@ -34,7 +34,6 @@ from .node_main import BoundedMultiThreadedExecutor, run_node
 from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import SERVICE_QOS
 from .status import LATCHED, StatusReporter
-from .torch_threads import declare_torch_threads
 
 
 def generator_for(checkpoint: str) -> GravMapGenerator:
@@ -63,7 +62,6 @@ class GravMapNode(Node):
         check = self._validate_parameters([self.get_parameter("input_timeout_s")])
         if not check.successful:
             raise ValueError(check.reason)
-        threads = declare_torch_threads(self)  # farthest point sampling
         try:
             self._generator = generator_for(self.get_parameter("checkpoint").value)
         except (CheckpointError, KeyError, TypeError) as e:
@@ -76,8 +74,7 @@ class GravMapNode(Node):
         # once requests outnumber the executor's threads (a burst of preempted episodes did).
         self.create_service(MakeGravMap, "make_gravmap", self.on_make_gravmap, qos_profile=SERVICE_QOS,
                             callback_group=MutuallyExclusiveCallbackGroup())
-        self._report(f"ready: {self._generator.cfg.num_points} points a map, {threads} torch thread"
-                     f"{'s' if threads > 1 else ''}")
+        self._report(f"ready: {self._generator.cfg.num_points} points a map")
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         return check_ranges(params, {"input_timeout_s": INPUT_TIMEOUT_RANGE})

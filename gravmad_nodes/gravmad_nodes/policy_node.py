@@ -72,7 +72,6 @@ from .parameters import INPUT_TIMEOUT_RANGE, check_ranges
 from .qos import ACTION_QOS_ARGS, EPISODE_RESULT_QOS, INSTRUCTION_QOS
 from .service_call import CallFailed, call_service
 from .status import StatusReporter
-from .torch_threads import declare_torch_threads
 
 # Fingers at least this wide (m each) after a close command hold something: the joint-state
 # form of sim_bridge.foundation_glue.is_holding, which `gravmad-sim eval` asks the simulator.
@@ -133,7 +132,6 @@ class PolicyNode(Node):
         check = self._validate_parameters([self.get_parameter(n) for n in ("seed", *_RANGES)])
         if not check.successful:
             raise ValueError(check.reason)
-        threads = declare_torch_threads(self)
         checkpoint = self.get_parameter("checkpoint").value
         try:
             self._predictor = KeyposePredictor.from_checkpoint(checkpoint, self.get_parameter("sampling_steps").value or None)
@@ -171,7 +169,7 @@ class PolicyNode(Node):
         self._closing = False
         self._worker = threading.Thread(target=self._work, name="episodes", daemon=True)
         self._worker.start()
-        self._report(f"ready: checkpoint {checkpoint}, {threads} torch thread{'s' if threads > 1 else ''}")
+        self._report(f"ready: checkpoint {checkpoint}")
 
     def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for param in params:

@@ -433,28 +433,3 @@ def test_a_burst_of_goals_is_answered_every_one(graph) -> None:
     state = JointState(name=list(JOINT_NAMES), position=[0.0] * len(JOINT_NAMES), velocity=[0.0] * len(JOINT_NAMES))
     wait_for(lambda: result.done() or joints.publish(state), 20.0, "the first goal's end")
     assert "no ground-truth obstacles" in result.result().result.message  # it went on once the arm was seen
-
-
-@pytest.mark.parametrize("node", ["policy", "gravmap"])
-@pytest.mark.parametrize("requested", [0, 3])
-def test_the_torch_nodes_leave_a_core_to_the_graph_unless_told(graph, node, requested) -> None:
-    import torch
-
-    from gravmad_nodes.policy_node import PolicyNode
-
-    make = PolicyNode if node == "policy" else GravMapNode
-    default = torch.get_num_threads()
-    try:
-        graph.add(make(context=graph.context, parameter_overrides=[Parameter("torch_threads", value=requested)]))
-        assert torch.get_num_threads() == (requested or max(1, default - 1))
-    finally:
-        torch.set_num_threads(default)
-
-
-@pytest.mark.parametrize("value", [-1, 257])  # a float: rclpy refuses its type
-def test_the_torch_nodes_refuse_a_thread_count_out_of_range(graph, value) -> None:
-    from gravmad_nodes.policy_node import PolicyNode
-
-    for make in (PolicyNode, GravMapNode):
-        with pytest.raises(ValueError, match="torch_threads must be in"):
-            make(context=graph.context, parameter_overrides=[Parameter("torch_threads", value=value)])
