@@ -26,7 +26,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .node_main import PARENT_PID_ENV
+# Our pid, for the nodes we start: each stops by itself once we are gone (node_main.stop_with_parent).
+PARENT_PID_ENV = "GRAVMAD_PARENT_PID"
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,11 @@ from rclpy.executors import (ConditionReachedException, Executor, ExternalShutdo
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 
+from .bringup import PARENT_PID_ENV
+
 SPIN_POLL_S = 0.1  # s: how often the spin looks whether the context was shut down
 CLEANUP_LIMIT_S = 10.0  # s: a clean-up still running after this is abandoned, with every thread's stack
 CALLBACK_GRACE_S = 5.0  # s: running callbacks get this long to end before their node is destroyed
-PARENT_PID_ENV = "GRAVMAD_PARENT_PID"  # gravmad-bringup's pid, set for the nodes it starts
 PARENT_POLL_S = 0.5  # s: how often such a node looks whether its parent is still there
 
 
